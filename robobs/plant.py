@@ -1,0 +1,119 @@
+"""The true plant: the MJCF arm advanced by MuJoCo under a zero-order-hold torque.
+
+The plant hands out two things, deliberately apart:
+
+* ``measure()``: the joint positions read through the model's ``jointpos`` sensors, the only
+  signal that leaves the plant towards the controller (through ``sensor.PositionSensor``);
+* ``truth()``: the true position, velocity and payload mass, for the recording and the metrics
+  only. The runner never hands it to a controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .scenario import Scenario, ScenarioError
+
+#: MuJoCo warnings that mean the state is no longer trustworthy. On a bad qpos, qvel or qacc
+#: MuJoCo resets the data and only raises the counter; the plant turns that into an error.
+_FATAL_WARNINGS = {
+    mujoco.mjtWarning.mjWARN_BADQPOS: "MuJoCo found a bad qpos and reset the state",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "MuJoCo found a bad qvel and reset the state",
+    mujoco.mjtWarning.mjWARN_BADQACC: "MuJoCo found a bad qacc and reset the state",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "MuJoCo rejected a bad control",
+}
+
+_FATAL_INDEX = np.array([int(w) for w in _FATAL_WARNINGS])
+
+_INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+class PlantError(RuntimeError):
+    """The physics can no longer be trusted (a MuJoCo warning fired)."""
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth at one instant: for the logger and the metrics, never for a controller."""
+
+    q: np.ndarray         # rad
+    qdot: np.ndarray      # rad/s
+    payload_mass: float   # kg
+
+
+class MujocoPlant:
+    """The two-link arm of ``scenario.plant.model`` in MuJoCo."""
+
+    def __init__(self, scenario: Scenario):
+        spec = scenario.plant
+        where = f"{scenario.source}: plant.model"
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(spec.model))
+        except ValueError as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid MJCF"
+            raise ScenarioError(f"{where}: MuJoCo cannot load {spec.model}: {first}") from None
+        m = self.model
+        if m.nq != 2 or m.nv != 2 or m.nu != 2:
+            raise ScenarioError(f"{where}: expected a two-joint arm with two actuators, got "
+                                f"nq={m.nq}, nu={m.nu}")
+        try:
+            self._payload = m.body("payload").id
+        except KeyError:
+            raise ScenarioError(f"{where}: the model has no body named 'payload'") from None
+        sensors = [i for i in range(m.nsensor)
+                   if m.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS]
+        if len(sensors) != 2:
+            raise ScenarioError(f"{where}: expected two jointpos sensors, got {len(sensors)}")
+        # A jointpos sensor of a hinge reads qpos at its joint's address: read it there, exactly,
+        # without paying for mj_forward (after mj_step sensordata lags one substep behind).
+        self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[sensors]].copy()
+        self.joint_names = tuple(m.joint(int(j)).name for j in m.sensor_objid[sensors])
+        m.opt.timestep = scenario.physics_timestep
+        if spec.integrator is not None:
+            m.opt.integrator = _INTEGRATORS[spec.integrator]
+        self.integrator = next(k for k, v in _INTEGRATORS.items() if v == m.opt.integrator)
+        self.substeps = scenario.physics_substeps
+        self.data = mujoco.MjData(m)
+        self.set_payload_mass(spec.payload_mass)
+        self.data.qpos[:] = spec.q0
+        self.data.qvel[:] = spec.qdot0
+        mujoco.mj_forward(m, self.data)
+        self._warnings = self._warning_counts()
+
+    def set_payload_mass(self, mass: float) -> None:
+        """Change the true tip mass m2 (kg); takes effect at the next step."""
+        m = self.model
+        m.body_mass[self._payload] = mass
+        m.body_inertia[self._payload] = 0.0
+        # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
+        # overwrite the plant's qpos with qpos0.
+        mujoco.mj_setConst(m, mujoco.MjData(m))
+
+    def measure(self) -> np.ndarray:
+        """Joint positions, rad: what the position sensors see now."""
+        return self.data.qpos[self._sensor_qpos]
+
+    def truth(self) -> Truth:
+        """Ground truth, for the logger and metrics only."""
+        d = self.data
+        return Truth(d.qpos.copy(), d.qvel.copy(), float(self.model.body_mass[self._payload]))
+
+    def step(self, tau: np.ndarray) -> None:
+        """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps."""
+        self.data.ctrl[:] = tau
+        mujoco.mj_step(self.model, self.data, self.substeps)
+        counts = self._warning_counts()
+        if (counts != self._warnings).any():
+            fired = next(w for w, a, b in zip(_FATAL_WARNINGS, counts, self._warnings) if a > b)
+            raise PlantError(_FATAL_WARNINGS[fired])
+
+    def _warning_counts(self) -> np.ndarray:
+        return self.data.warning.number[_FATAL_INDEX]

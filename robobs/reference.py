@@ -1,0 +1,76 @@
+"""The reference generator: a command r(t) through the filter F(s) = a^2 / (s + a)^2, eq. (44).
+
+Calugi, Robertsson, Johansson, IROS 2002, section 6. Per joint the filter is
+
+.. math::
+
+    \\dot x = A x + B r, \\quad x = (q_d, \\dot q_d), \\quad
+    A = \\begin{pmatrix} 0 & 1 \\\\ -a^2 & -2a \\end{pmatrix}, \\quad B = (0, a^2)^T,
+
+discretised exactly under a zero-order hold on r over each control period Delta:
+x(i+1) = Ad x(i) + Bd r(i), with (repeated pole at -a, E = exp(-a Delta))
+
+.. math::
+
+    A_d = E \\begin{pmatrix} 1 + a\\Delta & \\Delta \\\\ -a^2\\Delta & 1 - a\\Delta \\end{pmatrix},
+    \\qquad B_d = \\begin{pmatrix} 1 - E(1 + a\\Delta) \\\\ a^2 \\Delta E \\end{pmatrix}.
+
+q_d(i), qdot_d(i) are the filter state at step i and qddot_d(i) = -a^2 q_d - 2a qdot_d + a^2 r(i)
+its derivative there under the command r(i). Time is i * Delta, from the integer step index.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scenario import Reference
+
+#: Tolerance on the phase of a square command, in half periods: t = i * Delta lands on a flip up
+#: to rounding, and must count as past it (at t = 5 s a 10 s square is already -amplitude).
+_PHASE_EPS = 1e-9
+
+
+def command(spec: Reference, t: np.ndarray) -> np.ndarray:
+    """The command r(t) fed to the filter, rad, shape (len(t), joints).
+
+    step: offset + amplitude for t >= 0; square: offset + amplitude, sign flipping every half
+    period, + first; sine: offset + amplitude sin(2 pi t / period).
+    """
+    t = np.asarray(t, dtype=float)[:, None]
+    amp, off = np.asarray(spec.amplitude), np.asarray(spec.offset)
+    if spec.type == "step":
+        return off + amp * np.ones_like(t)
+    if spec.type == "square":
+        half_periods = np.floor(t / (0.5 * spec.period) + _PHASE_EPS)
+        return off + amp * np.where(half_periods % 2 == 0, 1.0, -1.0)
+    if spec.type == "sine":
+        return off + amp * np.sin(2.0 * math.pi * t / spec.period)
+    raise ValueError(f"unknown reference type {spec.type!r}")
+
+
+def filter_matrices(a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd): the exact zero-order-hold discretisation of F(s) = a^2/(s+a)^2, eq. (44)."""
+    e = math.exp(-a * dt)
+    ad = e * np.array([[1.0 + a * dt, dt], [-a * a * dt, 1.0 - a * dt]])
+    bd = np.array([1.0 - e * (1.0 + a * dt), a * a * dt * e])
+    return ad, bd
+
+
+def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]:
+    """q_d, qdot_d, qddot_d at steps 0..steps-1, each of shape (steps, joints).
+
+    The filter starts at rest at ``spec.start``; its state advances after each step under the
+    command held over that step.
+    """
+    a = spec.filter_pole
+    r = command(spec, np.arange(steps) * dt)
+    ad, bd = filter_matrices(a, dt)
+    x = np.zeros((steps, 2, r.shape[1]))  # (step, [q_d, qdot_d], joint)
+    x[0, 0] = spec.start
+    for i in range(steps - 1):
+        x[i + 1] = ad @ x[i] + bd[:, None] * r[i]
+    qd, qdot_d = x[:, 0], x[:, 1]
+    qddot_d = a * a * (r - qd) - 2.0 * a * qdot_d
+    return qd, qdot_d, qddot_d

@@ -1,0 +1,186 @@
+"""The closed loop: plant, sensor and controller, one control step at a time.
+
+At control step i (t = i * Delta, from the integer index; i = 0..N, N = duration / Delta):
+
+1. the sensor turns the true q(i) into the measurement y(i);
+2. the controller (observer (64)-(65), then law (21)) computes tau(i) from t, y(i) and the
+   reference at step i; it forms psi(i), phi(i) for step i + 1;
+3. every signal of step i is logged (ground truth goes to the log only);
+4. unless i = N, the plant holds tau(i) over [t, t + Delta) for ``physics_substeps`` steps.
+
+A run stops at the first non-finite or runaway value, or MuJoCo warning, and reports it.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun
+
+from . import __version__, reference
+from .arm import SingularMatrixError
+from .controller import ReferenceSample, make_controller
+from .plant import MujocoPlant, PlantError
+from .recording import CHUNK_STEPS, SIGNALS, Recorder
+from .scenario import Scenario
+from .sensor import PositionSensor
+
+
+class Outcome(enum.Enum):
+    COMPLETED = "completed"
+    DIVERGED = "diverged"
+
+
+@dataclass(frozen=True)
+class Event:
+    step: int
+    time: float   # s
+    text: str
+    level: str = "INFO"
+
+
+@dataclass(frozen=True)
+class Result:
+    """A finished (or diverged) run: every recorded signal as an array, keyed by its path.
+
+    ``result["truth/q"]`` has shape (steps, joints); one-value signals (``truth/payload_mass``,
+    ``observer/theta_hat``) have shape (steps, 1). A diverged run holds the steps before the
+    failure only.
+    """
+
+    scenario: Scenario
+    time: np.ndarray                      # s, (steps,)
+    signals: dict[str, np.ndarray]
+    outcome: Outcome
+    diverged_at: float | None = None      # s, time of the first bad value
+    reason: str = ""
+    events: tuple[Event, ...] = ()
+    wall_time: float = 0.0                # s, the loop alone
+    recording: Path | None = field(default=None)
+
+    def __getitem__(self, path: str) -> np.ndarray:
+        return self.signals[path]
+
+    def keys(self):
+        return self.signals.keys()
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        simulated = self.time[-1] if len(self.time) else 0.0
+        return simulated / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class _Diverged(Exception):
+    def __init__(self, step: int, reason: str):
+        super().__init__(reason)
+        self.step, self.reason = step, reason
+
+
+def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) -> Result:
+    """Run ``scenario`` and return its ``Result``; write an ``.rrd`` file if ``recording``.
+
+    ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
+    it must offer ``measure()``, ``truth()``, ``step(tau)`` and ``joint_names``.
+
+    Raises ``ScenarioError`` if the model cannot be used; nothing is written then.
+    """
+    dt, n = scenario.control_period, scenario.steps
+    plant = MujocoPlant(scenario) if plant is None else plant
+    sensor = PositionSensor(scenario.sensor, scenario.seed)
+    controller = make_controller(scenario.controller, dt)
+    qd, qdot_d, qddot_d = reference.trajectory(scenario.reference, dt, n)
+    time = np.arange(n) * dt
+    buf = {path: np.full((n, width or 2), np.nan) for path, width in SIGNALS}
+    buf["reference/q"][:], buf["reference/qdot"][:], buf["reference/qddot"][:] = qd, qdot_d, qddot_d
+    bounds = scenario.divergence
+    recorder = None
+    if recording is not None:
+        recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
+                            joint_names=plant.joint_names, run_info=_run_info(scenario, plant))
+    events: list[Event] = []
+
+    def event(step: int, text: str, level: str = "INFO") -> None:
+        events.append(Event(step, step * dt, text, level))
+        if recorder:
+            recorder.event(step, step * dt, text, level)
+
+    event(0, f"run started: {scenario.name}")
+    definite, done, failure = True, 0, None
+    start = wallclock.perf_counter()
+    try:
+        for i in range(n):
+            truth = plant.truth()
+            buf["truth/q"][i], buf["truth/qdot"][i] = truth.q, truth.qdot
+            buf["truth/payload_mass"][i] = truth.payload_mass
+            y = sensor.measure(plant.measure())
+            ref = ReferenceSample(qd[i], qdot_d[i], qddot_d[i])
+            try:
+                tau = controller.step(i * dt, y, ref)
+            except SingularMatrixError as exc:
+                raise _Diverged(i, f"M_hat(q) is numerically singular ({exc})") from None
+            if not np.all(np.abs(tau) <= bounds.max_torque):
+                raise _Diverged(i, f"torque {_fmt(tau)} Nm is non-finite or beyond "
+                                   f"divergence.max_torque = {bounds.max_torque:g}")
+            sig = controller.signals()
+            if not abs(sig["observer/theta_hat"]) <= bounds.max_theta_hat:
+                raise _Diverged(i, f"theta_hat {sig['observer/theta_hat']:.6g} kg is non-finite "
+                                   f"or beyond divergence.max_theta_hat")
+            buf["sensor/q"][i], buf["control/tau"][i] = y, tau
+            for path, value in sig.items():
+                buf[path][i] = value
+            done = i + 1
+            now_definite = controller.inertia_definite(y)
+            if now_definite != definite:
+                definite = now_definite
+                event(i, "M_hat(q) is positive definite again" if definite else
+                      f"M_hat(q) is not positive definite (theta_hat = "
+                      f"{sig['observer/theta_hat']:.4g} kg)", "INFO" if definite else "WARN")
+            if recorder and done % CHUNK_STEPS == 0:
+                recorder.write(time, buf, done)
+            if i == n - 1:
+                break
+            try:
+                plant.step(tau)
+            except PlantError as exc:
+                raise _Diverged(i + 1, str(exc)) from None
+            qdot = plant.truth().qdot
+            if not (np.all(np.isfinite(plant.measure()))
+                    and np.all(np.abs(qdot) <= bounds.max_velocity)):
+                raise _Diverged(i + 1, f"joint velocity {_fmt(qdot)} rad/s is non-finite or "
+                                       f"beyond divergence.max_velocity = "
+                                       f"{bounds.max_velocity:g}")
+    except _Diverged as exc:
+        failure = exc
+    wall = wallclock.perf_counter() - start
+    signals = {path: values[:done] for path, values in buf.items()}
+    if failure is None:
+        outcome, diverged_at, reason = Outcome.COMPLETED, None, ""
+    else:
+        outcome, diverged_at, reason = Outcome.DIVERGED, failure.step * dt, failure.reason
+        event(failure.step, f"diverged at t = {diverged_at:.2f} s: {reason}", "ERROR")
+    if recorder:
+        recorder.write(time, buf, done)
+        recorder.close({"outcome": outcome.value, "diverged_at": diverged_at
+                        if diverged_at is not None else float("nan"), "reason": reason})
+    return Result(scenario, time[:done], signals, outcome, diverged_at, reason, tuple(events),
+                  wall, Path(recording) if recording is not None else None)
+
+
+def _run_info(scenario: Scenario, plant) -> dict:
+    return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
+            "rerun_version": rerun.__version__, "seed": scenario.seed,
+            "integrator": getattr(plant, "integrator", type(plant).__name__),
+            "control_period": scenario.control_period,
+            "physics_timestep": scenario.physics_timestep,
+            "physics_substeps": scenario.physics_substeps}
+
+
+def _fmt(x: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in np.ravel(x)) + "]"
