@@ -1,0 +1,27 @@
+from pathlib import Path
+
+import pytest
+
+import robobs
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper.yaml"
+
+
+@pytest.fixture(scope="session")
+def paper_scenario():
+    return robobs.load_scenario(PAPER)
+
+
+@pytest.fixture(scope="session")
+def paper_run(paper_scenario):
+    """The full 20 s paper scenario on the MuJoCo plant, run once per session."""
+    return robobs.run(paper_scenario)
+
+
+@pytest.fixture(scope="session")
+def paper_reference_run(paper_scenario):
+    """The paper scenario on the independent scipy plant of eq. (38), run once per session."""
+    from robobs.ode_plant import ODEPlant
+
+    return robobs.run(paper_scenario, plant=ODEPlant(paper_scenario, m1=1.0, l1=1.0, l2=1.0))

@@ -1,0 +1,126 @@
+"""The controller against a plain transcription of the paper, and the ground-truth boundary."""
+
+import gc
+import inspect
+
+import mujoco
+import numpy as np
+
+from robobs import controller as controller_mod
+from robobs import plant as plant_mod
+from robobs import scenario as scenario_mod
+from robobs.controller import ReferenceSample, make_controller
+
+
+def plain_controller(spec, dt, ys, qd, qdot_d, qddot_d):
+    """Eqs. (40)-(42), (64), (65), (17), (21), (23), (24) written out as matrices, as printed
+    (with the (2,2) typo of (40) fixed), solved with numpy.linalg: no code shared with robobs."""
+    m1, l1, l2, g = spec.known.m1, spec.known.l1, spec.known.l2, spec.known.g
+    K, C1, C2 = np.diag(spec.K), np.diag(spec.C1), np.diag(spec.C2)
+    D1 = np.diag(spec.d[:2])
+    Om = C1 + D1 + K
+    D2 = np.diag([spec.d[2] * Om[0] @ Om[0], spec.d[3] * Om[1] @ Om[1]])
+    I = np.eye(2)
+
+    def Mh(q, th):
+        c2 = np.cos(q[1])
+        return np.array([[th * l2**2 + 2 * th * l1 * l2 * c2 + (m1 + th) * l1**2,
+                          th * l2**2 + th * l1 * l2 * c2],
+                         [th * l2**2 + th * l1 * l2 * c2, th * l2**2]])
+
+    def Ch(q, v, th):
+        s2 = np.sin(q[1])
+        return np.array([[-2 * th * l1 * l2 * s2 * v[1], -th * l1 * l2 * s2 * v[1]],
+                         [th * l1 * l2 * s2 * v[0], 0.0]])
+
+    def Gh(q, th):
+        c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+        return np.array([th * l2 * g * c12 + (m1 + th) * l1 * g * c1, th * l2 * g * c12])
+
+    def phi(q, v, p):
+        c1, c2, s2, c12 = np.cos(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(q[0] + q[1])
+        return np.array([
+            (l2**2 + 2 * l1 * l2 * c2 + l1**2) * p[0] + (l2**2 + l1 * l2 * c2) * p[1]
+            - (2 * l1 * l2 * s2 * v[0] * v[1] + l1 * l2 * s2 * v[1]**2) + (l2 * g * c12 + l1 * g * c1),
+            (l2**2 + l1 * l2 * c2) * p[0] + l2**2 * p[1] + l1 * l2 * s2 * v[0]**2 + l2 * g * c12])
+
+    v, th = np.array(spec.qdot_hat0, float), spec.theta_hat0
+    out = {"tau": [], "v": [], "th": []}
+    for i, y in enumerate(ys):
+        if i > 0:
+            v, th = ((I - dt * K) @ v + dt * psi + K @ (y - ys[i - 1]),
+                     th + spec.Gamma * ph @ (dt * v - y + ys[i - 1]))
+        z1 = y - qd[i]
+        z2 = v - (-(C1 + D1) @ z1 + qdot_d[i])
+        A = C1 + D1
+        tau = (-Mh(y, th) @ (-A @ A @ z1 + A @ z2 - qddot_d[i] + C2 @ z2 + D2 @ z2 + z1)
+               + Ch(y, v, th) @ v + Gh(y, th))
+        psi = np.linalg.solve(Mh(y, th), tau - Ch(y, v, th) @ v - Gh(y, th))
+        ph = phi(y, v, psi)
+        out["tau"].append(tau), out["v"].append(v), out["th"].append(th)
+    return {k: np.array(x) for k, x in out.items()}
+
+
+def test_controller_equals_a_plain_transcription_of_the_paper(paper_run, paper_scenario):
+    r = paper_run
+    plain = plain_controller(paper_scenario.controller, paper_scenario.control_period,
+                             r["sensor/q"], r["reference/q"], r["reference/qdot"],
+                             r["reference/qddot"])
+    np.testing.assert_allclose(r["control/tau"], plain["tau"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r["observer/qdot_hat"], plain["v"], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r["observer/theta_hat"][:, 0], plain["th"], rtol=1e-9, atol=1e-9)
+
+
+def test_controller_output_is_a_function_of_time_measurements_and_reference(paper_run,
+                                                                            paper_scenario):
+    """Replaying only (t, y, reference) into a fresh controller, with no plant anywhere,
+    reproduces every torque of the closed-loop run bit for bit."""
+    r, dt = paper_run, paper_scenario.control_period
+    c = make_controller(paper_scenario.controller, dt)
+    for i, t in enumerate(r.time):
+        tau = c.step(t, r["sensor/q"][i], ReferenceSample(r["reference/q"][i],
+                                                          r["reference/qdot"][i],
+                                                          r["reference/qddot"][i]))
+        assert np.array_equal(tau, r["control/tau"][i])
+
+
+def test_the_controller_is_built_without_the_plant():
+    params = list(inspect.signature(make_controller).parameters)
+    assert params == ["spec", "dt"]
+    hints = inspect.get_annotations(make_controller, eval_str=True)
+    assert hints["spec"] is scenario_mod.Controller
+    assert "payload" not in " ".join(f.name for f in
+                                     scenario_mod.dataclasses.fields(scenario_mod.Controller))
+
+
+def test_no_ground_truth_is_reachable_from_a_running_controller(paper_scenario):
+    """Walk every object the controller holds, after a few closed-loop steps: no plant, MuJoCo
+    model or data, ground-truth record or plant/scenario spec is among them."""
+    import robobs
+
+    short = robobs.load_scenario(paper_scenario.source, {"duration": 0.05})
+    captured = []
+    original = controller_mod.make_controller
+
+    def spy(spec, dt):
+        c = original(spec, dt)
+        captured.append(c)
+        return c
+
+    import robobs.runner as runner_mod
+    runner_mod.make_controller = spy
+    try:
+        robobs.run(short)
+    finally:
+        runner_mod.make_controller = original
+    forbidden = (plant_mod.MujocoPlant, plant_mod.Truth, mujoco.MjModel, mujoco.MjData,
+                 scenario_mod.Plant, scenario_mod.Scenario)
+    seen, todo = set(), [captured[0]]
+    while todo:
+        obj = todo.pop()
+        if id(obj) in seen or isinstance(obj, type) or inspect.ismodule(obj):
+            continue
+        seen.add(id(obj))
+        assert not isinstance(obj, forbidden), f"controller reaches {type(obj).__name__}"
+        todo.extend(gc.get_referents(obj))
+    assert len(seen) > 20   # the walk did go through the controller's state
