@@ -12,9 +12,10 @@ Observer Backstepping", IEEE/RSJ IROS 2002, pp. 2091-2096, doi:10.1109/IRDS.2002
 
 __version__ = "0.1.0"
 
-from .recording import RecordingData, read_recording  # noqa: E402
+from . import export  # noqa: E402
+from .readback import RecordingData, RecordingError, read_recording  # noqa: E402
 from .runner import Event, Outcome, Result, run  # noqa: E402
 from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
 
-__all__ = ["Event", "Outcome", "RecordingData", "Result", "Scenario", "ScenarioError",
+__all__ = ["Event", "Outcome", "RecordingData", "RecordingError", "Result", "Scenario", "ScenarioError",
            "load_scenario", "read_recording", "run", "__version__"]

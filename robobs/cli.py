@@ -1,15 +1,21 @@
-"""robobs: run observer-backstepping scenarios against a MuJoCo plant.
+"""robobs: run observer-backstepping scenarios against a MuJoCo plant, and read the recordings.
 
   robobs run SCENARIO.yaml [-o OUT.rrd] [--set dotted.key=value ...]
+  robobs inspect RUN.rrd [--json] [--after S]
+  robobs export RUN.rrd -o OUT.csv
+  robobs compare A.rrd B.rrd [--json] [--after S]
+  robobs plot RUN.rrd -o FIG.png
 
-Exit status: 0 the run completed, 1 it diverged (the recording up to then is written),
+Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
 2 bad input (one line on stderr; nothing written).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -17,6 +23,8 @@ import numpy as np
 import yaml
 
 from . import metrics
+from .export import write_csv
+from .readback import RecordingData, RecordingError, read_recording
 from .runner import Outcome, run
 from .scenario import ScenarioError, load_scenario
 
@@ -41,6 +49,23 @@ def _parser() -> argparse.ArgumentParser:
                    "(e.g. --set sensor.delay_steps=2 --set sensor.noise_std=[0.001,0.001])")
     r.add_argument("--after", type=float, default=2.0, metavar="S",
                    help="settling time excluded from the RMS tracking error (default 2 s)")
+    i = sub.add_parser("inspect", help="summary, channels and metrics of a recording")
+    i.add_argument("recording", type=Path)
+    i.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    i.add_argument("--after", type=float, default=2.0, metavar="S",
+                   help="settling time excluded from the error metrics (default 2 s)")
+    e = sub.add_parser("export", help="a recording as CSV, one row per control step")
+    e.add_argument("recording", type=Path)
+    e.add_argument("-o", "--output", type=Path, required=True, help="CSV file to write")
+    c = sub.add_parser("compare", help="two recordings' metrics side by side, and their "
+                                       "largest signal differences")
+    c.add_argument("a", type=Path)
+    c.add_argument("b", type=Path)
+    c.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    c.add_argument("--after", type=float, default=2.0, metavar="S")
+    f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
+    f.add_argument("recording", type=Path)
+    f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
     return p
 
 
@@ -90,15 +115,135 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
-def _vec(x: np.ndarray, unit: str, fmt: str = ".4g") -> str:
-    return "[" + ", ".join(format(v, fmt) for v in x) + f"] {unit}"
+def describe(data: RecordingData, after: float) -> dict:
+    """What ``inspect --json`` prints: provenance, outcome, channels, recomputed metrics."""
+    info = data.run_info
+    scenario = yaml.safe_load(data.properties["scenario"].get("yaml", "")) or {}
+    outcome = info.get("outcome") or "unfinished"
+    return {
+        "file": str(data.path),
+        "name": scenario.get("name"),
+        "complete": data.complete,
+        "outcome": outcome,
+        "diverged_at_s": info.get("diverged_at") if outcome == "diverged" else None,
+        "reason": info.get("reason") or None,
+        "steps": int(len(data.step)),
+        "last_time_s": float(data.time[-1]) if len(data.time) else None,
+        "duration_s": scenario.get("duration"),
+        "seed": info.get("seed"),
+        "integrator": info.get("integrator"),
+        "physics_timestep_s": info.get("physics_timestep"),
+        "control_period_s": info.get("control_period"),
+        "versions": {k.removesuffix("_version"): v for k, v in info.items()
+                     if k.endswith("_version")},
+        "channels": {path: {"samples": int(v.shape[0]), "width": int(v.shape[1])}
+                     for path, v in data.signals.items()},
+        "metrics": metrics.summarize(data.time, data.signals, after),
+    }
+
+
+def cmd_inspect(args) -> int:
+    d = describe(read_recording(args.recording), args.after)
+    if args.json:
+        print(json.dumps(d, indent=2))
+        return EXIT_OK
+    m = d["metrics"]
+    outcome = d["outcome"] + (f" at t = {d['diverged_at_s']:.2f} s: {d['reason']}"
+                              if d["outcome"] == "diverged" else "")
+    print(f"{d['file']}: robobs recording of scenario {d['name']!r}")
+    if not d["complete"]:
+        print(f"  WARNING: the file has no footer: the run was cut short; read up to step "
+              f"{d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of {d['duration_s']} s")
+    print(f"  outcome: {outcome}")
+    print(f"  {d['steps']} steps, t = 0 .. {d['last_time_s']:.2f} s; integrator "
+          f"{d['integrator']}, physics timestep {d['physics_timestep_s']} s, control period "
+          f"{d['control_period_s']} s, seed {d['seed']}")
+    print("  versions: " + ", ".join(f"{k} {v}" for k, v in d["versions"].items()))
+    print("  channels: " + ", ".join(f"{p} ({c['samples']} x {c['width']})"
+                                     for p, c in d["channels"].items()))
+    for line in _metric_lines(m):
+        print("  " + line)
+    return EXIT_OK
+
+
+def _metric_lines(m: dict) -> list[str]:
+    settle = m["theta_hat_settle_s"]
+    return [
+        f"RMS tracking error (t >= {m['after_s']:g} s): {_vec(m['tracking_rms_rad'], 'rad')}",
+        f"max tracking error (t >= {m['after_s']:g} s): {_vec(m['tracking_max_rad'], 'rad')}",
+        f"final theta_hat: {_num(m['theta_hat_final_kg'], '.6f')} kg (true "
+        f"{_num(m['payload_true_kg'], 'g')} kg, error {_num(m['theta_hat_error_kg'], '+.3g')} kg)",
+        f"theta_hat within {metrics.SETTLE_BAND:.0%} of the true payload from: "
+        + (f"{settle:.2f} s" if settle is not None else "never"),
+        f"RMS velocity-estimate error (t >= {m['after_s']:g} s): "
+        f"{_vec(m['qdot_hat_rms_error_rad_s'], 'rad/s')}",
+        f"peak |tau|: {_vec(m['tau_peak_nm'], 'Nm')} at t = {_vec(m['tau_peak_time_s'], 's', '.2f')}",
+    ]
+
+
+def cmd_export(args) -> int:
+    data = read_recording(args.recording)
+    try:
+        rows = write_csv(data, args.output)
+    except OSError as exc:
+        raise RecordingError(f"{args.output}: cannot write the CSV ({exc.strerror})") from None
+    print(f"{args.output}: {rows} rows x {sum(v.shape[1] for v in data.signals.values()) + 2} "
+          f"columns" + ("" if data.complete else " (the recording was cut short)"))
+    return EXIT_OK
+
+
+def cmd_compare(args) -> int:
+    a, b = read_recording(args.a), read_recording(args.b)
+    da, db = describe(a, args.after), describe(b, args.after)
+    diffs = metrics.largest_differences(a.step, a.signals, b.step, b.signals)
+    if args.json:
+        print(json.dumps({"a": da, "b": db, "largest_differences": diffs}, indent=2))
+        return EXIT_OK
+    print(f"A: {da['file']} ({da['name']}, {da['outcome']}, {da['steps']} steps)")
+    print(f"B: {db['file']} ({db['name']}, {db['outcome']}, {db['steps']} steps)")
+    lines_a, lines_b = _metric_lines(da["metrics"]), _metric_lines(db["metrics"])
+    for la, lb in zip(lines_a, lines_b):
+        key, _, va = la.partition(": ")
+        print(f"  {key}:\n    A {va}\n    B {lb.partition(': ')[2]}")
+    common = len(np.intersect1d(a.step, b.step))
+    print(f"  largest |A - B| over {common} common steps:")
+    for path, d in diffs.items():
+        print(f"    {path:22s} {_num(d, '.3g')}")
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from .plot import plot_run
+
+    data = read_recording(args.recording)
+    try:
+        name = yaml.safe_load(data.properties["scenario"].get("yaml", "")).get("name")
+        plot_run(data, args.output, title=f"{name} ({data.path})")
+    except ImportError as exc:
+        raise RecordingError(str(exc)) from None
+    except OSError as exc:
+        raise RecordingError(f"{args.output}: cannot write the figure ({exc.strerror})") from None
+    print(f"{args.output}: figures 1-3 of {data.path}")
+    return EXIT_OK
+
+
+def _vec(x, unit: str, fmt: str = ".4g") -> str:
+    return "[" + ", ".join(_num(v, fmt) for v in x) + f"] {unit}"
+
+
+def _num(v, fmt: str) -> str:
+    return "n/a" if v is None or not np.isfinite(v) else format(v, fmt)
 
 
 def main(argv: list[str] | None = None) -> int:
+    if hasattr(signal, "SIGPIPE"):       # `robobs inspect --json | head` ends quietly
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     args = _parser().parse_args(argv)
+    commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
+                "compare": cmd_compare, "plot": cmd_plot}
     try:
-        return {"run": cmd_run}[args.command](args)
-    except ScenarioError as exc:
+        return commands[args.command](args)
+    except (ScenarioError, RecordingError) as exc:
         print(f"robobs: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

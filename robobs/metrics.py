@@ -1,4 +1,8 @@
-"""Figures of merit computed from recorded signals (a run's result or a recording read back)."""
+"""Figures of merit, computed from the recorded signals (a run's result or a file read back).
+
+``summarize`` gives the set that ``robobs inspect`` prints and ``--json`` emits; every key is
+documented in the README. All of them are recomputed from the per-step signals, never cached.
+"""
 
 from __future__ import annotations
 
@@ -6,23 +10,82 @@ from typing import Mapping
 
 import numpy as np
 
+#: theta_hat counts as settled inside this relative band around the true payload
+SETTLE_BAND = 0.02
+
+
+def _window(time: np.ndarray, after: float) -> np.ndarray:
+    return time >= after - 1e-9
+
 
 def tracking_rms(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """RMS of the true tracking error q - q_d per joint over t >= ``after`` (rad)."""
-    keep = time >= after - 1e-12
-    err = signals["truth/q"][keep] - signals["reference/q"][keep]
-    return np.sqrt(np.mean(err * err, axis=0)) if keep.any() else np.full(err.shape[1], np.nan)
+    return _rms(signals["truth/q"] - signals["reference/q"], _window(time, after))
 
 
 def tracking_max(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """max |q - q_d| per joint over t >= ``after`` (rad)."""
-    keep = time >= after - 1e-12
-    err = signals["truth/q"][keep] - signals["reference/q"][keep]
-    return np.max(np.abs(err), axis=0) if keep.any() else np.full(err.shape[1], np.nan)
+    err = np.abs(signals["truth/q"] - signals["reference/q"])[_window(time, after)]
+    return err.max(axis=0) if len(err) else np.full(err.shape[1], np.nan)
+
+
+def velocity_estimate_rms(time, signals, after: float = 2.0):
+    """RMS of qdot_hat - qdot per joint over t >= ``after`` (rad/s)."""
+    return _rms(signals["observer/qdot_hat"] - signals["truth/qdot"], _window(time, after))
 
 
 def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):
     """(max |tau| per joint (Nm), the time of each peak (s))."""
     tau = np.abs(signals["control/tau"])
+    if not len(tau):
+        return np.full(tau.shape[1], np.nan), np.full(tau.shape[1], np.nan)
     k = np.argmax(tau, axis=0)
     return tau[k, np.arange(tau.shape[1])], time[k]
+
+
+def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
+    """First time from which |estimate - truth| <= band |truth| holds to the end, or None."""
+    outside = np.abs(estimate - truth) > band * np.abs(truth)
+    if not len(outside) or outside[-1]:
+        return None
+    last_out = np.nonzero(outside)[0]
+    return float(time[last_out[-1] + 1]) if len(last_out) else float(time[0])
+
+
+def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0) -> dict:
+    """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
+    theta, true = signals["observer/theta_hat"][:, 0], signals["truth/payload_mass"][:, 0]
+    peak, when = peak_torque(time, signals)
+    final = float(theta[-1]) if len(theta) else None
+    return {
+        "after_s": after,
+        "tracking_rms_rad": _list(tracking_rms(time, signals, after)),
+        "tracking_max_rad": _list(tracking_max(time, signals, after)),
+        "theta_hat_final_kg": final,
+        "payload_true_kg": float(true[-1]) if len(true) else None,
+        "theta_hat_error_kg": final - float(true[-1]) if len(theta) else None,
+        "theta_hat_settle_s": settle_time(time, theta, true),
+        "qdot_hat_rms_error_rad_s": _list(velocity_estimate_rms(time, signals, after)),
+        "tau_peak_nm": _list(peak),
+        "tau_peak_time_s": _list(when),
+    }
+
+
+def _rms(err: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    err = err[keep]
+    return np.sqrt(np.mean(err * err, axis=0)) if len(err) else np.full(err.shape[1], np.nan)
+
+
+def _list(x: np.ndarray) -> list:
+    return [None if not np.isfinite(v) else float(v) for v in x]
+
+
+def largest_differences(step_a, signals_a, step_b, signals_b) -> dict[str, float | None]:
+    """max |a - b| of every signal both recordings hold, over the steps both hold."""
+    common, ia, ib = np.intersect1d(step_a, step_b, return_indices=True)
+    out = {}
+    for path in signals_a:
+        if path in signals_b and signals_a[path].shape[1] == signals_b[path].shape[1]:
+            d = np.abs(signals_a[path][ia] - signals_b[path][ib])
+            out[path] = float(d.max()) if d.size else None
+    return out

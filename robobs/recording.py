@@ -20,20 +20,24 @@ path                        signal                                              
 ``control/z2``              z2 = v_hat - alpha1 (15), rad/s                     joints
 ==========================  ==================================================  ======
 
-``events`` is a ``TextLog``. Recording properties: ``scenario`` (``yaml``: the resolved
-scenario) and ``run`` (versions, integrator, timesteps, seed, outcome).
+``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
+properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
+timesteps, seed, outcome). The default layout (``blueprint``) is embedded in the file.
 
-Data is sent in columns (``send_columns``) every ``CHUNK_STEPS`` control steps, so a run that is
-killed leaves a file readable up to its last chunk; ``close`` writes the footer.
+Data is sent in columns (``send_columns``) every ``CHUNK_STEPS`` control steps and flushed to
+the file, so a run that is killed leaves a file readable up to its last chunk; ``close``
+writes the footer.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+
+from .blueprint import default_blueprint, series_names
+from .world import ArmScene
 
 #: (path, width) of every per-step signal; width None means one value per joint.
 SIGNALS: tuple[tuple[str, int | None], ...] = (
@@ -53,19 +57,23 @@ APPLICATION_ID = "robobs"
 class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 
-    def __init__(self, path: str | Path, *, name: str, scenario_yaml: str,
+    def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
                  joint_names: tuple[str, ...], run_info: dict):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        joints = tuple(j.removesuffix("_joint") for j in joint_names)
+        self._scene = ArmScene(model_path)
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        self._rec.save(self.path)
+        self._rec.save(self.path, default_blueprint=default_blueprint(joints))
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
         self._run_info = dict(run_info)
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in SIGNALS:
-            names = list(joint_names) if width is None else [path_.rsplit("/", 1)[1]]
+            names = series_names(path_, joints) if width is None else [path_.rsplit("/", 1)[1]]
             self._rec.log(path_, rr.SeriesLines(names=names), static=True)
+        self._scene.log_static(self._rec)
+        self._payload_mass = None
         self._sent = 0
 
     def event(self, step: int, time: float, text: str, level: str = "INFO") -> None:
@@ -83,59 +91,31 @@ class Recorder:
         for path_, _ in SIGNALS:
             self._rec.send_columns(path_, indexes=index,
                                    columns=rr.Scalars.columns(scalars=signals[path_][lo:upto]))
+        self._write_world(index, time, signals, lo, upto)
         self._sent = upto
+        self._rec.flush(timeout_sec=0)   # start writing this chunk to the file now
+
+    def _write_world(self, index, time, signals, lo: int, upto: int) -> None:
+        scene, rec = self._scene, self._rec
+        for root, path_ in (("world/arm", "truth/q"), ("world/ghost", "reference/q")):
+            pos, quat = scene.poses(signals[path_][lo:upto])
+            for k, name in enumerate(scene.names):
+                rec.send_columns(f"{root}/{name}", indexes=index, columns=rr.Transform3D.columns(
+                    translation=pos[:, k], quaternion=quat[:, k]))
+            if root == "world/arm":
+                tip = pos[:, scene.names.index("payload")]
+                rec.send_columns("world/trail", indexes=index,
+                                 columns=rr.Points3D.columns(positions=tip))
+        mass = signals["truth/payload_mass"][lo:upto, 0]
+        for i in np.nonzero(np.r_[mass[0] != self._payload_mass, mass[1:] != mass[:-1]])[0]:
+            rec.set_time("step", sequence=lo + int(i))
+            rec.set_time("time", duration=time[lo + i])
+            for entity, shape in scene.payload(float(mass[i])).items():
+                rec.log(entity, shape)
+        self._payload_mass = mass[-1]
 
     def close(self, outcome: dict) -> None:
         """Record the outcome and write the footer."""
         self._rec.send_property("run", rr.AnyValues(**self._run_info, **outcome))
         self._rec.flush()
         self._rec.disconnect()
-
-
-@dataclass(frozen=True)
-class RecordingData:
-    """A recording read back: per-step signals keyed by path, sorted by step."""
-
-    step: np.ndarray
-    time: np.ndarray
-    signals: dict[str, np.ndarray]
-    properties: dict[str, dict]
-
-    def __getitem__(self, path: str) -> np.ndarray:
-        return self.signals[path]
-
-
-def read_recording(path: str | Path) -> RecordingData:
-    """Read every ``Scalars`` signal and property of a robobs recording with ``RrdReader``."""
-    reader = rr.chunk.RrdReader(Path(path))
-    parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    properties: dict[str, dict] = {}
-    for chunk in reader.stream():
-        batch = chunk.to_record_batch()
-        entity = chunk.entity_path.lstrip("/")
-        names = batch.schema.names
-        if entity.startswith("__properties"):
-            key = entity.split("/", 1)[1] if "/" in entity else ""
-            row = {n: batch.column(n).to_pylist() for n in names if ":" not in n
-                   and not n.startswith("rerun.")}
-            properties.setdefault(key, {}).update(
-                {k: (v[-1][0] if isinstance(v[-1], list) and len(v[-1]) == 1 else v[-1])
-                 for k, v in row.items() if v})
-            continue
-        if "Scalars:scalars" not in names or "step" not in names:
-            continue
-        step = batch.column("step").to_numpy()
-        time = batch.column("time").cast("int64").to_numpy() * 1e-9
-        values = np.stack(batch.column("Scalars:scalars").to_numpy(zero_copy_only=False))
-        parts.setdefault(entity, []).append((step, time, values))
-    signals, step_ref, time_ref = {}, None, None
-    for entity, chunks in parts.items():
-        step = np.concatenate([c[0] for c in chunks])
-        order = np.argsort(step, kind="stable")
-        signals[entity] = np.concatenate([c[2] for c in chunks])[order]
-        if step_ref is None:
-            step_ref = step[order]
-            time_ref = np.concatenate([c[1] for c in chunks])[order]
-    if step_ref is None:
-        step_ref, time_ref = np.zeros(0, dtype=np.int64), np.zeros(0)
-    return RecordingData(step_ref, time_ref, signals, properties)

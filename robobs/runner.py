@@ -103,7 +103,8 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) 
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
-                            joint_names=plant.joint_names, run_info=_run_info(scenario, plant))
+                            model_path=scenario.plant.model, joint_names=plant.joint_names,
+                            run_info=_run_info(scenario, plant))
     events: list[Event] = []
 
     def event(step: int, text: str, level: str = "INFO") -> None:

@@ -1,0 +1,59 @@
+"""The default Rerun layout embedded in every recording, so ``rerun run.rrd`` opens on it.
+
+Left: the 3D arm (with its ghost and the payload's trail over the last seconds) above the
+``events`` log. Right, a grid of time series, one joint per view where a signal has one value
+per joint: q vs q_d, true qdot vs ``observer/qdot_hat``, torque, z1 and z2; and
+``observer/theta_hat`` vs ``truth/payload_mass``. Views pick one joint's series out of an entity
+with a per-view ``visible_series`` override.
+"""
+
+from __future__ import annotations
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+#: seconds of the payload's path shown behind it in the 3D view
+TRAIL_SECONDS = 3.0
+
+
+def series_names(path: str, joints: tuple[str, ...]) -> list[str]:
+    """Legend names: the signal's symbol and the joint, e.g. ``qdot_hat shoulder``."""
+    symbol = {"truth/q": "q", "truth/qdot": "qdot", "reference/q": "q_d",
+              "reference/qdot": "qdot_d", "reference/qddot": "qddot_d", "sensor/q": "y",
+              "observer/qdot_hat": "qdot_hat", "control/tau": "tau", "control/z1": "z1",
+              "control/z2": "z2"}.get(path, path.rsplit("/", 1)[1])
+    return [f"{symbol} {j}" for j in joints]
+
+
+def _joint_view(title: str, paths: list[str], joint: int, joints: tuple[str, ...]):
+    visible = [k == joint for k in range(len(joints))]
+    return rrb.TimeSeriesView(
+        name=f"{joints[joint]}: {title}", origin="/", contents=[f"/{p}" for p in paths],
+        overrides={f"/{p}": rr.SeriesLines(names=series_names(p, joints), visible_series=visible)
+                   for p in paths})
+
+
+def default_blueprint(joints: tuple[str, ...]) -> rrb.Blueprint:
+    per_joint = [
+        ("q vs q_d (rad)", ["truth/q", "reference/q"]),
+        ("qdot vs qdot_hat (rad/s)", ["truth/qdot", "observer/qdot_hat"]),
+        ("tau (Nm)", ["control/tau"]),
+        ("z1 (rad), z2 (rad/s)", ["control/z1", "control/z2"]),
+    ]
+    plots = [_joint_view(title, paths, j, joints) for title, paths in per_joint
+             for j in range(len(joints))]
+    plots.append(rrb.TimeSeriesView(name="payload: theta_hat vs true (kg)", origin="/",
+                                    contents=["/observer/theta_hat", "/truth/payload_mass"]))
+    trail = rrb.VisibleTimeRanges(
+        timeline="time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_SECONDS),
+        end=rrb.TimeRangeBoundary.cursor_relative())
+    arm = rrb.Spatial3DView(name="arm", origin="/world",
+                            overrides={"/world/trail": [trail, rr.Points3D.from_fields(radii=[0.008])]})
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(arm, rrb.TextLogView(name="events", origin="/events"),
+                         row_shares=[3, 1]),
+            rrb.Grid(*plots, grid_columns=len(joints)),
+            column_shares=[2, 3]),
+        rrb.TimePanel(timeline="time"),
+        collapse_panels=True)

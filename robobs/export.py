@@ -1,0 +1,31 @@
+"""A recording as CSV: one row per control step, one column per signal and joint."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from .readback import RecordingData
+
+
+def columns(data: RecordingData) -> list[str]:
+    """``step``, ``time``, then ``<path>[<index>]`` for every signal, e.g. ``control/tau[1]``."""
+    return ["step", "time"] + [f"{path}[{k}]" for path, v in data.signals.items()
+                               for k in range(v.shape[1])]
+
+
+def write_csv(data: RecordingData, out: str | Path) -> int:
+    """Write ``data`` to ``out``; floats are written with ``repr`` so they read back exactly.
+
+    Returns the number of data rows.
+    """
+    values = [v for v in data.signals.values()]
+    with open(out, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns(data))
+        for i, step in enumerate(data.step):
+            row = [int(step), repr(float(data.time[i]))]
+            for v in values:
+                row.extend(repr(float(x)) for x in v[i])
+            w.writerow(row)
+    return len(data.step)

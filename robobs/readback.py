@@ -1,0 +1,125 @@
+"""Reading a robobs recording back from its ``.rrd`` file, with Rerun's own reader.
+
+``read_recording`` returns every per-step ``Scalars`` signal of ``recording.SIGNALS`` (sorted by
+step), the recording properties, and whether the file is complete. A file whose writer was
+killed has no footer and may end inside a message: it is read up to its last whole message and
+flagged ``complete = False``. Anything that is not a readable robobs recording raises
+``RecordingError`` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from .recording import SIGNALS
+
+#: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
+_MESSAGE_HEADER_BYTES = 16
+_CUT_PAYLOAD = re.compile(r"Message payload \(start (\d+), length \d+\) exceeds file size")
+
+
+class RecordingError(ValueError):
+    """A file is not a readable robobs recording. The message is one line."""
+
+
+@dataclass(frozen=True)
+class RecordingData:
+    """A recording read back: per-step signals keyed by path, sorted by step."""
+
+    path: Path
+    step: np.ndarray                 # control step index, (steps,)
+    time: np.ndarray                 # s, (steps,), stored as integer nanoseconds
+    signals: dict[str, np.ndarray]   # path -> (steps, width)
+    properties: dict[str, dict]      # "scenario" -> {"yaml": ...}, "run" -> {...}
+    complete: bool                   # the footer was written: the run ended normally
+
+    def __getitem__(self, path: str) -> np.ndarray:
+        return self.signals[path]
+
+    @property
+    def run_info(self) -> dict:
+        return self.properties.get("run", {})
+
+
+def read_recording(path: str | Path) -> RecordingData:
+    """Read a robobs recording; raises ``RecordingError`` if it is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: no such file")
+    complete, chunks = _read_chunks(path)
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+    properties: dict[str, dict] = {}
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        entity = chunk.entity_path.lstrip("/")
+        names = batch.schema.names
+        if entity.startswith("__properties"):
+            key = entity.partition("/")[2]
+            for n in names:
+                if ":" not in n and not n.startswith("rerun."):
+                    values = [v for v in batch.column(n).to_pylist() if v]
+                    if values:
+                        last = values[-1]
+                        properties.setdefault(key, {})[n] = (
+                            last[0] if isinstance(last, list) and len(last) == 1 else last)
+            continue
+        if "Scalars:scalars" not in names or "step" not in names or "time" not in names:
+            continue
+        step = batch.column("step").to_numpy()
+        time = batch.column("time").cast("int64").to_numpy() * 1e-9
+        values = np.stack(batch.column("Scalars:scalars").to_numpy(zero_copy_only=False))
+        parts.setdefault(entity, []).append((step, time, values))
+    if "scenario" not in properties or not parts:
+        raise RecordingError(f"{path}: not a robobs recording (no scenario property or signals)")
+    sorted_parts = {}
+    for entity, chunks_ in parts.items():
+        step = np.concatenate([c[0] for c in chunks_])
+        order = np.argsort(step, kind="stable")
+        sorted_parts[entity] = (step[order], np.concatenate([c[1] for c in chunks_])[order],
+                                np.concatenate([c[2] for c in chunks_])[order])
+    # a cut file may hold one chunk less of some signals: keep the steps every signal has
+    n = min(len(step) for step, _, _ in sorted_parts.values())
+    step_ref, time_ref, _ = next(iter(sorted_parts.values()))
+    signals = {path: sorted_parts[path][2][:n] for path, _ in SIGNALS if path in sorted_parts}
+    return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete)
+
+
+def _read_chunks(path: Path):
+    """(has footer, list of chunks); reads a file cut inside a message up to the cut."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # "no footer/manifest": reported as complete
+        try:
+            reader = rr.chunk.RrdReader(path)
+            try:
+                reader.store()
+                complete = True
+            except (RuntimeError, ValueError):
+                complete = False
+            return complete, list(reader.stream())
+        except (RuntimeError, ValueError) as exc:
+            cut = _CUT_PAYLOAD.search(str(exc))
+            if cut is None:
+                raise RecordingError(f"{path}: not a readable .rrd file "
+                                     f"({_first_line(exc)})") from None
+        end = int(cut.group(1)) - _MESSAGE_HEADER_BYTES
+        with tempfile.TemporaryDirectory() as tmp:
+            prefix = Path(tmp) / path.name
+            with open(path, "rb") as src:
+                prefix.write_bytes(src.read(end))
+            try:
+                return False, list(rr.chunk.RrdReader(prefix).stream())
+            except (RuntimeError, ValueError) as exc:
+                raise RecordingError(f"{path}: not a readable .rrd file "
+                                     f"({_first_line(exc)})") from None
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

@@ -1,0 +1,94 @@
+"""The arm in 3D for the recording: MuJoCo's own geometry and body poses, as Rerun entities.
+
+``world/arm/<body>`` carries each body's pose at every control step (a ``Transform3D``), with its
+geoms as static children; ``world/ghost/<body>`` the same for the desired pose q_d, drawn
+faint; ``world/trail`` the payload's position (the blueprint shows its last seconds as a
+trail). Poses come from ``mj_kinematics`` on a scratch ``MjData`` at the recorded joint
+angles: after ``mj_step`` the plant's own ``xpos`` still lag one substep behind ``qpos``.
+MuJoCo quaternions are w, x, y, z; Rerun's are x, y, z, w.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import rerun as rr
+
+_ARM_RGBA = [140, 150, 180, 255]
+_MASS_RGBA = [217, 115, 51, 255]
+_GHOST_RGBA = [120, 200, 255, 60]
+
+
+def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
+    return q[..., [1, 2, 3, 0]]
+
+
+class ArmScene:
+    """Static geometry of a MuJoCo model and its body poses for a sequence of joint angles."""
+
+    def __init__(self, model_path):
+        self.model = model = mujoco.MjModel.from_xml_path(str(model_path))  # its own copy
+        self._data = mujoco.MjData(model)
+        self.payload_body = payload_body = model.body("payload").id
+        self._ref_mass = float(model.body_mass[payload_body])   # the MJCF's: drawn at its size
+        self.names = [model.body(b).name or f"body{b}" for b in range(1, model.nbody)]
+        self._payload_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == payload_body]
+        self._payload_radius = {g: float(model.geom_size[g, 0]) for g in self._payload_geoms}
+
+    def log_static(self, rec: rr.RecordingStream) -> None:
+        """Every geom once, in its body's frame, for the arm and its ghost."""
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for root, rgba in (("world/arm", None), ("world/ghost", _GHOST_RGBA)):
+            for body, name in enumerate(self.names, start=1):
+                for g in np.nonzero(self.model.geom_bodyid == body)[0]:
+                    if g in self._payload_geoms and root == "world/arm":
+                        continue  # drawn in proportion to the true mass, see payload()
+                    shape = self._shape(int(g), rgba)
+                    if shape is not None:
+                        rec.log(f"{root}/{name}/{self.model.geom(g).name or g}", shape,
+                                static=True)
+
+    def payload(self, mass: float) -> dict[str, rr.Ellipsoids3D]:
+        """The payload's geoms with their volume in proportion to ``mass`` (kg)."""
+        m = self.model
+        out = {}
+        for g in self._payload_geoms:
+            r = self._payload_radius[g] * np.cbrt(mass / self._ref_mass)
+            out[f"world/arm/{self.names[self.payload_body - 1]}/{m.geom(g).name or g}"] = (
+                rr.Ellipsoids3D(centers=[m.geom_pos[g]], half_sizes=[[r, r, r]],
+                                colors=[_MASS_RGBA], fill_mode="solid"))
+        return out
+
+    def poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Body positions (steps, bodies, 3) and x, y, z, w quaternions (steps, bodies, 4)."""
+        m, d = self.model, self._data
+        pos = np.empty((len(q), m.nbody, 3))
+        quat = np.empty((len(q), m.nbody, 4))
+        qpos, xpos, xquat, kinematics = d.qpos, d.xpos, d.xquat, mujoco.mj_kinematics
+        for i, qi in enumerate(q):
+            qpos[:] = qi
+            kinematics(m, d)
+            pos[i], quat[i] = xpos, xquat
+        return pos[:, 1:], wxyz_to_xyzw(quat[:, 1:])   # body 0 is the world
+
+    def _shape(self, g: int, rgba):
+        m = self.model
+        size, pos, quat = m.geom_size[g], m.geom_pos[g], wxyz_to_xyzw(m.geom_quat[g])
+        kind = m.geom_type[g]
+        color = rgba or (_MASS_RGBA if kind == mujoco.mjtGeom.mjGEOM_SPHERE else _ARM_RGBA)
+        if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            # MuJoCo: centred, along the geom's z; Rerun: starts at the translation, along +z
+            axis = _rotate(m.geom_quat[g], np.array([0.0, 0.0, 1.0]))
+            start = pos - size[1] * axis
+            return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start],
+                                 quaternions=[quat], colors=[color])
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            return rr.Ellipsoids3D(centers=[pos], half_sizes=[[size[0]] * 3], colors=[color],
+                                   fill_mode="solid")
+        return None
+
+
+def _rotate(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, v, wxyz)
+    return out

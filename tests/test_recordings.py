@@ -1,0 +1,202 @@
+"""Recordings worth opening: 3D arm, embedded layout, provenance, robust writing, and the
+inspect / export / compare / plot commands checked against independent computations."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rerun as rr
+
+import robobs
+import robobs.cli
+from robobs.recording import SIGNALS
+
+from conftest import PAPER, ROOT
+
+
+def _cli(*args, cwd, timeout=300):
+    return subprocess.run([sys.executable, "-m", "robobs.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def paper_rrd(tmp_path_factory, paper_scenario):
+    out = tmp_path_factory.mktemp("rec") / "paper.rrd"
+    result = robobs.run(paper_scenario, recording=out)
+    return out, result
+
+
+def _entity_columns(path, entity, column):
+    rows = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == entity:
+            b = chunk.to_record_batch()
+            if column in b.schema.names and "step" in b.schema.names:
+                rows.append((b.column("step").to_numpy(),
+                             np.array(b.column(column).to_pylist(), dtype=float)))
+    step = np.concatenate([r[0] for r in rows])
+    order = np.argsort(step)
+    return step[order], np.concatenate([r[1] for r in rows])[order]
+
+
+def test_the_3d_arm_follows_the_true_angles(paper_rrd):
+    """Payload positions (MuJoCo kinematics) against the closed-form tip of eq. (38)."""
+    path, result = paper_rrd
+    q = result["truth/q"]
+    expected = np.stack([np.cos(q[:, 0]) + np.cos(q[:, 0] + q[:, 1]), np.zeros(len(q)),
+                         np.sin(q[:, 0]) + np.sin(q[:, 0] + q[:, 1])], axis=1)
+    step, trail = _entity_columns(path, "/world/trail", "Points3D:positions")
+    np.testing.assert_array_equal(step, np.arange(2001))
+    np.testing.assert_allclose(trail.reshape(-1, 3), expected, atol=1e-6)   # float32 storage
+    # link 2's frame: its x axis points along link 2, at angle q1 + q2 from the horizontal
+    _, quat = _entity_columns(path, "/world/arm/link2", "Transform3D:quaternion")
+    x, y, z, w = quat.reshape(-1, 4).T
+    x_axis = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], 1)
+    a = q[:, 0] + q[:, 1]
+    np.testing.assert_allclose(x_axis, np.stack([np.cos(a), 0 * a, np.sin(a)], 1), atol=1e-6)
+    _, ghost = _entity_columns(path, "/world/ghost/link1", "Transform3D:quaternion")
+    assert len(ghost) == 2001
+
+
+def test_blueprint_and_provenance_are_in_the_file(paper_rrd):
+    path, _ = paper_rrd
+    assert rr.chunk.RrdReader(path).blueprints()
+    data = robobs.read_recording(path)
+    info = data.run_info
+    for key in ("robobs_version", "mujoco_version", "rerun_version", "seed", "integrator",
+                "physics_timestep", "control_period", "outcome"):
+        assert key in info, key
+    assert info["outcome"] == "completed" and info["integrator"] == "RK4"
+    assert info["physics_timestep"] == 0.005 and info["seed"] == 0
+    assert data.complete
+
+
+def test_rerun_verifies_the_recording(paper_rrd):
+    import shutil
+
+    rerun_cli = shutil.which("rerun", path=os.path.dirname(sys.executable)) or "rerun"
+    p = subprocess.run([rerun_cli, "rrd", "verify", str(paper_rrd[0])], capture_output=True,
+                       text=True)
+    assert p.returncode == 0, p.stderr
+
+
+def test_inspect_json_equals_numpy_on_the_exported_csv(paper_rrd, tmp_path):
+    path, _ = paper_rrd
+    out = tmp_path / "p.csv"
+    assert _cli("export", str(path), "-o", str(out), cwd=tmp_path).returncode == 0
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], np.array(rows[1:], dtype=float)
+    assert len(body) == 2001                                  # one row per control step
+    np.testing.assert_array_equal(body[:, 0], np.arange(2001))
+    col = {name: body[:, k] for k, name in enumerate(header)}
+    p = _cli("inspect", str(path), "--json", "--after", "3", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    m = json.loads(p.stdout)["metrics"]
+    t = col["time"]
+    late = t >= 3.0
+    for j in range(2):
+        e = col[f"truth/q[{j}]"] - col[f"reference/q[{j}]"]
+        assert m["tracking_rms_rad"][j] == pytest.approx(np.sqrt(np.mean(e[late] ** 2)), rel=1e-12)
+        assert m["tracking_max_rad"][j] == pytest.approx(np.abs(e[late]).max(), rel=1e-12)
+        ev = col[f"observer/qdot_hat[{j}]"] - col[f"truth/qdot[{j}]"]
+        assert m["qdot_hat_rms_error_rad_s"][j] == pytest.approx(np.sqrt(np.mean(ev[late] ** 2)),
+                                                                 rel=1e-12)
+        tau = np.abs(col[f"control/tau[{j}]"])
+        assert m["tau_peak_nm"][j] == tau.max()
+        assert m["tau_peak_time_s"][j] == pytest.approx(t[np.argmax(tau)])
+    th, true = col["observer/theta_hat[0]"], col["truth/payload_mass[0]"]
+    assert m["theta_hat_final_kg"] == th[-1] and m["payload_true_kg"] == 1.5
+    assert m["theta_hat_error_kg"] == pytest.approx(th[-1] - 1.5)
+    inside = np.abs(th - true) <= 0.02 * true
+    first_stay = next(i for i in range(len(th)) if inside[i:].all())
+    assert m["theta_hat_settle_s"] == pytest.approx(t[first_stay])
+
+
+def test_export_reads_back_exactly(paper_rrd, tmp_path):
+    path, result = paper_rrd
+    out = tmp_path / "p.csv"
+    robobs.export.write_csv(robobs.read_recording(path), out)
+    with open(out) as f:
+        rows = list(csv.reader(f))
+    body = np.array(rows[1:], dtype=float)
+    k = rows[0].index("observer/qdot_hat[1]")
+    assert np.array_equal(body[:, k], result["observer/qdot_hat"][:, 1])
+
+
+def test_compare(paper_rrd, tmp_path):
+    path, _ = paper_rrd
+    other = tmp_path / "noisy.rrd"
+    robobs.run(robobs.load_scenario(ROOT / "scenarios" / "paper_noise.yaml"), recording=other)
+    p = _cli("compare", str(path), str(other), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    diffs = d["largest_differences"]
+    assert set(diffs) == {p for p, _ in SIGNALS}
+    assert diffs["reference/q"] == 0.0 and diffs["truth/payload_mass"] == 0.0
+    assert diffs["sensor/q"] > 1e-3
+    assert d["a"]["name"] == "paper" and d["b"]["name"] == "paper_noise"
+    same = json.loads(_cli("compare", str(path), str(path), "--json", cwd=tmp_path).stdout)
+    assert all(v == 0.0 for v in same["largest_differences"].values())
+    text = _cli("compare", str(path), str(other), cwd=tmp_path).stdout
+    assert "largest |A - B| over 2001 common steps" in text
+
+
+def test_plot_writes_a_png(paper_rrd, tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "fig.png"
+    p = _cli("plot", str(paper_rrd[0]), "-o", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 50_000
+
+
+def test_a_killed_run_leaves_a_readable_file_and_inspect_says_so(tmp_path):
+    out = tmp_path / "killed.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", "run", str(PAPER), "--set",
+                             "duration=2000", "-o", str(out)], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 2e6):
+            time.sleep(0.1)
+        assert proc.poll() is None, "the run ended before it could be killed"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    p = _cli("inspect", str(out), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["complete"] is False and d["outcome"] == "unfinished"
+    assert 100 <= d["steps"] < 200001
+    assert all(c["samples"] == d["steps"] for c in d["channels"].values())
+    text = _cli("inspect", str(out), cwd=tmp_path).stdout
+    assert "the file has no footer: the run was cut short" in text
+
+
+@pytest.mark.parametrize("kind", ["missing", "not an rrd", "not robobs", "empty", "cut header"])
+def test_bad_files_exit_2_with_one_line(kind, tmp_path, paper_rrd, capsys):
+    f = tmp_path / "bad.rrd"
+    if kind == "not an rrd":
+        f.write_text("name: paper\n" * 100)
+    elif kind == "not robobs":
+        rec = rr.RecordingStream("someone_else")
+        rec.save(f)
+        rec.log("x", rr.Scalars(1.0))
+        rec.disconnect()
+    elif kind == "empty":
+        f.write_bytes(b"")
+    elif kind == "cut header":
+        f.write_bytes(paper_rrd[0].read_bytes()[:40])
+    for cmd in (["inspect", str(f)], ["export", str(f), "-o", str(tmp_path / "x.csv")],
+                ["plot", str(f), "-o", str(tmp_path / "x.png")]):
+        assert robobs.cli.main(cmd) == 2, (kind, cmd)     # in-process: the same code path
+        err = capsys.readouterr().err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"robobs: error: {f}: "), err
+    assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.png").exists()
