@@ -7,16 +7,16 @@
   robobs plot RUN.rrd -o FIG.png
 
 Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
-2 bad input (one line on stderr; nothing written).
+2 bad input (one line on stderr; nothing written), 3 an internal error (a bug).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import sys
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +26,9 @@ from . import metrics
 from .export import write_csv
 from .readback import RecordingData, RecordingError, read_recording
 from .runner import Outcome, run
-from .scenario import ScenarioError, load_scenario
+from .scenario import ScenarioError, load_scenario, parse_yaml
 
-EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -78,7 +78,7 @@ def parse_overrides(items: list[str], label: str) -> dict:
             raise ScenarioError(f"{label}: --set {item!r}: expected KEY=VALUE, "
                                 f"e.g. sensor.delay_steps=2")
         try:
-            out[key.strip()] = yaml.safe_load(text)
+            out[key.strip()] = parse_yaml(text)
         except yaml.YAMLError:
             raise ScenarioError(f"{label}: --set {key.strip()}: the value {text!r} is not "
                                 f"valid YAML") from None
@@ -88,8 +88,8 @@ def parse_overrides(items: list[str], label: str) -> dict:
 def cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides, str(args.scenario)))
     out = args.output or Path("runs") / f"{scenario.name}.rrd"
-    if out.is_dir() or (out.parent.exists() and not os.access(out.parent, os.W_OK)):
-        raise ScenarioError(f"{out}: cannot write the recording there")
+    if out.suffix != ".rrd" or out.is_dir():
+        raise RecordingError(f"{out}: the recording must be a .rrd file")
     result = run(scenario, recording=out)
     t, s = result.time, result.signals
     print(f"{scenario.name}: {result.outcome.value}, {len(t)} steps, "
@@ -246,6 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, RecordingError) as exc:
         print(f"robobs: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception:  # a bug, not bad input and not a divergence: say so, with the traceback
+        traceback.print_exc()
+        print("robobs: internal error (please report it with the traceback above)",
+              file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ The plant hands out two things, deliberately apart:
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import mujoco
@@ -33,7 +34,21 @@ _INTEGRATORS = {
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "discrete": mujoco.mjtIntegrator.mjINT_DISCRETE,
 }
+
+
+@contextlib.contextmanager
+def captured_warnings():
+    """Collect MuJoCo's warning texts instead of letting it print them and write
+    MUJOCO_LOG.TXT into the working directory; the previous handler comes back after."""
+    previous = mujoco.get_mju_user_warning()
+    messages: list[str] = []
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 class PlantError(RuntimeError):
@@ -72,6 +87,15 @@ class MujocoPlant:
                    if m.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS]
         if len(sensors) != 2:
             raise ScenarioError(f"{where}: expected two jointpos sensors, got {len(sensors)}")
+        # tau[k] must be the torque on the joint that position sensor k reads
+        motors_ok = (list(m.actuator_trntype) == [mujoco.mjtTrn.mjTRN_JOINT] * 2
+                     and list(m.actuator_trnid[:, 0]) == list(m.sensor_objid[sensors])
+                     and np.all(m.actuator_gear[:, 0] == 1) and not m.actuator_gear[:, 1:].any()
+                     and np.all(m.actuator_gainprm[:, 0] == 1)
+                     and not m.actuator_biasprm.any() and not m.actuator_ctrllimited.any())
+        if not motors_ok:
+            raise ScenarioError(f"{where}: expected two unlimited motors with gear 1 on the "
+                                f"sensed joints, in sensor order")
         # A jointpos sensor of a hinge reads qpos at its joint's address: read it there, exactly,
         # without paying for mj_forward (after mj_step sensordata lags one substep behind).
         self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[sensors]].copy()
@@ -79,7 +103,7 @@ class MujocoPlant:
         m.opt.timestep = scenario.physics_timestep
         if spec.integrator is not None:
             m.opt.integrator = _INTEGRATORS[spec.integrator]
-        self.integrator = next(k for k, v in _INTEGRATORS.items() if v == m.opt.integrator)
+        self.integrator = {v: k for k, v in _INTEGRATORS.items()}[m.opt.integrator]
         self.substeps = scenario.physics_substeps
         self.data = mujoco.MjData(m)
         self.set_payload_mass(spec.payload_mass)
@@ -89,7 +113,10 @@ class MujocoPlant:
         self._warnings = self._warning_counts()
 
     def set_payload_mass(self, mass: float) -> None:
-        """Change the true tip mass m2 (kg); takes effect at the next step."""
+        """Change the true tip mass m2 (kg); takes effect at the next step.
+
+        The payload stays a point mass: its inertia about its centre is set to zero.
+        """
         m = self.model
         m.body_mass[self._payload] = mass
         m.body_inertia[self._payload] = 0.0
@@ -113,7 +140,8 @@ class MujocoPlant:
         counts = self._warning_counts()
         if (counts != self._warnings).any():
             fired = next(w for w, a, b in zip(_FATAL_WARNINGS, counts, self._warnings) if a > b)
-            raise PlantError(_FATAL_WARNINGS[fired])
+            text = mujoco.mju_warningText(fired, int(self.data.warning[int(fired)].lastinfo))
+            raise PlantError(f"{_FATAL_WARNINGS[fired]} ({text.rstrip('.')})")
 
     def _warning_counts(self) -> np.ndarray:
         return self.data.warning.number[_FATAL_INDEX]

@@ -18,15 +18,11 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from .recording import SIGNALS
+from .recording import SIGNALS, RecordingError
 
 #: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
 _MESSAGE_HEADER_BYTES = 16
 _CUT_PAYLOAD = re.compile(r"Message payload \(start (\d+), length \d+\) exceeds file size")
-
-
-class RecordingError(ValueError):
-    """A file is not a readable robobs recording. The message is one line."""
 
 
 @dataclass(frozen=True)
@@ -76,8 +72,13 @@ def read_recording(path: str | Path) -> RecordingData:
         time = batch.column("time").cast("int64").to_numpy() * 1e-9
         values = np.stack(batch.column("Scalars:scalars").to_numpy(zero_copy_only=False))
         parts.setdefault(entity, []).append((step, time, values))
-    if "scenario" not in properties or not parts:
-        raise RecordingError(f"{path}: not a robobs recording (no scenario property or signals)")
+    if "scenario" not in properties:
+        raise RecordingError(f"{path}: not a robobs recording (it has no scenario property)")
+    if not parts:   # a run that diverged at step 0, or a file cut before its first chunk
+        joints = 2
+        return RecordingData(path, np.zeros(0, dtype=np.int64), np.zeros(0),
+                             {p: np.zeros((0, w or joints)) for p, w in SIGNALS}, properties,
+                             complete)
     sorted_parts = {}
     for entity, chunks_ in parts.items():
         step = np.concatenate([c[0] for c in chunks_])

@@ -54,15 +54,25 @@ CHUNK_STEPS = 100
 APPLICATION_ID = "robobs"
 
 
+class RecordingError(ValueError):
+    """A recording cannot be written or read. The message is one line."""
+
+
 class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 
     def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
                  joint_names: tuple[str, ...], run_info: dict):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path)
+        try:  # before any Rerun stream exists, so a bad path leaves nothing behind
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            open(self.path, "wb").close()
+        except OSError as exc:
+            reason = ("a parent is not a directory"
+                      if isinstance(exc, (FileExistsError, NotADirectoryError)) else exc.strerror)
+            raise RecordingError(f"{self.path}: cannot write the recording ({reason})") from None
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
         self._rec.save(self.path, default_blueprint=default_blueprint(joints))
         self._rec.send_recording_name(name)

@@ -26,7 +26,7 @@ import rerun
 from . import __version__, reference
 from .arm import SingularMatrixError
 from .controller import ReferenceSample, make_controller
-from .plant import MujocoPlant, PlantError
+from .plant import MujocoPlant, PlantError, captured_warnings
 from .recording import CHUNK_STEPS, SIGNALS, Recorder
 from .scenario import Scenario
 from .sensor import PositionSensor
@@ -89,8 +89,15 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) 
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
     it must offer ``measure()``, ``truth()``, ``step(tau)`` and ``joint_names``.
 
-    Raises ``ScenarioError`` if the model cannot be used; nothing is written then.
+    Raises ``ScenarioError`` if the model cannot be used and ``RecordingError`` if the
+    recording cannot be written; nothing is written then. MuJoCo's own warning printout is
+    captured for the run (the plant reports what it means).
     """
+    with captured_warnings():
+        return _run(scenario, recording, plant)
+
+
+def _run(scenario: Scenario, recording, plant) -> Result:
     dt, n = scenario.control_period, scenario.steps
     plant = MujocoPlant(scenario) if plant is None else plant
     sensor = PositionSensor(scenario.sensor, scenario.seed)

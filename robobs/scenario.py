@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +27,46 @@ JOINTS = 2
 Vector = tuple[float, ...]
 
 
+#: Limits that keep a run inside what the machine and MuJoCo can represent.
+MAX_STEPS = 10_000_000          # control steps in one run (about 2 GB of signals)
+MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
+MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
 class ScenarioError(ValueError):
     """A scenario is invalid. The message is one line: file, field, what is allowed."""
+
+
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 floats (``1e-3`` and ``1.0e6`` are numbers, not
+    strings as in YAML 1.1) and an error on a key given twice in one mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"the key {key!r} appears twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                 |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                 |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                 |[-+]?\.(?:inf|Inf|INF)
+                 |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def parse_yaml(text: str):
+    """YAML text to plain data with ``YamlLoader``."""
+    return yaml.load(text, Loader=YamlLoader)
 
 
 def _field(unit: str, *, check: str | None = None, length: int | None = None,
@@ -44,7 +83,7 @@ class Plant:
                                  check="positive")
     q0: Vector = _field("rad, initial joint angles", length=JOINTS, default=(0.0, 0.0))
     qdot0: Vector = _field("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
-    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast"]] = _field(
+    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = _field(
         "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
 
 
@@ -75,7 +114,7 @@ class Controller:
     known: Known = _field("the parameters of eq. (38) the controller knows")
     K: Vector = _field("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
                        length=JOINTS)
-    Gamma: float = _field("1/(kg s) adaptation gain of (7) and (65); 0 freezes theta_hat",
+    Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat",
                           check="nonnegative")
     C1: Vector = _field("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS)
     C2: Vector = _field("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS)
@@ -166,24 +205,42 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
     try:
-        raw = yaml.safe_load(text)
+        raw = parse_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ScenarioError(f"{label}: YAML syntax error{where}: {problem}") from None
+        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
+            "YAML syntax error"
+        raise ScenarioError(f"{label}: {kind}{where}: {problem}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{label}: the file must be a mapping of scenario fields, "
                             f"got {_kind(raw)}")
     set_keys = set()
     for key, value in (overrides or {}).items():
-        _apply_override(raw, key, value, label)
+        if not isinstance(key, str):
+            raise ScenarioError(f"{label}: override key {key!r}: expected a dotted field name "
+                                f"such as 'sensor.delay_steps'")
+        _apply_override(raw, key, _plain_value(value), label)
         set_keys.add(key)
     parser = _Parser(label, path.parent, set_keys)
     scenario = parser.build(Scenario, raw, "")
     scenario = dataclasses.replace(scenario, source=path)
     _check_whole(scenario, parser)
     return scenario
+
+
+def _plain_value(value: Any) -> Any:
+    """Tuples and numpy values from Python callers, as the YAML types the schema checks."""
+    if hasattr(value, "tolist"):          # numpy arrays and scalars
+        value = value.tolist()
+    if isinstance(value, tuple):
+        value = list(value)
+    if isinstance(value, list):
+        return [_plain_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain_value(v) for k, v in value.items()}
+    return value
 
 
 def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
@@ -208,7 +265,10 @@ class _Parser:
         self.label, self.base_dir, self.set_keys = label, base_dir, set_keys
 
     def fail(self, name: str, message: str) -> typing.NoReturn:
-        origin = " (from --set)" if name in self.set_keys else ""
+        base = name.split("[", 1)[0]
+        from_set = any(base == k or base.startswith(k + ".") or k.startswith(base + ".")
+                       for k in self.set_keys)
+        origin = " (from --set)" if from_set else ""
         raise ScenarioError(f"{self.label}: {name}{origin}: {message}")
 
     def build(self, cls: type, raw: Any, prefix: str) -> Any:
@@ -245,6 +305,8 @@ class _Parser:
             if not isinstance(raw, str) or not raw:
                 self.fail(name, f"must be a file path, got {_kind(raw)}")
             resolved = (self.base_dir / raw).resolve()
+            if resolved.is_dir():
+                self.fail(name, f"must be a file, got the directory {resolved}")
             if not resolved.is_file():
                 self.fail(name, f"no such file: {resolved}")
             return resolved
@@ -271,9 +333,13 @@ class _Parser:
     def number(self, raw: Any, name: str) -> float:
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
             self.fail(name, f"must be a number, got {_kind(raw)}")
-        if not math.isfinite(raw):
+        try:
+            value = float(raw)
+        except OverflowError:
+            self.fail(name, "must be a finite number, got an integer too large for a float")
+        if not math.isfinite(value):
             self.fail(name, f"must be a finite number, got {raw}")
-        return float(raw)
+        return value
 
     def checked(self, x: Any, name: str, meta: Any, what: str) -> Any:
         check = meta["check"]
@@ -287,10 +353,24 @@ class _Parser:
 
 def _check_whole(s: Scenario, parser: _Parser) -> None:
     """Checks that involve more than one field."""
+    if not _NAME.fullmatch(s.name):
+        parser.fail("name", f"must be a file-name-safe word (letters, digits, _ . -, not "
+                            f"starting with . or -), got {s.name!r}")
     n = s.duration / s.control_period
+    if not math.isfinite(n) or n > MAX_STEPS:
+        parser.fail("duration", f"must be at most {MAX_STEPS} control periods, got "
+                                f"{s.duration} s / {s.control_period} s")
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         parser.fail("duration", f"must be a whole number of control periods "
                                 f"({s.control_period} s), got {s.duration} s")
+    if s.physics_substeps > MAX_SUBSTEPS:
+        parser.fail("physics_substeps", f"must be at most {MAX_SUBSTEPS}, "
+                                        f"got {s.physics_substeps}")
+    if s.sensor.delay_steps >= s.steps:
+        parser.fail("sensor.delay_steps", f"must be less than the run's {s.steps} steps, "
+                                          f"got {s.sensor.delay_steps}")
+    if s.seed > MAX_SEED:
+        parser.fail("seed", f"must be at most 2**63 - 1, got {s.seed}")
     if s.reference.type in ("square", "sine") and s.reference.period is None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
 

@@ -8,6 +8,8 @@ it repeats the first one.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from .scenario import Sensor
@@ -20,8 +22,7 @@ class PositionSensor:
         self._std = np.asarray(spec.noise_std, dtype=float)
         self._noisy = bool(np.any(self._std > 0))
         self._rng = np.random.default_rng([seed, 0])  # stream 0 of the scenario seed: noise
-        self._delay = spec.delay_steps
-        self._ring: list[np.ndarray] = []  # the last delay + 1 noisy samples, oldest first
+        self._ring: deque[np.ndarray] = deque(maxlen=spec.delay_steps + 1)  # oldest first
 
     def measure(self, q: np.ndarray) -> np.ndarray:
         """y(i) from the true q(i); call once per control step, in step order."""
@@ -30,8 +31,7 @@ class PositionSensor:
             sample += self._std * self._rng.standard_normal(sample.shape)
         ring = self._ring
         if not ring:
-            ring.extend([sample] * (self._delay + 1))  # before d samples: the first repeats
+            ring.extend([sample] * ring.maxlen)  # before d samples exist the first repeats
         else:
-            ring.append(sample)
-            del ring[0]
+            ring.append(sample)                  # drops the oldest
         return ring[0]

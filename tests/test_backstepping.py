@@ -14,6 +14,16 @@ def test_paper_gains_give_omega_8_and_d2_64():
     np.testing.assert_array_equal(g.D1, [1, 1])         # (18)
 
 
+def test_distinct_gains_land_in_the_right_places():
+    """d = [1, 2, 3, 4], C1 = [2, 3], K = [5, 6]: D1 = [1, 2], Omega = C1 + D1 + K = [8, 11],
+    D2 = [d3 8^2, d4 11^2] = [192, 484] (24)."""
+    g = backstepping.BacksteppingGains.from_design([2, 3], [7, 9], [1, 2, 3, 4], [5, 6])
+    np.testing.assert_array_equal(g.D1, [1, 2])
+    np.testing.assert_array_equal(g.Omega, [8, 11])
+    np.testing.assert_array_equal(g.D2, [192, 484])
+    np.testing.assert_array_equal(g.C2, [7, 9])
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_identity_22_follows_from_20_and_21(seed):
     """Put tau of (21) into z2dot of (20): z2dot = -C2 z2 - D2 z2 - z1 + Omega x1_tilde (22).

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from robobs.arm import TwoLinkArm
-from robobs.plant import MujocoPlant, PlantError
+from robobs.plant import MujocoPlant, PlantError, captured_warnings
 
 from conftest import ROOT
 
@@ -105,8 +105,28 @@ def test_measure_is_the_jointpos_sensor(paper_scenario):
     np.testing.assert_array_equal(plant.measure(), plant.data.sensordata)
 
 
-def test_a_mujoco_reset_does_not_pass_silently(paper_scenario):
-    """MuJoCo resets the state on a bad acceleration and only counts a warning."""
+def test_a_mujoco_reset_does_not_pass_silently(paper_scenario, tmp_path, monkeypatch):
+    """MuJoCo resets the state on a bad acceleration and only counts a warning; robobs raises,
+    quotes MuJoCo, and keeps MuJoCo from printing or writing MUJOCO_LOG.TXT."""
+    monkeypatch.chdir(tmp_path)
     plant = MujocoPlant(paper_scenario)
-    with pytest.raises(PlantError, match="bad qacc"):
-        plant.step(np.array([9e9, -9e9]))
+    with captured_warnings() as messages:
+        with pytest.raises(PlantError, match=r"bad qacc and reset the state \(Nan, Inf or huge "
+                                             r"value in QACC at DOF 0"):
+            plant.step(np.array([9e9, -9e9]))
+    assert messages and "QACC" in messages[0]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_the_plant_rejects_motors_it_cannot_trust(paper_scenario, tmp_path):
+    from robobs.scenario import ScenarioError
+    import dataclasses
+
+    xml = MODEL.read_text().replace('<motor name="elbow" joint="elbow_joint" class="arm"/>',
+                                    '<motor name="elbow" joint="elbow_joint" class="arm" gear="2"/>')
+    bad = tmp_path / "arm.xml"
+    bad.write_text(xml)
+    spec = dataclasses.replace(paper_scenario,
+                               plant=dataclasses.replace(paper_scenario.plant, model=bad))
+    with pytest.raises(ScenarioError, match="two unlimited motors with gear 1"):
+        MujocoPlant(spec)

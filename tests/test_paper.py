@@ -21,7 +21,7 @@ def test_tracking_error_is_bounded_after_the_transient(paper_run):
     t, s = paper_run.time, paper_run.signals
     assert np.all(metrics.tracking_max(t, s, after=2.0) < [0.15, 0.30])    # rad; 0.110, 0.215
     assert np.all(metrics.tracking_rms(t, s, after=2.0) < [0.05, 0.10])    # rad; 0.032, 0.068
-    # once theta_hat has converged (about 6 s) tracking is tight: 0.009, 0.025 rad after 6 s,
+    # once theta_hat has converged (about 6 s) tracking is tight: 0.009, 0.027 rad after 6 s,
     # and the error has decayed below 1e-3 rad in the last second before each later flip
     assert np.all(metrics.tracking_max(t, s, after=6.0) < [0.02, 0.05])
     for flip in (10.0, 15.0, 20.0):

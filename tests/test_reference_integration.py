@@ -29,12 +29,10 @@ def test_the_reference_itself_is_converged(paper_scenario, paper_reference_run):
 def test_rk4_error_shrinks_at_fourth_order(paper_scenario, paper_reference_run):
     """Halving the MuJoCo step divides the error by about 16: the comparison measures the
     integrator, not a shared bug (over the first 2 s, the transient with the largest torques)."""
-    short = robobs.load_scenario(paper_scenario.source, {"duration": 2.0, "physics_substeps": 1})
     errs = []
     for substeps in (1, 2):
         s = robobs.load_scenario(paper_scenario.source,
                                  {"duration": 2.0, "physics_substeps": substeps})
         r = robobs.run(s)
         errs.append(np.max(np.abs(r["truth/q"] - paper_reference_run["truth/q"][:201])))
-    assert short.steps == 201
     assert 10 < errs[0] / errs[1] < 25

@@ -72,7 +72,7 @@ CASES = {
     "unknown reference type": (_with("reference.type", "ramp"),
                                "reference.type: must be one of step, square, sine, got 'ramp'"),
     "unknown integrator": (_with("plant.integrator", "rk4"),
-                           "plant.integrator: must be one of Euler, RK4, implicit, implicitfast, "
+                           "plant.integrator: must be one of Euler, RK4, implicit, implicitfast, discrete, "
                            "got 'rk4'"),
     "duration not a multiple": (_with("duration", 1.005),
                                 "duration: must be a whole number of control periods (0.01 s), "
@@ -84,6 +84,21 @@ CASES = {
                           "'<stream end>'"),
     "not a mapping": ("- 1\n- 2\n", "the file must be a mapping of scenario fields, got a list"),
     "empty file": ("", "the file must be a mapping of scenario fields, got nothing"),
+    "duplicate key": ("name: a\nname: b\n", "YAML error at line 2, column 1: the key 'name' "
+                                             "appears twice"),
+    "integer too large": (_with("plant.payload_mass", 10**400),
+                          "plant.payload_mass: must be a finite number, got an integer too "
+                          "large for a float"),
+    "delay longer than the run": (_with("sensor.delay_steps", 5000),
+                                  "sensor.delay_steps: must be less than the run's 2001 steps, "
+                                  "got 5000"),
+    "substeps too many": (_with("physics_substeps", 2**31),
+                          "physics_substeps: must be at most 100000, got 2147483648"),
+    "too many steps": (_with("control_period", 1e-300),
+                       "duration: must be at most 10000000 control periods"),
+    "unsafe name": (_with("name", "../escape"), "name: must be a file-name-safe word"),
+    "model is a directory": (_with("plant.model", str(ROOT / "mjcf")),
+                             "plant.model: must be a file, got the directory"),
 }
 
 
@@ -107,6 +122,30 @@ def test_override_errors_say_they_came_from_set():
         robobs.load_scenario(PAPER, {"sensor.bias": 1})
     with pytest.raises(ScenarioError, match=r"duration: is not a section"):
         robobs.load_scenario(PAPER, {"duration.x": 1})
+
+
+def test_yaml_12_floats_are_numbers(tmp_path):
+    """PyYAML alone reads 1e-3 and 1.0e6 as strings (YAML 1.1); scenarios and --set do not."""
+    s = robobs.load_scenario(PAPER, {"divergence.max_torque": 1.0e6})
+    f = tmp_path / "s.yaml"
+    f.write_text(_with("sensor.noise_std", [0, 0]).replace("noise_std:\n  - 0\n  - 0",
+                                                           "noise_std: [1e-3, 2.0e-3]"))
+    assert robobs.load_scenario(f).sensor.noise_std == (1e-3, 2e-3)
+    from robobs.cli import parse_overrides
+    assert parse_overrides(["divergence.max_torque=1.0e6", "sensor.noise_std=[1e-3,1e-3]"],
+                           "x") == {"divergence.max_torque": 1e6, "sensor.noise_std": [1e-3, 1e-3]}
+    assert s.divergence.max_torque == 1e6
+
+
+def test_python_overrides_take_tuples_and_numpy():
+    import numpy as np
+
+    s = robobs.load_scenario(PAPER, {"sensor.noise_std": np.array([1e-3, 2e-3]),
+                                     "sensor.delay_steps": np.int64(2), "plant.q0": (0.1, 0.2)})
+    assert s.sensor.noise_std == (1e-3, 2e-3) and s.sensor.delay_steps == 2
+    assert s.plant.q0 == (0.1, 0.2)
+    with pytest.raises(ScenarioError, match="override key 3"):
+        robobs.load_scenario(PAPER, {3: 1})
 
 
 def test_missing_scenario_file(tmp_path):
@@ -156,3 +195,16 @@ def test_cli_bad_set_syntax_and_value(tmp_path):
     assert not (tmp_path / "runs").exists()
     p = _cli("run", cwd=tmp_path)
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1
+
+
+@pytest.mark.parametrize("out, reason", [("/proc/x.rrd", "No such file or directory"),
+                                         ("{scenario}/x.rrd", "a parent is not a directory"),
+                                         ("{tmp}/x.csv", "the recording must be a .rrd file")])
+def test_cli_unwritable_recording_exits_2(out, reason, tmp_path):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(_with("duration", 0.1))
+    out = out.format(scenario=scenario, tmp=tmp_path)
+    p = _cli("run", str(scenario), "-o", out, cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.splitlines() == [p.stderr.strip()] and reason in p.stderr
+    assert not (tmp_path / "x.csv").exists()
