@@ -16,14 +16,33 @@ The same formulas serve two users: the controller evaluates them with the estima
 place of m2 (the hat-quantities (40)-(42); the (2,2) entry of (40) is theta_hat l2^2, the paper's
 m2 l2^2 there is a typo), and the independent reference plant (``ode_plant``) with the true m2.
 Only the vector C(q, v) v is computed: the matrix printed in (38) is one factorisation of it.
+
+The arm has two joints, so the equations are written out per component on Python floats, as
+the paper prints them: for 2x2 matrices that is several times faster than numpy. ``Trig``
+holds the sines and cosines of one configuration so they are computed once per control step.
+The numpy-facing methods (``inertia``, ``coriolis``, ...) wrap the same component formulas.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+
+class Trig(NamedTuple):
+    """cos q1, cos q2, sin q2, cos(q1 + q2) of one configuration q."""
+
+    c1: float
+    c2: float
+    s2: float
+    c12: float
+
+    @classmethod
+    def of(cls, q1: float, q2: float) -> "Trig":
+        return cls(math.cos(q1), math.cos(q2), math.sin(q2), math.cos(q1 + q2))
 
 
 @dataclass(frozen=True)
@@ -42,48 +61,77 @@ class TwoLinkArm:
     l2: float
     g: float
 
-    def inertia(self, q: np.ndarray, m2: float) -> np.ndarray:
-        """M(q) of eq. (38) (M_hat(q) of (40) when ``m2`` is theta_hat), 2x2."""
-        m1, l1, l2 = self.m1, self.l1, self.l2
-        c2 = math.cos(q[1])
+    # -- component formulas (floats) -------------------------------------------------------
+
+    def mass_matrix(self, t: Trig, m2: float) -> tuple[float, float, float]:
+        """(M11, M12, M22) of M(q), eq. (38); M_hat(q) of (40) when ``m2`` is theta_hat."""
+        l1, l2 = self.l1, self.l2
         m22 = m2 * l2 * l2
-        m12 = m22 + m2 * l1 * l2 * c2
-        m11 = m22 + 2.0 * m2 * l1 * l2 * c2 + (m1 + m2) * l1 * l1
-        return np.array([[m11, m12], [m12, m22]])
+        m12 = m22 + m2 * l1 * l2 * t.c2
+        return m22 + 2.0 * m2 * l1 * l2 * t.c2 + (self.m1 + m2) * l1 * l1, m12, m22
 
-    def coriolis(self, q: np.ndarray, v: np.ndarray, m2: float) -> np.ndarray:
-        """The vector C(q, v) v of eq. (38) (C_hat(q, v) v of (41) when ``m2`` is theta_hat)."""
-        h = m2 * self.l1 * self.l2 * math.sin(q[1])
-        return np.array([-h * (2.0 * v[0] * v[1] + v[1] * v[1]), h * v[0] * v[0]])
+    def coriolis_terms(self, t: Trig, v1: float, v2: float, m2: float) -> tuple[float, float]:
+        """The vector C(q, v) v of eq. (38); C_hat(q, v) v of (41) when ``m2`` is theta_hat."""
+        h = m2 * self.l1 * self.l2 * t.s2
+        return -h * (2.0 * v1 * v2 + v2 * v2), h * v1 * v1
 
-    def gravity(self, q: np.ndarray, m2: float) -> np.ndarray:
-        """G(q) of eq. (38) (G_hat(q) of (42) when ``m2`` is theta_hat)."""
-        c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
-        g2 = m2 * self.l2 * self.g * c12
-        return np.array([g2 + (self.m1 + m2) * self.l1 * self.g * c1, g2])
+    def gravity_terms(self, t: Trig, m2: float) -> tuple[float, float]:
+        """G(q) of eq. (38); G_hat(q) of (42) when ``m2`` is theta_hat."""
+        g2 = m2 * self.l2 * self.g * t.c12
+        return g2 + (self.m1 + m2) * self.l1 * self.g * t.c1, g2
 
-    def regressor(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    def bias(self, t: Trig, v1: float, v2: float, m2: float) -> tuple[float, float]:
+        """C(q, v) v + G(q)."""
+        h1, h2 = self.coriolis_terms(t, v1, v2, m2)
+        g1, g2 = self.gravity_terms(t, m2)
+        return h1 + g1, h2 + g2
+
+    def regressor_terms(self, t: Trig, v1: float, v2: float, a1: float,
+                        a2: float) -> tuple[float, float]:
         """phi(q, v, a) of section 6 (Property 5): the column that multiplies theta = m2.
 
-        With ``v`` = v_hat and ``a`` = psi this is the regressor phi(q, x1_hat, psi) of the
-        observer, eq. (65).
+        With ``v`` = v_hat and ``a`` = psi this is phi(q, x1_hat, psi) of the observer (65).
         """
         l1, l2, g = self.l1, self.l2, self.g
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
         k = l1 * l2
-        return np.array([
-            (l2 * l2 + 2.0 * k * c2 + l1 * l1) * a[0] + (l2 * l2 + k * c2) * a[1]
-            - (2.0 * k * s2 * v[0] * v[1] + k * s2 * v[1] * v[1])
-            + (l2 * g * c12 + l1 * g * c1),
-            (l2 * l2 + k * c2) * a[0] + l2 * l2 * a[1] + k * s2 * v[0] * v[0] + l2 * g * c12,
-        ])
+        return ((l2 * l2 + 2.0 * k * t.c2 + l1 * l1) * a1 + (l2 * l2 + k * t.c2) * a2
+                - (2.0 * k * t.s2 * v1 * v2 + k * t.s2 * v2 * v2) + (l2 * g * t.c12 + l1 * g * t.c1),
+                (l2 * l2 + k * t.c2) * a1 + l2 * l2 * a2 + k * t.s2 * v1 * v1 + l2 * g * t.c12)
 
-    def regressor0(self, q: np.ndarray, a: np.ndarray) -> np.ndarray:
+    def acceleration(self, t: Trig, v1: float, v2: float, tau1: float, tau2: float,
+                     m2: float) -> tuple[float, float]:
+        """M^-1 (tau - C v - G), eq. (4); psi of (6) when ``m2`` is theta_hat.
+
+        Raises ``SingularMatrixError`` where M is numerically singular.
+        """
+        a, b, d = self.mass_matrix(t, m2)
+        b1, b2 = self.bias(t, v1, v2, m2)
+        return solve2(a, b, d, tau1 - b1, tau2 - b2)
+
+    # -- numpy conveniences --------------------------------------------------------------
+
+    def inertia(self, q, m2: float) -> np.ndarray:
+        """M(q) as a 2x2 array."""
+        m11, m12, m22 = self.mass_matrix(Trig.of(q[0], q[1]), m2)
+        return np.array([[m11, m12], [m12, m22]])
+
+    def coriolis(self, q, v, m2: float) -> np.ndarray:
+        """The vector C(q, v) v."""
+        return np.array(self.coriolis_terms(Trig.of(q[0], q[1]), v[0], v[1], m2))
+
+    def gravity(self, q, m2: float) -> np.ndarray:
+        """G(q)."""
+        return np.array(self.gravity_terms(Trig.of(q[0], q[1]), m2))
+
+    def regressor(self, q, v, a) -> np.ndarray:
+        """phi(q, v, a) as an array."""
+        return np.array(self.regressor_terms(Trig.of(q[0], q[1]), v[0], v[1], a[0], a[1]))
+
+    def regressor0(self, q, a) -> np.ndarray:
         """phi_0(q, v, a) of Property 5: the part of the dynamics that does not scale with m2."""
         return np.array([self.m1 * self.l1 * (self.l1 * a[0] + self.g * math.cos(q[0])), 0.0])
 
-    def inertia_det(self, q: np.ndarray, m2: float) -> float:
+    def inertia_det(self, q, m2: float) -> float:
         """det M(q) = l1^2 l2^2 m2 (m1 + m2 sin^2 q2), from eq. (38).
 
         M_hat(q) is singular where theta_hat = 0 or theta_hat = -m1 / sin^2 q2.
@@ -91,19 +139,18 @@ class TwoLinkArm:
         s2 = math.sin(q[1])
         return (self.l1 * self.l2) ** 2 * m2 * (self.m1 + m2 * s2 * s2)
 
-    def forward(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, m2: float) -> np.ndarray:
-        """The acceleration M^-1 (tau - C v - G), eq. (4); psi of (6) when ``m2`` is theta_hat."""
-        rhs = tau - self.coriolis(q, v, m2) - self.gravity(q, m2)
-        return solve2(self.inertia(q, m2), rhs)
+    def forward(self, q, v, tau, m2: float) -> np.ndarray:
+        """M^-1 (tau - C v - G) as an array."""
+        return np.array(self.acceleration(Trig.of(q[0], q[1]), v[0], v[1], tau[0], tau[1], m2))
 
 
-def solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x = a^-1 b for a 2x2 ``a`` by Cramer's rule; raises ``SingularMatrixError``."""
-    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    scale = a[0, 0] * a[0, 0] + a[0, 1] * a[0, 1] + a[1, 0] * a[1, 0] + a[1, 1] * a[1, 1]
+def solve2(a: float, b: float, d: float, r1: float, r2: float) -> tuple[float, float]:
+    """x = [[a, b], [b, d]]^-1 (r1, r2) by Cramer's rule; raises ``SingularMatrixError``."""
+    det = a * d - b * b
+    scale = a * a + 2.0 * b * b + d * d
     if not abs(det) > SINGULAR_RCOND * scale:
         raise SingularMatrixError(det, scale)
-    return np.array([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
+    return (d * r1 - b * r2) / det, (a * r2 - b * r1) / det
 
 
 #: A 2x2 matrix counts as numerically singular when |det| <= SINGULAR_RCOND * ||a||_F^2, i.e. its

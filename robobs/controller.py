@@ -10,28 +10,28 @@ from __future__ import annotations
 
 from typing import NamedTuple, Protocol
 
-import numpy as np
-
-from . import backstepping
-from .arm import TwoLinkArm
+from .arm import Trig, TwoLinkArm
+from .backstepping import BacksteppingGains, BacksteppingLaw
 from .observer import AdaptiveObserver
 from .scenario import Controller as ControllerSpec
 
 
 class ReferenceSample(NamedTuple):
-    """The reference at one control step: q_d (rad), qdot_d (rad/s), qddot_d (rad/s^2)."""
+    """The reference at one control step, per joint: q_d (rad), qdot_d (rad/s), qddot_d
+    (rad/s^2)."""
 
-    q: np.ndarray
-    qdot: np.ndarray
-    qddot: np.ndarray
+    q: tuple[float, float]
+    qdot: tuple[float, float]
+    qddot: tuple[float, float]
 
 
 class Controller(Protocol):
     """One control step: measurement in, torque out; ``signals`` for the recording."""
 
-    def step(self, t: float, y: np.ndarray, ref: ReferenceSample) -> np.ndarray: ...
+    def step(self, t: float, y: tuple[float, float], ref: ReferenceSample
+             ) -> tuple[float, float]: ...
 
-    def signals(self) -> dict[str, np.ndarray]: ...
+    def signals(self) -> dict[str, tuple[float, ...]]: ...
 
 
 class ObserverBackstepping:
@@ -44,28 +44,38 @@ class ObserverBackstepping:
     def __init__(self, spec: ControllerSpec, dt: float):
         k = spec.known
         self.arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
-        self.gains = backstepping.BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
-        self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt,
-                                         np.asarray(spec.qdot_hat0), spec.theta_hat0)
-        self._z1 = self._z2 = np.zeros(2)
+        self.gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
+        self.law = BacksteppingLaw(self.arm, self.gains)
+        self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt, spec.qdot_hat0,
+                                         spec.theta_hat0)
+        self.z1 = self.z2 = (0.0, 0.0)
+        self._trig = None
 
-    def step(self, t: float, y: np.ndarray, ref: ReferenceSample) -> np.ndarray:
-        obs = self.observer
-        obs.update(y)
-        tau, self._z1, self._z2 = backstepping.torque(
-            self.arm, self.gains, y, obs.qdot_hat, obs.theta_hat, ref.q, ref.qdot, ref.qddot)
-        obs.remember(tau)
+    def step(self, t: float, y: tuple[float, float], ref: ReferenceSample
+             ) -> tuple[float, float]:
+        obs, law = self.observer, self.law
+        y1, y2 = y
+        obs.update(y1, y2)
+        v1, v2 = obs.v1, obs.v2
+        z11, z21 = law.errors(0, y1, v1, ref.q[0], ref.qdot[0])
+        z12, z22 = law.errors(1, y2, v2, ref.q[1], ref.qdot[1])
+        self.z1, self.z2 = (z11, z12), (z21, z22)
+        self._trig = trig = Trig.of(y1, y2)
+        tau = law.torque(trig, v1, v2, obs.theta_hat,
+                         law.desired_acceleration(0, z11, z21, ref.qddot[0]),
+                         law.desired_acceleration(1, z12, z22, ref.qddot[1]))
+        obs.remember(trig, tau[0], tau[1])
         return tau
 
-    def signals(self) -> dict[str, np.ndarray]:
+    def signals(self) -> dict[str, tuple[float, ...]]:
         obs = self.observer
-        return {"observer/qdot_hat": obs.qdot_hat, "observer/theta_hat": obs.theta_hat,
-                "control/z1": self._z1, "control/z2": self._z2}
+        return {"observer/qdot_hat": obs.qdot_hat, "observer/theta_hat": (obs.theta_hat,),
+                "control/z1": self.z1, "control/z2": self.z2}
 
-    def inertia_definite(self, y: np.ndarray) -> bool:
-        """Whether M_hat(y) is positive definite at the current theta_hat (det > 0, m11 > 0)."""
-        th = self.observer.theta_hat
-        return self.arm.inertia_det(y, th) > 0 and self.arm.inertia(y, th)[0, 0] > 0
+    def inertia_definite(self) -> bool:
+        """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
+        m11, m12, m22 = self.arm.mass_matrix(self._trig, self.observer.theta_hat)
+        return m11 > 0 and m11 * m22 - m12 * m12 > 0
 
 
 def make_controller(spec: ControllerSpec, dt: float) -> Controller:

@@ -12,42 +12,46 @@ version uses only the measured positions y:
         + \\Gamma\\varphi^T(i-1)[\\Delta\\hat x_1(i-1) - y(i) + y(i-1)]               \\quad (65)
 
 with psi(i-1) = M_hat^-1 (tau - C_hat v_hat - G_hat) and phi(i-1) = phi(q, v_hat, psi), both at
-step i-1 with that step's y, v_hat, tau and theta_hat (section 6).
+step i-1 with that step's y, v_hat, tau and theta_hat (section 6). K is diagonal; the state is
+kept in Python floats, one per joint (see ``arm``).
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-from .arm import TwoLinkArm
+from .arm import Trig, TwoLinkArm
 
 
 class AdaptiveObserver:
     """Velocity estimate v_hat (rad/s) and payload estimate theta_hat (kg) from positions."""
 
-    def __init__(self, arm: TwoLinkArm, K: np.ndarray, Gamma: float, dt: float,
-                 qdot_hat0: np.ndarray, theta_hat0: float):
-        self.arm, self.K, self.Gamma, self.dt = arm, np.asarray(K, float), float(Gamma), dt
-        self._decay = 1.0 - dt * self.K           # diagonal of (I - Delta K)
-        self.qdot_hat = np.array(qdot_hat0, dtype=float)
+    def __init__(self, arm: TwoLinkArm, K, Gamma: float, dt: float, qdot_hat0,
+                 theta_hat0: float):
+        self.arm, self.dt, self.Gamma = arm, float(dt), float(Gamma)
+        self.K1, self.K2 = (float(k) for k in K)
+        self.v1, self.v2 = (float(v) for v in qdot_hat0)    # v_hat
         self.theta_hat = float(theta_hat0)
-        self._y = None                             # y(i-1)
-        self._psi = self._phi = None               # psi(i-1), phi(i-1)
+        self._y = None                                      # y(i-1)
+        self._psi = self._phi = (0.0, 0.0)                  # psi(i-1), phi(i-1)
 
-    def update(self, y: np.ndarray) -> None:
+    @property
+    def qdot_hat(self) -> tuple[float, float]:
+        return self.v1, self.v2
+
+    def update(self, y1: float, y2: float) -> None:
         """Advance v_hat, theta_hat to step i from y(i); step 0 keeps the initial values."""
         if self._y is not None:
-            dy = y - self._y
-            v, dt = self.qdot_hat, self.dt
-            self.theta_hat += self.Gamma * float(self._phi @ (dt * v - dy))   # (65)
-            self.qdot_hat = self._decay * v + dt * self._psi + self.K * dy     # (64)
-        self._y = y
+            dy1, dy2 = y1 - self._y[0], y2 - self._y[1]
+            v1, v2, dt = self.v1, self.v2, self.dt
+            (psi1, psi2), (phi1, phi2) = self._psi, self._phi
+            self.theta_hat += self.Gamma * (phi1 * (dt * v1 - dy1) + phi2 * (dt * v2 - dy2))  # (65)
+            self.v1 = (1.0 - dt * self.K1) * v1 + dt * psi1 + self.K1 * dy1                   # (64)
+            self.v2 = (1.0 - dt * self.K2) * v2 + dt * psi2 + self.K2 * dy2
+        self._y = (y1, y2)
 
-    def remember(self, tau: np.ndarray) -> None:
-        """Form psi(i), phi(i) from this step's y, v_hat, theta_hat and the torque tau(i).
-
-        Raises ``arm.SingularMatrixError`` where M_hat(y) is numerically singular.
+    def remember(self, trig: Trig, tau1: float, tau2: float) -> None:
+        """Form psi(i), phi(i) from this step's y (through ``trig``), v_hat, theta_hat and the
+        torque tau(i). Raises ``arm.SingularMatrixError`` where M_hat(y) is numerically singular.
         """
-        q, v = self._y, self.qdot_hat
-        self._psi = self.arm.forward(q, v, tau, self.theta_hat)
-        self._phi = self.arm.regressor(q, v, self._psi)
+        v1, v2 = self.v1, self.v2
+        self._psi = psi = self.arm.acceleration(trig, v1, v2, tau1, tau2, self.theta_hat)
+        self._phi = self.arm.regressor_terms(trig, v1, v2, psi[0], psi[1])

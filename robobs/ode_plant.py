@@ -31,13 +31,20 @@ class ODEPlant:
         self.t = 0.0
         self.x = np.concatenate([scenario.plant.q0, scenario.plant.qdot0]).astype(float)
 
-    def measure(self) -> np.ndarray:
-        return self.x[:2].copy()
+    def measure(self) -> tuple[float, float]:
+        return float(self.x[0]), float(self.x[1])
+
+    @property
+    def payload_mass(self) -> float:
+        return self.m2
 
     def truth(self) -> Truth:
         return Truth(self.x[:2].copy(), self.x[2:].copy(), self.m2)
 
-    def step(self, tau: np.ndarray) -> None:
+    def truth_state(self) -> tuple[list[float], list[float]]:
+        return self.x[:2].tolist(), self.x[2:].tolist()
+
+    def step(self, tau) -> None:
         from scipy.integrate import solve_ivp
 
         tau = np.array(tau, dtype=float)

@@ -27,8 +27,6 @@ _FATAL_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADCTRL: "MuJoCo rejected a bad control",
 }
 
-_FATAL_INDEX = np.array([int(w) for w in _FATAL_WARNINGS])
-
 _INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -105,12 +103,14 @@ class MujocoPlant:
             m.opt.integrator = _INTEGRATORS[spec.integrator]
         self.integrator = {v: k for k, v in _INTEGRATORS.items()}[m.opt.integrator]
         self.substeps = scenario.physics_substeps
-        self.data = mujoco.MjData(m)
+        self.data = d = mujoco.MjData(m)
         self.set_payload_mass(spec.payload_mass)
-        self.data.qpos[:] = spec.q0
-        self.data.qvel[:] = spec.qdot0
-        mujoco.mj_forward(m, self.data)
-        self._warnings = self._warning_counts()
+        d.qpos[:] = spec.q0
+        d.qvel[:] = spec.qdot0
+        mujoco.mj_forward(m, d)
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
+        self._a1, self._a2 = (int(a) for a in self._sensor_qpos)
+        self._warnings = d.warning.number.tolist()
 
     def set_payload_mass(self, mass: float) -> None:
         """Change the true tip mass m2 (kg); takes effect at the next step.
@@ -118,30 +118,40 @@ class MujocoPlant:
         The payload stays a point mass: its inertia about its centre is set to zero.
         """
         m = self.model
-        m.body_mass[self._payload] = mass
+        m.body_mass[self._payload] = self._payload_mass = float(mass)
         m.body_inertia[self._payload] = 0.0
         # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
         # overwrite the plant's qpos with qpos0.
         mujoco.mj_setConst(m, mujoco.MjData(m))
 
-    def measure(self) -> np.ndarray:
+    def measure(self) -> tuple[float, float]:
         """Joint positions, rad: what the position sensors see now."""
-        return self.data.qpos[self._sensor_qpos]
+        return self._qpos[self._a1], self._qpos[self._a2]
+
+    @property
+    def payload_mass(self) -> float:
+        """The true payload, kg: ground truth, for the logger only."""
+        return self._payload_mass
 
     def truth(self) -> Truth:
         """Ground truth, for the logger and metrics only."""
         d = self.data
         return Truth(d.qpos.copy(), d.qvel.copy(), float(self.model.body_mass[self._payload]))
 
-    def step(self, tau: np.ndarray) -> None:
-        """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps."""
-        self.data.ctrl[:] = tau
-        mujoco.mj_step(self.model, self.data, self.substeps)
-        counts = self._warning_counts()
-        if (counts != self._warnings).any():
-            fired = next(w for w, a, b in zip(_FATAL_WARNINGS, counts, self._warnings) if a > b)
-            text = mujoco.mju_warningText(fired, int(self.data.warning[int(fired)].lastinfo))
-            raise PlantError(f"{_FATAL_WARNINGS[fired]} ({text.rstrip('.')})")
+    def truth_state(self) -> tuple[list[float], list[float]]:
+        """(q, qdot) as floats: ground truth, for the logger and the divergence check only."""
+        return self._qpos.tolist(), self._qvel.tolist()
 
-    def _warning_counts(self) -> np.ndarray:
-        return self.data.warning.number[_FATAL_INDEX]
+    def step(self, tau) -> None:
+        """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps."""
+        ctrl = self._ctrl
+        ctrl[0], ctrl[1] = tau
+        mujoco.mj_step(self.model, self.data, self.substeps)
+        counts = self.data.warning.number.tolist()
+        if counts != self._warnings:
+            fired = [w for w in _FATAL_WARNINGS if counts[int(w)] > self._warnings[int(w)]]
+            self._warnings = counts
+            if fired:
+                info = int(self.data.warning[int(fired[0])].lastinfo)
+                text = mujoco.mju_warningText(fired[0], info).rstrip(".")
+                raise PlantError(f"{_FATAL_WARNINGS[fired[0]]} ({text})")

@@ -104,8 +104,11 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     controller = make_controller(scenario.controller, dt)
     qd, qdot_d, qddot_d = reference.trajectory(scenario.reference, dt, n)
     time = np.arange(n) * dt
-    buf = {path: np.full((n, width or 2), np.nan) for path, width in SIGNALS}
-    buf["reference/q"][:], buf["reference/qdot"][:], buf["reference/qddot"][:] = qd, qdot_d, qddot_d
+    # one row per step holding every signal of SIGNALS side by side; buf[path] are its columns
+    widths = [width or 2 for _, width in SIGNALS]
+    table = np.full((n, sum(widths)), np.nan)
+    edges = np.cumsum([0] + widths)
+    buf = {path: table[:, a:b] for (path, _), a, b in zip(SIGNALS, edges[:-1], edges[1:])}
     bounds = scenario.divergence
     recorder = None
     if recording is not None:
@@ -120,36 +123,37 @@ def _run(scenario: Scenario, recording, plant) -> Result:
             recorder.event(step, step * dt, text, level)
 
     event(0, f"run started: {scenario.name}")
+    refs = [ReferenceSample(*row) for row in zip(*(map(tuple, x.tolist())
+                                                    for x in (qd, qdot_d, qddot_d)))]
+    max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
     definite, done, failure = True, 0, None
     start = wallclock.perf_counter()
     try:
         for i in range(n):
-            truth = plant.truth()
-            buf["truth/q"][i], buf["truth/qdot"][i] = truth.q, truth.qdot
-            buf["truth/payload_mass"][i] = truth.payload_mass
+            q, qdot = plant.truth_state()                # ground truth: to the log only
             y = sensor.measure(plant.measure())
-            ref = ReferenceSample(qd[i], qdot_d[i], qddot_d[i])
+            ref = refs[i]
             try:
                 tau = controller.step(i * dt, y, ref)
             except SingularMatrixError as exc:
                 raise _Diverged(i, f"M_hat(q) is numerically singular ({exc})") from None
-            if not np.all(np.abs(tau) <= bounds.max_torque):
+            if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau):
                 raise _Diverged(i, f"torque {_fmt(tau)} Nm is non-finite or beyond "
-                                   f"divergence.max_torque = {bounds.max_torque:g}")
+                                   f"divergence.max_torque = {max_tau:g}")
             sig = controller.signals()
-            if not abs(sig["observer/theta_hat"]) <= bounds.max_theta_hat:
-                raise _Diverged(i, f"theta_hat {sig['observer/theta_hat']:.6g} kg is non-finite "
-                                   f"or beyond divergence.max_theta_hat")
-            buf["sensor/q"][i], buf["control/tau"][i] = y, tau
-            for path, value in sig.items():
-                buf[path][i] = value
+            theta_hat = sig["observer/theta_hat"][0]
+            if not abs(theta_hat) <= max_theta:
+                raise _Diverged(i, f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
+                                   f"divergence.max_theta_hat = {max_theta:g}")
+            table[i] = (*q, *qdot, plant.payload_mass, *y, *ref.q, *ref.qdot, *ref.qddot,
+                        *sig["observer/qdot_hat"], theta_hat, *tau, *sig["control/z1"],
+                        *sig["control/z2"])                                   # SIGNALS order
             done = i + 1
-            now_definite = controller.inertia_definite(y)
-            if now_definite != definite:
-                definite = now_definite
+            if controller.inertia_definite() != definite:
+                definite = not definite
                 event(i, "M_hat(q) is positive definite again" if definite else
-                      f"M_hat(q) is not positive definite (theta_hat = "
-                      f"{sig['observer/theta_hat']:.4g} kg)", "INFO" if definite else "WARN")
+                      f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)",
+                      "INFO" if definite else "WARN")
             if recorder and done % CHUNK_STEPS == 0:
                 recorder.write(time, buf, done)
             if i == n - 1:
@@ -158,16 +162,15 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 plant.step(tau)
             except PlantError as exc:
                 raise _Diverged(i + 1, str(exc)) from None
-            qdot = plant.truth().qdot
-            if not (np.all(np.isfinite(plant.measure()))
-                    and np.all(np.abs(qdot) <= bounds.max_velocity)):
-                raise _Diverged(i + 1, f"joint velocity {_fmt(qdot)} rad/s is non-finite or "
-                                       f"beyond divergence.max_velocity = "
-                                       f"{bounds.max_velocity:g}")
+            q_next, v_next = plant.truth_state()
+            if not (abs(v_next[0]) <= max_v and abs(v_next[1]) <= max_v
+                    and math.isfinite(q_next[0]) and math.isfinite(q_next[1])):
+                raise _Diverged(i + 1, f"joint velocity {_fmt(v_next)} rad/s is non-finite or "
+                                       f"beyond divergence.max_velocity = {max_v:g}")
     except _Diverged as exc:
         failure = exc
     wall = wallclock.perf_counter() - start
-    signals = {path: values[:done] for path, values in buf.items()}
+    signals = {path: np.ascontiguousarray(values[:done]) for path, values in buf.items()}
     if failure is None:
         outcome, diverged_at, reason = Outcome.COMPLETED, None, ""
     else:

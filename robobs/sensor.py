@@ -14,6 +14,9 @@ import numpy as np
 
 from .scenario import Sensor
 
+#: Noise is drawn this many steps at a time; the sequence is the same as one draw per step.
+_BLOCK = 512
+
 
 class PositionSensor:
     """Noise, then an integer delay of ``spec.delay_steps`` control periods."""
@@ -22,13 +25,18 @@ class PositionSensor:
         self._std = np.asarray(spec.noise_std, dtype=float)
         self._noisy = bool(np.any(self._std > 0))
         self._rng = np.random.default_rng([seed, 0])  # stream 0 of the scenario seed: noise
-        self._ring: deque[np.ndarray] = deque(maxlen=spec.delay_steps + 1)  # oldest first
+        self._noise: list = []
+        self._ring: deque = deque(maxlen=spec.delay_steps + 1)  # noisy samples, oldest first
 
-    def measure(self, q: np.ndarray) -> np.ndarray:
+    def measure(self, q) -> tuple[float, ...]:
         """y(i) from the true q(i); call once per control step, in step order."""
-        sample = np.array(q, dtype=float)
         if self._noisy:
-            sample += self._std * self._rng.standard_normal(sample.shape)
+            if not self._noise:
+                draws = self._std * self._rng.standard_normal((_BLOCK, len(self._std)))
+                self._noise = draws.tolist()[::-1]     # pop() from the end, in draw order
+            sample = tuple(x + n for x, n in zip(q, self._noise.pop()))
+        else:
+            sample = tuple(q)
         ring = self._ring
         if not ring:
             ring.extend([sample] * ring.maxlen)  # before d samples exist the first repeats
