@@ -16,6 +16,22 @@ import rerun.blueprint as rrb
 TRAIL_SECONDS = 3.0
 
 
+#: one colour per signal, the same for every joint (each plot shows one joint): truth solid
+#: blue, references grey, estimates red, as in the paper's figures
+_COLORS = {"truth/q": [31, 119, 180], "truth/qdot": [31, 119, 180],
+           "reference/q": [170, 170, 170], "reference/qdot": [170, 170, 170],
+           "reference/qddot": [170, 170, 170], "sensor/q": [140, 86, 75],
+           "observer/qdot_hat": [214, 39, 40], "observer/theta_hat": [214, 39, 40],
+           "truth/payload_mass": [170, 170, 170], "control/tau": [44, 160, 44],
+           "control/z1": [31, 119, 180], "control/z2": [255, 127, 14]}
+
+
+def series_style(path: str, joints: tuple[str, ...], width: int | None) -> rr.SeriesLines:
+    """Names and colours of one signal's series (``width`` None: one series per joint)."""
+    names = series_names(path, joints) if width is None else [path.rsplit("/", 1)[1]]
+    return rr.SeriesLines(names=names, colors=[_COLORS.get(path, [200, 200, 200])] * len(names))
+
+
 def series_names(path: str, joints: tuple[str, ...]) -> list[str]:
     """Legend names: the signal's symbol and the joint, e.g. ``qdot_hat shoulder``."""
     symbol = {"truth/q": "q", "truth/qdot": "qdot", "reference/q": "q_d",
@@ -29,7 +45,8 @@ def _joint_view(title: str, paths: list[str], joint: int, joints: tuple[str, ...
     visible = [k == joint for k in range(len(joints))]
     return rrb.TimeSeriesView(
         name=f"{joints[joint]}: {title}", origin="/", contents=[f"/{p}" for p in paths],
-        overrides={f"/{p}": rr.SeriesLines(names=series_names(p, joints), visible_series=visible)
+        overrides={f"/{p}": rr.SeriesLines(names=series_names(p, joints), visible_series=visible,
+                                           colors=[_COLORS.get(p, [200, 200, 200])] * len(joints))
                    for p in paths})
 
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from .blueprint import default_blueprint, series_names
+from .blueprint import default_blueprint, series_style
 from .world import ArmScene
 
 #: (path, width) of every per-step signal; width None means one value per joint.
@@ -80,8 +80,7 @@ class Recorder:
         self._run_info = dict(run_info)
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in SIGNALS:
-            names = series_names(path_, joints) if width is None else [path_.rsplit("/", 1)[1]]
-            self._rec.log(path_, rr.SeriesLines(names=names), static=True)
+            self._rec.log(path_, series_style(path_, joints, width), static=True)
         self._scene.log_static(self._rec)
         self._payload_mass = None
         self._sent = 0
