@@ -23,6 +23,7 @@ _COLORS = {"truth/q": [31, 119, 180], "truth/qdot": [31, 119, 180],
            "reference/qddot": [170, 170, 170], "sensor/q": [140, 86, 75],
            "observer/qdot_hat": [214, 39, 40], "observer/theta_hat": [214, 39, 40],
            "truth/payload_mass": [170, 170, 170], "control/tau": [44, 160, 44],
+           "control/tau_applied": [23, 90, 23],
            "control/z1": [31, 119, 180], "control/z2": [255, 127, 14]}
 
 
@@ -36,7 +37,8 @@ def series_names(path: str, joints: tuple[str, ...]) -> list[str]:
     """Legend names: the signal's symbol and the joint, e.g. ``qdot_hat shoulder``."""
     symbol = {"truth/q": "q", "truth/qdot": "qdot", "reference/q": "q_d",
               "reference/qdot": "qdot_d", "reference/qddot": "qddot_d", "sensor/q": "y",
-              "observer/qdot_hat": "qdot_hat", "control/tau": "tau", "control/z1": "z1",
+              "observer/qdot_hat": "qdot_hat", "control/tau": "tau",
+              "control/tau_applied": "tau_applied", "control/z1": "z1",
               "control/z2": "z2"}.get(path, path.rsplit("/", 1)[1])
     return [f"{symbol} {j}" for j in joints]
 
@@ -54,7 +56,7 @@ def default_blueprint(joints: tuple[str, ...]) -> rrb.Blueprint:
     per_joint = [
         ("q vs q_d (rad)", ["truth/q", "reference/q"]),
         ("qdot vs qdot_hat (rad/s)", ["truth/qdot", "observer/qdot_hat"]),
-        ("tau (Nm)", ["control/tau"]),
+        ("tau commanded, applied (Nm)", ["control/tau", "control/tau_applied"]),
         ("z1 (rad), z2 (rad/s)", ["control/z1", "control/z2"]),
     ]
     plots = [_joint_view(title, paths, j, joints) for title, paths in per_joint

@@ -47,7 +47,7 @@ class ObserverBackstepping:
         self.gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
         self.law = BacksteppingLaw(self.arm, self.gains)
         self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt, spec.qdot_hat0,
-                                         spec.theta_hat0)
+                                         spec.theta_hat0, spec.adaptation)
         self.z1 = self.z2 = (0.0, 0.0)
         self._trig = None
 

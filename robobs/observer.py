@@ -14,22 +14,38 @@ version uses only the measured positions y:
 with psi(i-1) = M_hat^-1 (tau - C_hat v_hat - G_hat) and phi(i-1) = phi(q, v_hat, psi), both at
 step i-1 with that step's y, v_hat, tau and theta_hat (section 6). K is diagonal; the state is
 kept in Python floats, one per joint (see ``arm``).
+
+Robust variants of (65) (``scenario.Adaptation``; classic remedies for parameter drift, e.g.
+Ioannou and Sun, "Robust Adaptive Control", 1996, ch. 8), with e = Delta v_hat(i-1) - y(i) +
+y(i-1) the innovation of (65):
+
+.. math::
+
+    \\hat\\theta(i) = \\mathrm{Proj}_{[lo, hi]}\\Big[\\hat\\theta(i-1)
+        + \\Gamma\\varphi^T(i-1)\\, e \\cdot [\\max_j |e_j| \\ge \\delta]
+        - \\Delta\\sigma(\\hat\\theta(i-1) - \\hat\\theta_0)\\Big]
+
+(dead zone delta, sigma-modification towards theta_hat0, projection onto the bounds; each off by
+default, which is exactly (65)).
 """
 
 from __future__ import annotations
 
 from .arm import Trig, TwoLinkArm
+from .scenario import Adaptation
 
 
 class AdaptiveObserver:
     """Velocity estimate v_hat (rad/s) and payload estimate theta_hat (kg) from positions."""
 
     def __init__(self, arm: TwoLinkArm, K, Gamma: float, dt: float, qdot_hat0,
-                 theta_hat0: float):
+                 theta_hat0: float, adaptation: Adaptation = Adaptation()):
         self.arm, self.dt, self.Gamma = arm, float(dt), float(Gamma)
         self.K1, self.K2 = (float(k) for k in K)
         self.v1, self.v2 = (float(v) for v in qdot_hat0)    # v_hat
-        self.theta_hat = float(theta_hat0)
+        self.theta_hat = self.theta_hat0 = float(theta_hat0)
+        self.bounds = adaptation.theta_bounds
+        self.sigma, self.dead_zone = adaptation.sigma, adaptation.dead_zone
         self._y = None                                      # y(i-1)
         self._psi = self._phi = (0.0, 0.0)                  # psi(i-1), phi(i-1)
 
@@ -43,7 +59,15 @@ class AdaptiveObserver:
             dy1, dy2 = y1 - self._y[0], y2 - self._y[1]
             v1, v2, dt = self.v1, self.v2, self.dt
             (psi1, psi2), (phi1, phi2) = self._psi, self._phi
-            self.theta_hat += self.Gamma * (phi1 * (dt * v1 - dy1) + phi2 * (dt * v2 - dy2))  # (65)
+            e1, e2 = dt * v1 - dy1, dt * v2 - dy2
+            theta = self.theta_hat
+            if not (abs(e1) < self.dead_zone and abs(e2) < self.dead_zone):
+                theta += self.Gamma * (phi1 * e1 + phi2 * e2)                            # (65)
+            if self.sigma:
+                theta -= dt * self.sigma * (self.theta_hat - self.theta_hat0)
+            if self.bounds is not None:
+                theta = min(max(theta, self.bounds[0]), self.bounds[1])
+            self.theta_hat = theta
             self.v1 = (1.0 - dt * self.K1) * v1 + dt * psi1 + self.K1 * dy1                   # (64)
             self.v2 = (1.0 - dt * self.K2) * v2 + dt * psi2 + self.K2 * dy2
         self._y = (y1, y2)

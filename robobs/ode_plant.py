@@ -41,6 +41,12 @@ class ODEPlant:
     def truth(self) -> Truth:
         return Truth(self.x[:2].copy(), self.x[2:].copy(), self.m2)
 
+    def applied(self, tau) -> tuple[float, float]:
+        return tuple(tau)
+
+    def set_payload_mass(self, mass: float) -> None:
+        self.m2 = float(mass)
+
     def truth_state(self) -> tuple[list[float], list[float]]:
         return self.x[:2].tolist(), self.x[2:].tolist()
 

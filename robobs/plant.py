@@ -96,6 +96,7 @@ class MujocoPlant:
                                 f"sensed joints, in sensor order")
         # A jointpos sensor of a hinge reads qpos at its joint's address: read it there, exactly,
         # without paying for mj_forward (after mj_step sensordata lags one substep behind).
+        self._sensors = sensors
         self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[sensors]].copy()
         self.joint_names = tuple(m.joint(int(j)).name for j in m.sensor_objid[sensors])
         m.opt.timestep = scenario.physics_timestep
@@ -103,6 +104,7 @@ class MujocoPlant:
             m.opt.integrator = _INTEGRATORS[spec.integrator]
         self.integrator = {v: k for k, v in _INTEGRATORS.items()}[m.opt.integrator]
         self.substeps = scenario.physics_substeps
+        self._unmodelled(spec, m)
         self.data = d = mujoco.MjData(m)
         self.set_payload_mass(spec.payload_mass)
         d.qpos[:] = spec.q0
@@ -111,6 +113,29 @@ class MujocoPlant:
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
         self._a1, self._a2 = (int(a) for a in self._sensor_qpos)
         self._warnings = d.warning.number.tolist()
+
+    def _unmodelled(self, spec, m: mujoco.MjModel) -> None:
+        """Torque limits, joint damping and friction, link inertia: the plant's, not eq. (38)'s."""
+        joints = [int(j) for j in m.sensor_objid[self._sensors]]
+        self.torque_limit = None
+        if spec.torque_limit is not None:
+            self.torque_limit = tuple(float(x) for x in spec.torque_limit)
+            m.actuator_forcelimited[:] = 1
+            m.actuator_forcerange[:] = [[-x, x] for x in self.torque_limit]
+        for k, j in enumerate(joints):
+            dof = m.jnt_dofadr[j]
+            m.dof_damping[dof] += spec.joint_damping[k]
+            m.dof_frictionloss[dof] += spec.joint_friction[k]
+            if spec.link_inertia[k] > 0:
+                body = m.jnt_bodyid[j]
+                m.body_inertia[body] = np.maximum(m.body_inertia[body], spec.link_inertia[k])
+
+    def applied(self, tau) -> tuple[float, float]:
+        """The torque MuJoCo applies for the command ``tau``: clipped to the actuator force
+        range (ground truth, for the logger)."""
+        if self.torque_limit is None:
+            return tuple(tau)
+        return tuple(min(max(t, -x), x) for t, x in zip(tau, self.torque_limit))
 
     def set_payload_mass(self, mass: float) -> None:
         """Change the true tip mass m2 (kg); takes effect at the next step.

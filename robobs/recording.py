@@ -15,7 +15,8 @@ path                        signal                                              
 ``reference/qddot``         qddot_d, rad/s^2                                    joints
 ``observer/qdot_hat``       velocity estimate v_hat, rad/s                      joints
 ``observer/theta_hat``      payload estimate theta_hat, kg                      1
-``control/tau``             torque tau, Nm                                      joints
+``control/tau``             torque tau commanded by the controller, Nm          joints
+``control/tau_applied``     torque the plant applied (after its limits), Nm     joints
 ``control/z1``              z1 = q - q_d (14), rad                              joints
 ``control/z2``              z2 = v_hat - alpha1 (15), rad/s                     joints
 ==========================  ==================================================  ======
@@ -45,7 +46,8 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("sensor/q", None),
     ("reference/q", None), ("reference/qdot", None), ("reference/qddot", None),
     ("observer/qdot_hat", None), ("observer/theta_hat", 1),
-    ("control/tau", None), ("control/z1", None), ("control/z2", None),
+    ("control/tau", None), ("control/tau_applied", None),
+    ("control/z1", None), ("control/z2", None),
 )
 
 #: Control steps per chunk written to the file (one simulated second at Delta = 10 ms).

@@ -126,10 +126,16 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     refs = [ReferenceSample(*row) for row in zip(*(map(tuple, x.tolist())
                                                     for x in (qd, qdot_d, qddot_d)))]
     max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
+    pending = sorted(scenario.events, key=lambda e: e.time)   # payload changes, by time
+    saturated = [False] * len(plant.joint_names)
     definite, done, failure = True, 0, None
     start = wallclock.perf_counter()
     try:
         for i in range(n):
+            while pending and pending[0].time <= i * dt + 1e-9 * dt:   # unknown to the controller
+                change = pending.pop(0)
+                event(i, f"payload {plant.payload_mass:g} -> {change.payload_mass:g} kg", "WARN")
+                plant.set_payload_mass(change.payload_mass)
             q, qdot = plant.truth_state()                # ground truth: to the log only
             y = sensor.measure(plant.measure())
             ref = refs[i]
@@ -145,9 +151,17 @@ def _run(scenario: Scenario, recording, plant) -> Result:
             if not abs(theta_hat) <= max_theta:
                 raise _Diverged(i, f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
                                    f"divergence.max_theta_hat = {max_theta:g}")
+            applied = plant.applied(tau)
             table[i] = (*q, *qdot, plant.payload_mass, *y, *ref.q, *ref.qdot, *ref.qddot,
-                        *sig["observer/qdot_hat"], theta_hat, *tau, *sig["control/z1"],
-                        *sig["control/z2"])                                   # SIGNALS order
+                        *sig["observer/qdot_hat"], theta_hat, *tau, *applied,
+                        *sig["control/z1"], *sig["control/z2"])               # SIGNALS order
+            if applied != tau or any(saturated):       # saturation starts or ends: an event
+                for j, name in enumerate(plant.joint_names):
+                    if (applied[j] != tau[j]) != saturated[j]:
+                        saturated[j] = not saturated[j]
+                        event(i, f"{name} torque saturated at {applied[j]:.4g} Nm (commanded "
+                                 f"{tau[j]:.4g})" if saturated[j] else
+                              f"{name} torque back within its limit", "WARN")
             done = i + 1
             if controller.inertia_definite() != definite:
                 definite = not definite

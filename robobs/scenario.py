@@ -85,15 +85,71 @@ class Plant:
     qdot0: Vector = _field("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
     integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = _field(
         "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
+    torque_limit: Optional[Vector] = _field(
+        "Nm per joint, |applied torque| limit (MuJoCo actuator force range); none: unlimited",
+        check="positive", length=JOINTS, default=None)
+    joint_damping: Vector = _field("N m s/rad per joint, viscous friction the controller does "
+                                   "not know", check="nonnegative", length=JOINTS,
+                                   default=(0.0, 0.0))
+    joint_friction: Vector = _field("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
+                                    "controller does not know", check="nonnegative",
+                                    length=JOINTS, default=(0.0, 0.0))
+    link_inertia: Vector = _field("kg m^2 per link about its joint axis, beyond the point "
+                                  "masses of eq. (38); the controller does not know it",
+                                  check="nonnegative", length=JOINTS, default=(0.0, 0.0))
 
 
 @dataclass(frozen=True)
 class Sensor:
-    """Joint-position measurement: gaussian noise, then an integer delay."""
+    """The measurement chain, applied at the control rate in this order:
+    bias, gaussian noise, outliers, quantization, dropouts, delay."""
 
+    bias: Vector = _field("rad per joint, constant offset", length=JOINTS, default=(0.0, 0.0))
     noise_std: Vector = _field("rad, per-joint standard deviation", check="nonnegative",
                                length=JOINTS, default=(0.0, 0.0))
+    outlier_probability: float = _field("per sample and joint, chance of an outlier",
+                                        check="probability", default=0.0)
+    outlier_magnitude: float = _field("rad, an outlier adds +-this (random sign)",
+                                      check="nonnegative", default=0.0)
+    resolution: Optional[float] = _field("rad, quantization step (y = resolution * round(x / "
+                                         "resolution)); none: no quantization",
+                                         check="positive", default=None)
+    counts_per_rev: Optional[int] = _field("encoder counts per revolution: resolution = "
+                                           "2 pi / counts_per_rev (instead of resolution)",
+                                           check="at least 1", default=None)
+    dropout_probability: float = _field("per sample, chance that no new sample arrives (the "
+                                        "last delivered value is held)", check="probability",
+                                        default=0.0)
     delay_steps: int = _field("control periods", check="nonnegative", default=0)
+
+    @property
+    def quantum(self) -> float | None:
+        """rad, the quantization step from ``resolution`` or ``counts_per_rev``."""
+        if self.counts_per_rev is not None:
+            return 2.0 * math.pi / self.counts_per_rev
+        return self.resolution
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
+
+    law: Literal["gradient"] = _field("the update (65)", default="gradient")
+    theta_bounds: Optional[Vector] = _field("kg [lo, hi]: project theta_hat onto this interval",
+                                            length=2, default=None)
+    sigma: float = _field("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
+                          check="nonnegative", default=0.0)
+    dead_zone: float = _field("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
+                              "joint is below this", check="nonnegative", default=0.0)
+
+
+@dataclass(frozen=True)
+class PayloadEvent:
+    """A change of the true payload, unknown to the controller."""
+
+    time: float = _field("s, applied at the first control step with t >= time",
+                         check="nonnegative")
+    payload_mass: float = _field("kg, the new true payload", check="positive")
 
 
 @dataclass(frozen=True)
@@ -122,6 +178,8 @@ class Controller:
                        length=2 * JOINTS)
     qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS)
     theta_hat0: float = _field("kg, initial payload estimate")
+    adaptation: Adaptation = _field("the adaptation law and its robust options",
+                                    default=Adaptation())
 
 
 @dataclass(frozen=True)
@@ -161,6 +219,7 @@ class Scenario:
     seed: int = _field("seed of every random generator", check="nonnegative", default=0)
     sensor: Sensor = _field("the measurement", default=Sensor())
     divergence: Divergence = _field("runaway bounds", default=Divergence())
+    events: tuple[PayloadEvent, ...] = _field("payload changes during the run", default=())
     source: Optional[Path] = field(default=None, compare=False, repr=False)
 
     @property
@@ -198,24 +257,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     """
     path = Path(path)
     label = str(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ScenarioError(f"{label}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
-    try:
-        raw = parse_yaml(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
-            "YAML syntax error"
-        raise ScenarioError(f"{label}: {kind}{where}: {problem}") from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{label}: the file must be a mapping of scenario fields, "
-                            f"got {_kind(raw)}")
+    raw = read_yaml_mapping(path, "the file must be a mapping of scenario fields")
+    raw = _with_base(raw, path, label, seen=(path.resolve(),))
     set_keys = set()
     for key, value in (overrides or {}).items():
         if not isinstance(key, str):
@@ -241,6 +284,60 @@ def _plain_value(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _plain_value(v) for k, v in value.items()}
     return value
+
+
+def read_yaml_mapping(path: Path, what: str) -> dict:
+    """A YAML file that must hold a mapping; ``ScenarioError`` with one line otherwise."""
+    label = str(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"{label}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
+    try:
+        raw = parse_yaml(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
+            "YAML syntax error"
+        raise ScenarioError(f"{label}: {kind}{where}: {problem}") from None
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{label}: {what}, got {_kind(raw)}")
+    return raw
+
+
+def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
+    """Merge the scenario named by ``base:`` (relative to this file) under this file's fields.
+
+    A base's relative ``plant.model`` stays relative to the base file.
+    """
+    if "base" not in raw:
+        return raw
+    base = raw.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(f"{label}: base: must be the path of a scenario file, "
+                            f"got {_kind(base)}")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen:
+        raise ScenarioError(f"{label}: base: {base} includes itself")
+    base_raw = _with_base(read_yaml_mapping(base_path, "the file must be a mapping of "
+                                                       "scenario fields"),
+                          base_path, str(base_path), seen + (base_path,))
+    model = base_raw.get("plant", {}).get("model") if isinstance(base_raw.get("plant"), dict) \
+        else None
+    if isinstance(model, str):
+        base_raw["plant"]["model"] = str((base_path.parent / model).resolve())
+    return _merge(base_raw, raw)
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
@@ -320,6 +417,10 @@ class _Parser:
             return self.checked(raw, name, meta, "an integer")
         if hint is float:
             return self.checked(self.number(raw, name), name, meta, "a number")
+        if origin is tuple and dataclasses.is_dataclass(args[0]):
+            if not isinstance(raw, list):
+                self.fail(name, f"must be a list of mappings, got {_kind(raw)}")
+            return tuple(self.build(args[0], x, f"{name}[{i}].") for i, x in enumerate(raw))
         if origin is tuple:
             length = meta["length"]
             if not isinstance(raw, list):
@@ -344,9 +445,11 @@ class _Parser:
     def checked(self, x: Any, name: str, meta: Any, what: str) -> Any:
         check = meta["check"]
         bad = ((check == "positive" and not x > 0) or (check == "nonnegative" and not x >= 0)
-               or (check == "at least 1" and not x >= 1))
+               or (check == "at least 1" and not x >= 1)
+               or (check == "probability" and not 0 <= x <= 1))
         if bad:
-            allowed = {"positive": "> 0", "nonnegative": ">= 0", "at least 1": ">= 1"}[check]
+            allowed = {"positive": "> 0", "nonnegative": ">= 0", "at least 1": ">= 1",
+                       "probability": "in [0, 1]"}[check]
             self.fail(name, f"must be {what} {allowed}, got {x}")
         return x
 
@@ -371,6 +474,17 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
                                           f"got {s.sensor.delay_steps}")
     if s.seed > MAX_SEED:
         parser.fail("seed", f"must be at most 2**63 - 1, got {s.seed}")
+    if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
+        parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
+                                             "sensor.counts_per_rev, not both")
+    bounds = s.controller.adaptation.theta_bounds
+    if bounds is not None and not bounds[0] < bounds[1]:
+        parser.fail("controller.adaptation.theta_bounds", f"must be [lo, hi] with lo < hi, "
+                                                          f"got {list(bounds)}")
+    if bounds is not None and not bounds[0] <= s.controller.theta_hat0 <= bounds[1]:
+        parser.fail("controller.theta_hat0", f"must lie within controller.adaptation."
+                                             f"theta_bounds {list(bounds)}, got "
+                                             f"{s.controller.theta_hat0}")
     if s.reference.type in ("square", "sine") and s.reference.period is None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
 

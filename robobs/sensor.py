@@ -1,45 +1,134 @@
-"""The joint-position sensor between the plant and the controller.
+"""The measurement chain between the plant and the controller.
 
-Only positions leave the plant. At control step i the sensor takes the true q(i), adds gaussian
-noise (per-joint standard deviation, drawn from its own generator seeded from the scenario seed)
-and delivers the noisy sample of step i - d: y(i) = q(i - d) + n(i - d). Before d samples exist
-it repeats the first one.
+Only joint positions leave the plant. At each control step the true q(i) passes, in this order,
+through the stages the scenario's ``sensor`` block switches on:
+
+1. ``Bias``: y = q + b (rad, per joint);
+2. ``Noise``: y += n, n gaussian with the per-joint standard deviation;
+3. ``Outliers``: with probability p per sample and joint, y += +-magnitude (random sign);
+4. ``Quantization``: y = r round(y / r), r the resolution (or 2 pi / counts_per_rev);
+5. ``Dropout``: with probability p per sample no new sample arrives and the last delivered
+   value is held (never at the first sample);
+6. ``Delay``: the controller receives the sample of step i - d; before d samples exist the
+   first one repeats.
+
+Every random stage draws from its own generator, seeded from the scenario seed and the stage
+(``numpy.random.default_rng([seed, stream])``), so switching one stage on does not change
+another's draws. Draws are made in blocks; the sequence is the same as one draw per step.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
 
 from .scenario import Sensor
 
-#: Noise is drawn this many steps at a time; the sequence is the same as one draw per step.
+#: generator stream of each random stage (part of the seed: do not renumber)
+NOISE_STREAM, OUTLIER_STREAM, DROPOUT_STREAM = 0, 1, 2
 _BLOCK = 512
 
 
+class _Draws:
+    """Per-step rows of random numbers from one generator, drawn ``_BLOCK`` steps at a time."""
+
+    def __init__(self, seed: int, stream: int, draw):
+        self._rng, self._draw, self._rows = np.random.default_rng([seed, stream]), draw, []
+
+    def next(self):
+        if not self._rows:
+            self._rows = self._draw(self._rng, _BLOCK).tolist()[::-1]
+        return self._rows.pop()
+
+
+class Bias:
+    def __init__(self, bias):
+        self.bias = tuple(float(b) for b in bias)
+
+    def __call__(self, y):
+        return tuple(x + b for x, b in zip(y, self.bias))
+
+
+class Noise:
+    def __init__(self, std, seed: int):
+        std = np.asarray(std, dtype=float)
+        self._draws = _Draws(seed, NOISE_STREAM, lambda g, n: std * g.standard_normal((n, std.size)))
+
+    def __call__(self, y):
+        return tuple(x + n for x, n in zip(y, self._draws.next()))
+
+
+class Outliers:
+    def __init__(self, probability: float, magnitude: float, joints: int, seed: int):
+        def draw(g, n):   # per joint: +m, -m or 0
+            hit = g.random((n, joints)) < probability
+            sign = np.where(g.random((n, joints)) < 0.5, -1.0, 1.0)
+            return np.where(hit, sign * magnitude, 0.0)
+        self._draws = _Draws(seed, OUTLIER_STREAM, draw)
+
+    def __call__(self, y):
+        return tuple(x + o for x, o in zip(y, self._draws.next()))
+
+
+class Quantization:
+    def __init__(self, step: float):
+        self.step = float(step)
+
+    def __call__(self, y):
+        r = self.step
+        return tuple(r * round(x / r) if math.isfinite(x) else x for x in y)
+
+
+class Dropout:
+    def __init__(self, probability: float, seed: int):
+        self._draws = _Draws(seed, DROPOUT_STREAM, lambda g, n: g.random((n, 1)) < probability)
+        self._held = None
+
+    def __call__(self, y):
+        dropped = self._draws.next()[0]
+        if self._held is None or not dropped:
+            self._held = y
+        return self._held
+
+
+class Delay:
+    def __init__(self, steps: int):
+        self._ring: deque = deque(maxlen=steps + 1)  # samples, oldest first
+
+    def __call__(self, y):
+        ring = self._ring
+        if not ring:
+            ring.extend([y] * ring.maxlen)  # before d samples exist the first repeats
+        else:
+            ring.append(y)                  # drops the oldest
+        return ring[0]
+
+
 class PositionSensor:
-    """Noise, then an integer delay of ``spec.delay_steps`` control periods."""
+    """The chain of the scenario's ``sensor`` block: only the stages it switches on."""
 
     def __init__(self, spec: Sensor, seed: int):
-        self._std = np.asarray(spec.noise_std, dtype=float)
-        self._noisy = bool(np.any(self._std > 0))
-        self._rng = np.random.default_rng([seed, 0])  # stream 0 of the scenario seed: noise
-        self._noise: list = []
-        self._ring: deque = deque(maxlen=spec.delay_steps + 1)  # noisy samples, oldest first
+        joints = len(spec.noise_std)
+        self.stages = []
+        if any(spec.bias):
+            self.stages.append(Bias(spec.bias))
+        if any(s > 0 for s in spec.noise_std):
+            self.stages.append(Noise(spec.noise_std, seed))
+        if spec.outlier_probability > 0 and spec.outlier_magnitude > 0:
+            self.stages.append(Outliers(spec.outlier_probability, spec.outlier_magnitude,
+                                        joints, seed))
+        if spec.quantum is not None:
+            self.stages.append(Quantization(spec.quantum))
+        if spec.dropout_probability > 0:
+            self.stages.append(Dropout(spec.dropout_probability, seed))
+        if spec.delay_steps > 0:
+            self.stages.append(Delay(spec.delay_steps))
 
     def measure(self, q) -> tuple[float, ...]:
         """y(i) from the true q(i); call once per control step, in step order."""
-        if self._noisy:
-            if not self._noise:
-                draws = self._std * self._rng.standard_normal((_BLOCK, len(self._std)))
-                self._noise = draws.tolist()[::-1]     # pop() from the end, in draw order
-            sample = tuple(x + n for x, n in zip(q, self._noise.pop()))
-        else:
-            sample = tuple(q)
-        ring = self._ring
-        if not ring:
-            ring.extend([sample] * ring.maxlen)  # before d samples exist the first repeats
-        else:
-            ring.append(sample)                  # drops the oldest
-        return ring[0]
+        y = tuple(float(x) for x in q)
+        for stage in self.stages:
+            y = stage(y)
+        return y

@@ -37,11 +37,13 @@ _DELETE = object()
 
 CASES = {
     "unknown key": (_with("sensor.noise", 0.1),
-                    "sensor.noise: unknown field; allowed: noise_std, delay_steps"),
+                    "sensor.noise: unknown field; allowed: bias, noise_std, outlier_probability, "
+                    "outlier_magnitude, resolution, counts_per_rev, dropout_probability, "
+                    "delay_steps"),
     "unknown top-level key": (_with("durration", 1.0),
                               "durration: unknown field; allowed: name, duration, control_period,"
                               " physics_substeps, plant, controller, reference, seed, sensor, "
-                              "divergence"),
+                              "divergence, events"),
     "wrong type": (_with("controller.Gamma", "fast"),
                    "controller.Gamma: must be a number, got the string 'fast'"),
     "boolean is not a number": (_with("duration", True),
@@ -97,6 +99,22 @@ CASES = {
     "too many steps": (_with("control_period", 1e-300),
                        "duration: must be at most 10000000 control periods"),
     "unsafe name": (_with("name", "../escape"), "name: must be a file-name-safe word"),
+    "probability above 1": (_with("sensor.dropout_probability", 1.5),
+                            "sensor.dropout_probability: must be a number in [0, 1], got 1.5"),
+    "both resolutions": (_with("sensor.resolution", 0.001) .replace("delay_steps: 0",
+                                                                    "delay_steps: 0\n  "
+                                                                    "counts_per_rev: 4096"),
+                         "sensor.counts_per_rev: give either sensor.resolution or "
+                         "sensor.counts_per_rev, not both"),
+    "bad event": (_with("events", [{"time": 1.0, "mass": 2.0}]),
+                  "events[0].mass: unknown field; allowed: time, payload_mass"),
+    "events not a list": (_with("events", {"time": 1.0}), "events: must be a list of mappings, "
+                                                          "got a mapping"),
+    "inverted bounds": (_with("controller.adaptation", {"theta_bounds": [3, 1]}),
+                        "controller.adaptation.theta_bounds: must be [lo, hi] with lo < hi, "
+                        "got [3.0, 1.0]"),
+    "torque limit zero": (_with("plant.torque_limit", [0, 10]),
+                          "plant.torque_limit[0]: must be a number > 0, got 0.0"),
     "model is a directory": (_with("plant.model", str(ROOT / "mjcf")),
                              "plant.model: must be a file, got the directory"),
 }
@@ -118,8 +136,8 @@ def test_override_errors_say_they_came_from_set():
     with pytest.raises(ScenarioError, match=r"sensor.delay_steps \(from --set\): must be an "
                                             r"integer >= 0, got -2"):
         robobs.load_scenario(PAPER, {"sensor.delay_steps": -2})
-    with pytest.raises(ScenarioError, match=r"sensor.bias \(from --set\): unknown field"):
-        robobs.load_scenario(PAPER, {"sensor.bias": 1})
+    with pytest.raises(ScenarioError, match=r"sensor.gain \(from --set\): unknown field"):
+        robobs.load_scenario(PAPER, {"sensor.gain": 1})
     with pytest.raises(ScenarioError, match=r"duration: is not a section"):
         robobs.load_scenario(PAPER, {"duration.x": 1})
 
