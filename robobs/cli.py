@@ -5,6 +5,9 @@
   robobs export RUN.rrd -o OUT.csv
   robobs compare A.rrd B.rrd [--json] [--after S]
   robobs plot RUN.rrd -o FIG.png
+  robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR]
+  robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
+               [--range LO HI]
 
 Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
 2 bad input (one line on stderr; nothing written), 3 an internal error (a bug).
@@ -14,8 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import signal
 import sys
+import time
 import traceback
 from pathlib import Path
 
@@ -66,6 +72,27 @@ def _parser() -> argparse.ArgumentParser:
     f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
     f.add_argument("recording", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
+    w = sub.add_parser("sweep", help="many runs over axes of fields, in parallel; or a "
+                                     "boundary search on one field")
+    w.add_argument("sweep", type=Path, help="sweep YAML (or a scenario, for --find-boundary)")
+    w.add_argument("-o", "--output", type=Path, default=None,
+                   help="CSV to write (default runs/<sweep name>.csv)")
+    w.add_argument("--workers", type=int, default=None, help="worker processes (default: all "
+                                                             "cores)")
+    w.add_argument("--save-recordings", type=Path, default=None, metavar="DIR",
+                   help="also write every run's recording into DIR")
+    w.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field of every run")
+    w.add_argument("--find-boundary", metavar="FIELD", default=None,
+                   help="bisect FIELD for where runs stop meeting --metric <= --threshold")
+    w.add_argument("--metric", default="diverged",
+                   help="an inspect metric key (max over joints), or 'diverged' (default)")
+    w.add_argument("--threshold", type=float, default=None)
+    w.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
+                   help="the bracket to search (default: the sweep's axis for FIELD)")
+    w.add_argument("--tol", type=float, default=None,
+                   help="stop when the bracket is this narrow (default 1 for integers, "
+                        "range/1000 otherwise)")
     return p
 
 
@@ -227,6 +254,82 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from . import sweep as sw
+
+    label = str(args.sweep)
+    spec = sw.load_sweep(args.sweep, parse_overrides(args.overrides, label))
+    load_scenario(spec.base, {k: sw.broadcast(k, v) for k, v in spec.overrides.items()})
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    if args.find_boundary:
+        return _boundary(args, spec)
+    if not spec.axes:
+        raise ScenarioError(f"{label}: axes: required for a sweep (a scenario file is only "
+                            f"accepted with --find-boundary)")
+    out = args.output or Path("runs") / f"{spec.name}.csv"
+    runs = spec.runs()
+    progress = sw.Progress(len(runs))
+    workers = args.workers or os.cpu_count() or 1
+    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out}",
+          file=sys.stderr)
+    try:
+        rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress)
+    except KeyboardInterrupt:
+        print(f"\nrobobs: interrupted: the runs finished so far are in {out}", file=sys.stderr)
+        return 130
+    outcomes: dict[str, int] = {}
+    for row in rows:
+        outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
+    elapsed = time.monotonic() - progress.start
+    print(f"{out}: {len(rows)} rows ({', '.join(f'{n} {k}' for k, n in outcomes.items())}) in "
+          f"{elapsed:.1f} s, {len(rows) / elapsed:.1f} runs/s")
+    return EXIT_OK
+
+
+def _boundary(args, spec) -> int:
+    from . import sweep as sw
+
+    name = args.find_boundary
+    try:
+        sw.field_info(name)
+    except KeyError:
+        raise ScenarioError(f"--find-boundary {name}: no such scenario field") from None
+    if args.range is not None:
+        lo, hi = args.range
+    elif name in spec.axes:
+        axis = spec.axes[name]
+        values = axis if isinstance(axis, list) else [axis.get("low"), axis.get("high")]
+        lo, hi = min(values), max(values)
+    else:
+        raise ScenarioError(f"--find-boundary {name}: give --range LO HI (the sweep has no "
+                            f"axis for it)")
+    if args.metric != "diverged" and args.threshold is None:
+        raise ScenarioError(f"--metric {args.metric}: needs --threshold")
+    known = set(sw.METRIC_COLUMNS) | {"diverged"}
+    if args.metric not in known:
+        raise ScenarioError(f"--metric {args.metric}: must be one of {', '.join(sorted(known))}")
+    criterion = ("completes (does not diverge)" if args.metric == "diverged" else
+                 f"completes with {args.metric} <= {args.threshold:g}")
+    print(f"searching {name} in [{lo:g}, {hi:g}] for where a run of {spec.base.name} stops: "
+          f"it {criterion}", file=sys.stderr)
+
+    def show(p):
+        print(f"  {name} = {p['value']:.6g}: {p['outcome']}"
+              + ("" if args.metric == "diverged" or not math.isfinite(p["metric"]) else
+                 f", {args.metric} = {p['metric']:.4g}")
+              + (" -> passes" if p["passes"] else " -> fails"), file=sys.stderr)
+
+    b = sw.find_boundary(spec, name, lo, hi, args.metric, args.threshold, args.workers,
+                         args.tol, on_probe=show)
+    if not b.found:
+        print(f"{name}: {b.message}")
+        return EXIT_DIVERGED
+    print(f"{name}: passes at {b.passing:.6g}, fails at {b.failing:.6g} "
+          f"({len(b.probes)} runs)")
+    return EXIT_OK
+
+
 def _vec(x, unit: str, fmt: str = ".4g") -> str:
     return "[" + ", ".join(_num(v, fmt) for v in x) + f"] {unit}"
 
@@ -240,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     args = _parser().parse_args(argv)
     commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
-                "compare": cmd_compare, "plot": cmd_plot}
+                "compare": cmd_compare, "plot": cmd_plot, "sweep": cmd_sweep}
     try:
         return commands[args.command](args)
     except (ScenarioError, RecordingError) as exc:

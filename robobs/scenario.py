@@ -489,6 +489,36 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
 
 
+def field_info(dotted: str) -> tuple[Any, Any]:
+    """(type hint, metadata) of a dotted scenario field, e.g. ``sensor.noise_std``; KeyError if
+    there is no such field."""
+    cls: Any = Scenario
+    hint, meta = None, None
+    for part in dotted.split("."):
+        if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+            raise KeyError(dotted)
+        fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+        if part not in fields:
+            raise KeyError(dotted)
+        hint, meta = typing.get_type_hints(cls)[part], fields[part].metadata
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        cls = args[0] if typing.get_origin(hint) is typing.Union else hint
+    return hint, meta
+
+
+def broadcast(dotted: str, value: Any) -> Any:
+    """A single number for a per-joint field becomes one per joint (``noise_std: 0.01`` ->
+    ``[0.01, 0.01]``); anything else is returned as it is."""
+    try:
+        _, meta = field_info(dotted)
+    except KeyError:
+        return value
+    length = meta.get("length")
+    if length and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [value] * length
+    return value
+
+
 def _kind(x: Any) -> str:
     if x is None:
         return "nothing"

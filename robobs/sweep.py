@@ -1,0 +1,361 @@
+"""Sweeps: many runs of one base scenario over axes of dotted fields, in worker processes.
+
+A sweep file (YAML)::
+
+    base: paper.yaml                 # the scenario every run starts from (relative path)
+    set: {duration: 5.0}             # fields set in every run (optional)
+    mode: grid                       # grid: every combination | random: `samples` draws
+    samples: 200                     # random mode: number of runs
+    seed: 0                          # random mode: seed of the draws
+    axes:                            # dotted field -> values (grid) or a range (random)
+      sensor.delay_steps: [0, 1, 2, 3]
+      sensor.noise_std: [0.0, 0.001]                 # one number per run: every joint
+      seed: [0, 1, 2]                                 # seeds are an axis like any other
+      plant.payload_mass: {low: 0.5, high: 5.0}       # random mode: uniform
+      sensor.counts_per_rev: {low: 256, high: 4096, integer: true}
+      reference.type: {choices: [square, sine]}
+
+Every run is a scenario of its own, so its numbers depend on its scenario (and seed) alone:
+the same sweep gives the same rows with any number of workers. A run that is invalid,
+diverges or fails is a row with that outcome, never a crashed sweep. Rows are appended to the
+CSV as runs finish (an interrupted sweep keeps them) and sorted by run index at the end.
+
+``find_boundary`` bisects one field for where a run stops meeting a metric threshold.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import metrics
+from .scenario import JOINTS, ScenarioError, broadcast, field_info, load_scenario, \
+    read_yaml_mapping
+
+#: inspect metrics in the CSV, per joint where they have one value per joint
+METRIC_COLUMNS = ("tracking_rms_rad", "tracking_max_rad", "theta_hat_final_kg",
+                  "theta_hat_error_kg", "theta_hat_settle_s", "qdot_hat_rms_error_rad_s",
+                  "tau_peak_nm", "tau_peak_time_s")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file."""
+
+    source: Path
+    base: Path
+    overrides: dict
+    mode: str
+    axes: dict
+    samples: int = 0
+    seed: int = 0
+    name: str = field(default="")
+
+    def runs(self) -> list[dict]:
+        """The axis values of every run, in run order."""
+        if self.mode == "grid":
+            keys = list(self.axes)
+            return [dict(zip(keys, combo)) for combo in
+                    itertools.product(*(self.axes[k] for k in keys))]
+        rng = np.random.default_rng(self.seed)
+        out = []
+        for _ in range(self.samples):
+            run = {}
+            for key, spec in self.axes.items():   # file order: part of the draw sequence
+                if "choices" in spec:
+                    run[key] = spec["choices"][int(rng.integers(len(spec["choices"])))]
+                elif spec.get("integer"):
+                    run[key] = int(rng.integers(spec["low"], spec["high"] + 1))
+                else:
+                    run[key] = float(rng.uniform(spec["low"], spec["high"]))
+            out.append(run)
+        return out
+
+
+def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
+    """Read and check a sweep file; ``ScenarioError`` (one line) on anything wrong. A scenario
+    file (no ``axes``) is accepted as a sweep of one run, for ``find_boundary``."""
+    path = Path(path)
+    raw = read_yaml_mapping(path, "the file must be a mapping (a sweep or a scenario)")
+    label = str(path)
+
+    def fail(key: str, message: str):
+        raise ScenarioError(f"{label}: {key}: {message}")
+
+    if "axes" not in raw:      # a plain scenario
+        return Sweep(path, path, dict(extra or {}), "grid", {}, name=path.stem)
+    allowed = {"base", "set", "mode", "samples", "seed", "axes"}
+    for key in raw:
+        if key not in allowed:
+            fail(key, f"unknown field; allowed: {', '.join(sorted(allowed))}")
+    if not isinstance(raw.get("base"), str):
+        fail("base", "required: the path of the base scenario, relative to this file")
+    base = (path.parent / raw["base"]).resolve()
+    overrides = raw.get("set") or {}
+    if not isinstance(overrides, dict):
+        fail("set", "must be a mapping of dotted fields to values")
+    mode = raw.get("mode", "grid")
+    if mode not in ("grid", "random"):
+        fail("mode", f"must be one of grid, random, got {mode!r}")
+    axes = raw["axes"]
+    if not isinstance(axes, dict) or not axes:
+        fail("axes", "must be a mapping of dotted fields to values")
+    for key, spec in axes.items():
+        try:
+            field_info(str(key))
+        except KeyError:
+            fail(f"axes.{key}", "no such scenario field")
+        if mode == "grid":
+            if not isinstance(spec, list) or not spec:
+                fail(f"axes.{key}", "must be a non-empty list of values in grid mode")
+        elif not (isinstance(spec, dict) and (("choices" in spec and isinstance(
+                spec["choices"], list) and spec["choices"]) or ("low" in spec and "high" in spec
+                                                                  and _numbers(spec)))):
+            fail(f"axes.{key}", "must be {low: x, high: y[, integer: true]} or {choices: [...]} "
+                                "in random mode")
+    samples, seed = raw.get("samples", 0), raw.get("seed", 0)
+    if mode == "random" and not (isinstance(samples, int) and samples >= 1):
+        fail("samples", f"must be an integer >= 1 in random mode, got {samples!r}")
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
+        fail("seed", f"must be an integer >= 0, got {seed!r}")
+    return Sweep(path, base, {**overrides, **(extra or {})}, mode, dict(axes), samples, seed,
+                 name=path.stem)
+
+
+def _numbers(spec: dict) -> bool:
+    ok = all(isinstance(spec[k], (int, float)) and not isinstance(spec[k], bool)
+             for k in ("low", "high"))
+    return ok and spec["low"] <= spec["high"]
+
+
+# -- running -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    index: int
+    base: str
+    overrides: dict
+    axis_values: dict
+    recording: str | None = None
+
+
+def run_job(job: Job) -> dict:
+    """One run of a sweep, as a CSV row (in a worker process)."""
+    from .runner import run
+
+    row: dict[str, Any] = {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()}}
+    start = time.perf_counter()
+    try:
+        overrides = {k: broadcast(k, v) for k, v in {**job.overrides, **job.axis_values}.items()}
+        scenario = load_scenario(job.base, overrides)
+        result = run(scenario, recording=job.recording)
+    except ScenarioError as exc:
+        return {**row, "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
+    except Exception as exc:  # a failed run is a row, never a crashed sweep
+        return {**row, "outcome": "error", "reason": f"{type(exc).__name__}: {exc}"}
+    row.update(outcome=result.outcome.value, diverged_at_s=result.diverged_at,
+               reason=result.reason or None, wall_s=round(time.perf_counter() - start, 4))
+    if result.outcome.value == "completed":
+        summary = metrics.summarize(result.time, result.signals)
+        for key in METRIC_COLUMNS:
+            value = summary[key]
+            if isinstance(value, list):
+                row.update({f"{key}[{j}]": v for j, v in enumerate(value)})
+            else:
+                row[key] = value
+    return row
+
+
+def _cell(v: Any) -> Any:
+    return json.dumps(v) if isinstance(v, (list, dict)) else v
+
+
+def columns(sweep_axes: list[str]) -> list[str]:
+    per_joint = {"tracking_rms_rad", "tracking_max_rad", "qdot_hat_rms_error_rad_s",
+                 "tau_peak_nm", "tau_peak_time_s"}
+    cols = ["run", *sweep_axes, "outcome", "diverged_at_s", "reason", "wall_s"]
+    for key in METRIC_COLUMNS:
+        cols += [f"{key}[{j}]" for j in range(JOINTS)] if key in per_joint else [key]
+    return cols
+
+
+def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
+    """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each finishes."""
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            on_row(run_job(job))
+        return
+    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    with ctx.Pool(min(workers, len(jobs))) as pool:
+        try:
+            for row in pool.imap_unordered(run_job, jobs, chunksize=max(1, len(jobs) //
+                                                                        (workers * 16))):
+                on_row(row)
+        except BaseException:
+            pool.terminate()
+            raise
+
+
+def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
+              recordings: Path | None = None, progress: "Progress | None" = None) -> list[dict]:
+    """Run every run of ``sweep``; write the CSV ``out`` row by row, sorted at the end."""
+    workers = workers or os.cpu_count() or 1
+    runs = sweep.runs()
+    if recordings is not None:
+        recordings.mkdir(parents=True, exist_ok=True)
+    jobs = [Job(k, str(sweep.base), sweep.overrides, values,
+                str(recordings / f"{sweep.name}_{k:05d}.rrd") if recordings else None)
+            for k, values in enumerate(runs)]
+    cols = columns(list(sweep.axes))
+    rows: list[dict] = []
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        writer.writeheader()
+
+        def on_row(row: dict) -> None:
+            rows.append(row)
+            writer.writerow(row)
+            f.flush()
+            if progress:
+                progress.update(len(rows), row)
+
+        run_jobs(jobs, workers, on_row)
+    rows.sort(key=lambda r: r["run"])
+    _write_sorted(out, cols, rows)
+    return rows
+
+
+def _write_sorted(out: Path, cols: list[str], rows: list[dict]) -> None:
+    tmp = out.with_name(out.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, out)
+
+
+class Progress:
+    """A one-line progress bar with rate and ETA on stderr (a line per 10 % if not a tty)."""
+
+    def __init__(self, total: int, stream=sys.stderr, width: int = 30):
+        self.total, self.stream, self.width = total, stream, width
+        self.start, self.failed, self._last_decile = time.monotonic(), 0, -1
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def update(self, done: int, row: dict) -> None:
+        self.failed += row.get("outcome") != "completed"
+        elapsed = time.monotonic() - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - done) / rate if rate > 0 else math.inf
+        filled = int(self.width * done / self.total)
+        line = (f"[{'#' * filled}{'.' * (self.width - filled)}] {done}/{self.total} runs, "
+                f"{rate:.1f} runs/s, ETA {eta:.0f} s, {self.failed} not completed")
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if done == self.total else ""))
+        elif done * 10 // self.total != self._last_decile or done == self.total:
+            self._last_decile = done * 10 // self.total
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+# -- boundary search -----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Boundary:
+    """The bracket [last value that passes, first value that fails] of a field."""
+
+    field: str
+    metric: str
+    threshold: float | None
+    passing: Any                 # the largest probed value that meets the threshold
+    failing: Any                 # the smallest probed value that does not
+    probes: tuple[dict, ...]     # every run made, as rows (field value, outcome, metric)
+    found: bool
+    message: str = ""
+
+
+def metric_value(row: dict, metric: str) -> float:
+    """A row's value of ``metric``: the max over joints for per-joint metrics, |.| for the
+    theta_hat error; inf for a run that did not complete."""
+    if row.get("outcome") != "completed":
+        return math.inf
+    if metric == "diverged":
+        return 0.0
+    values = [v for k, v in row.items() if k == metric or k.startswith(metric + "[")]
+    if not values:
+        raise KeyError(metric)
+    values = [math.inf if v is None else abs(v) if metric == "theta_hat_error_kg" else v
+              for v in values]
+    return max(values)
+
+
+def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: str = "diverged",
+                  threshold: float | None = None, workers: int | None = None,
+                  tol: float | None = None, on_probe: Callable[[dict], None] | None = None
+                  ) -> Boundary:
+    """Bracket where ``field_name`` stops meeting ``metric <= threshold`` (or stops completing,
+    for ``metric = diverged``), assuming it passes at ``lo`` and fails at ``hi``.
+
+    Each round probes ``workers`` points spread over the current bracket in parallel (bisection
+    for one worker), until the bracket is one apart (integer fields) or below ``tol``.
+    """
+    hint, _ = field_info(field_name)
+    integer = hint is int
+    workers = max(1, workers or os.cpu_count() or 1)
+    tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
+    probes: list[dict] = []
+
+    def evaluate(values: list) -> list[bool]:
+        jobs = [Job(len(probes) + k, str(sweep.base), sweep.overrides, {field_name: v})
+                for k, v in enumerate(values)]
+        rows: dict[int, dict] = {}
+        run_jobs(jobs, workers, lambda r: rows.__setitem__(r["run"], r))
+        out = []
+        for job in jobs:
+            row = rows[job.index]
+            value = metric_value(row, metric)
+            ok = value <= (threshold if threshold is not None else math.inf) and \
+                row.get("outcome") == "completed"
+            probes.append({"value": job.axis_values[field_name], "outcome": row["outcome"],
+                           "metric": value, "passes": ok, "reason": row.get("reason")})
+            if on_probe:
+                on_probe(probes[-1])
+            out.append(ok)
+        return out
+
+    if integer:
+        lo, hi = int(math.floor(lo)), int(math.ceil(hi))
+    ok_lo, ok_hi = evaluate([lo, hi])
+    if not ok_lo or ok_hi:
+        why = (f"it already fails at {field_name} = {lo}" if not ok_lo else
+               f"it still passes at {field_name} = {hi}")
+        return Boundary(field_name, metric, threshold, lo if ok_lo else None,
+                        hi if not ok_hi else None, tuple(probes), False,
+                        f"no boundary in [{lo}, {hi}]: {why}")
+    while hi - lo > tol:
+        if integer:
+            inner = sorted(set(np.linspace(lo, hi, workers + 2)[1:-1].round().astype(int))
+                           - {lo, hi})
+            points = [int(p) for p in inner] or [(lo + hi) // 2]
+        else:
+            points = list(np.linspace(lo, hi, workers + 2)[1:-1])
+        passes = evaluate(points)
+        for p, ok in zip(points, passes):
+            if ok:
+                lo = p
+            else:
+                hi = p
+                break
+    return Boundary(field_name, metric, threshold, lo, hi, tuple(probes), True)
