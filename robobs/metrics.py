@@ -49,7 +49,8 @@ def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
     if not len(outside) or outside[-1]:
         return None
     last_out = np.nonzero(outside)[0]
-    return float(time[last_out[-1] + 1]) if len(last_out) else float(time[0])
+    t = time[last_out[-1] + 1] if len(last_out) else time[0]
+    return round(float(t), 9)            # t = i * Delta without its rounding noise
 
 
 def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0) -> dict:

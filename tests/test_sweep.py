@@ -126,3 +126,15 @@ def test_sweep_file_errors(tmp_path):
     f.write_text(f"base: {PAPER}\nmode: random\naxes:\n  seed: [1, 2]\n")
     p = _cli("sweep", str(f), cwd=tmp_path)
     assert p.returncode == 2 and "in random mode" in p.stderr
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "sweeps").glob("*.yaml")), ids=lambda p: p.name)
+def test_every_sweep_file_is_valid(path):
+    import robobs
+
+    spec = sw.load_sweep(path)
+    runs = spec.runs()
+    assert len(runs) >= 200
+    for values in (runs[0], runs[-1]):
+        overrides = {k: sw.broadcast(k, v) for k, v in {**spec.overrides, **values}.items()}
+        robobs.load_scenario(spec.base, overrides)
