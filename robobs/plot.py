@@ -26,12 +26,16 @@ def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) 
         ("q (rad)", [("truth/q", "q", "C0", "-"), ("reference/q", "q_d", "k", "--")]),
         ("qdot (rad/s)", [("truth/qdot", "qdot (true)", "C0", "-"),
                           ("observer/qdot_hat", "qdot_hat (observer)", "C3", "--")]),
-        ("tau (Nm)", [("control/tau", "tau", "C2", "-")]),
+        ("tau (Nm)", [("control/tau", "tau (commanded)", "C2", "-"),
+                      ("control/tau_applied", "tau (applied)", "k", ":")]),
     ]
     for j in range(2):
         for r, (label, series) in enumerate(rows):
             ax = fig.add_subplot(grid[r, j])
             for path, name, color, style in series:
+                if path == "control/tau_applied" and (path not in s or
+                                                      (s[path] == s["control/tau"]).all()):
+                    continue                  # no torque limit reached: nothing to tell apart
                 ax.plot(t, s[path][:, j], style, color=color, lw=1.2, label=name)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
