@@ -25,13 +25,14 @@ path                        signal                                              
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
 timesteps, seed, outcome). The default layout (``blueprint``) is embedded in the file.
 
-Data is sent in columns (``send_columns``) every ``CHUNK_STEPS`` control steps and flushed to
-the file, so a run that is killed leaves a file readable up to its last chunk; ``close``
-writes the footer.
+Data is sent in columns (``send_columns``) in chunks (see ``CHUNK_STEPS``, ``CHUNK_SECONDS``),
+each flushed to the file, so a run that is killed leaves a file readable up to its last chunk;
+``close`` writes the footer.
 """
 
 from __future__ import annotations
 
+import time as _clock
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +51,11 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("control/z1", None), ("control/z2", None),
 )
 
-#: Control steps per chunk written to the file (one simulated second at Delta = 10 ms).
+#: A chunk is written once at least CHUNK_STEPS steps (one simulated second at Delta = 10 ms) and
+#: CHUNK_SECONDS of wall-clock time have passed since the last one, and at the end: a killed
+#: run loses at most about CHUNK_SECONDS of work, and a fast run pays for few chunks.
 CHUNK_STEPS = 100
+CHUNK_SECONDS = 0.25
 
 APPLICATION_ID = "robobs"
 
@@ -86,6 +90,12 @@ class Recorder:
         self._scene.log_static(self._rec)
         self._payload_mass = None
         self._sent = 0
+        self._last_write = _clock.monotonic()
+
+    def due(self, done: int) -> bool:
+        """Whether to write a chunk now, after ``done`` steps."""
+        return (done - self._sent >= CHUNK_STEPS
+                and _clock.monotonic() - self._last_write >= CHUNK_SECONDS)
 
     def event(self, step: int, time: float, text: str, level: str = "INFO") -> None:
         self._rec.set_time("step", sequence=step)
@@ -105,18 +115,19 @@ class Recorder:
         self._write_world(index, time, signals, lo, upto)
         self._sent = upto
         self._rec.flush(timeout_sec=0)   # start writing this chunk to the file now
+        self._last_write = _clock.monotonic()
 
     def _write_world(self, index, time, signals, lo: int, upto: int) -> None:
         scene, rec = self._scene, self._rec
         for root, path_ in (("world/arm", "truth/q"), ("world/ghost", "reference/q")):
             pos, quat = scene.poses(signals[path_][lo:upto])
-            for k, name in enumerate(scene.names):
-                rec.send_columns(f"{root}/{name}", indexes=index, columns=rr.Transform3D.columns(
-                    translation=pos[:, k], quaternion=quat[:, k]))
+            for b in scene.moving:
+                rec.send_columns(f"{root}/{scene.path[b]}", indexes=index,
+                                 columns=rr.Transform3D.columns(translation=pos[:, b - 1],
+                                                                quaternion=quat[:, b - 1]))
             if root == "world/arm":
-                tip = pos[:, scene.names.index("payload")]
-                rec.send_columns("world/trail", indexes=index,
-                                 columns=rr.Points3D.columns(positions=tip))
+                rec.send_columns("world/trail", indexes=index, columns=rr.Points3D.columns(
+                    positions=pos[:, scene.payload_body - 1]))
         mass = signals["truth/payload_mass"][lo:upto, 0]
         for i in np.nonzero(np.r_[mass[0] != self._payload_mass, mass[1:] != mass[:-1]])[0]:
             rec.set_time("step", sequence=lo + int(i))

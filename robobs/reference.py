@@ -67,10 +67,15 @@ def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]
     a = spec.filter_pole
     r = command(spec, np.arange(steps) * dt)
     ad, bd = filter_matrices(a, dt)
-    x = np.zeros((steps, 2, r.shape[1]))  # (step, [q_d, qdot_d], joint)
-    x[0, 0] = spec.start
-    for i in range(steps - 1):
-        x[i + 1] = ad @ x[i] + bd[:, None] * r[i]
-    qd, qdot_d = x[:, 0], x[:, 1]
+    (a11, a12), (a21, a22) = ad.tolist()
+    b1, b2 = bd.tolist()
+    qd, qdot_d = np.empty_like(r), np.empty_like(r)
+    for j in range(r.shape[1]):          # the recurrence on floats: numpy per step is slower
+        x1, x2, rj = float(spec.start[j]), 0.0, r[:, j].tolist()
+        col1, col2 = [0.0] * steps, [0.0] * steps
+        for i in range(steps):
+            col1[i], col2[i] = x1, x2
+            x1, x2 = a11 * x1 + a12 * x2 + b1 * rj[i], a21 * x1 + a22 * x2 + b2 * rj[i]
+        qd[:, j], qdot_d[:, j] = col1, col2
     qddot_d = a * a * (r - qd) - 2.0 * a * qdot_d
     return qd, qdot_d, qddot_d

@@ -168,7 +168,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 event(i, "M_hat(q) is positive definite again" if definite else
                       f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)",
                       "INFO" if definite else "WARN")
-            if recorder and done % CHUNK_STEPS == 0:
+            if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
                 recorder.write(time, buf, done)
             if i == n - 1:
                 break

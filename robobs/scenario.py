@@ -239,7 +239,8 @@ class Scenario:
         return out
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)   # libyaml: 10x faster
+        return yaml.dump(self.to_dict(), Dumper=dumper, sort_keys=False)
 
 
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:

@@ -1,9 +1,10 @@
 """The arm in 3D for the recording: MuJoCo's own geometry and body poses, as Rerun entities.
 
-``world/arm/<body>`` carries each body's pose at every control step (a ``Transform3D``), with its
-geoms as static children; ``world/ghost/<body>`` the same for the desired pose q_d, drawn
-faint; ``world/trail`` the payload's position (the blueprint shows its last seconds as a
-trail). Poses come from ``mj_kinematics`` on a scratch ``MjData`` at the recorded joint
+``world/arm/<body>`` carries the pose of each body with a joint at every control step (a
+``Transform3D``), with its geoms as static children; a body without joints (the point masses
+``tip1`` and ``payload``) is a static child of its parent's entity at its fixed offset.
+``world/ghost/...`` is the same for the desired pose q_d, drawn faint; ``world/trail`` the
+payload's position (the blueprint shows its last seconds as a trail). Poses come from ``mj_kinematics`` on a scratch ``MjData`` at the recorded joint
 angles: after ``mj_step`` the plant's own ``xpos`` still lag one substep behind ``qpos``.
 MuJoCo quaternions are w, x, y, z; Rerun's are x, y, z, w.
 """
@@ -31,22 +32,37 @@ class ArmScene:
         self._data = mujoco.MjData(model)
         self.payload_body = payload_body = model.body("payload").id
         self._ref_mass = float(model.body_mass[payload_body])   # the MJCF's: drawn at its size
-        self.names = [model.body(b).name or f"body{b}" for b in range(1, model.nbody)]
         self._payload_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == payload_body]
         self._payload_radius = {g: float(model.geom_size[g, 0]) for g in self._payload_geoms}
+        # entity path below the root of every body; the ones with joints move
+        self.path: dict[int, str] = {}
+        self.moving: list[int] = []
+        for b in range(1, model.nbody):
+            name = model.body(b).name or f"body{b}"
+            parent = int(model.body_parentid[b])
+            if model.body_jntnum[b] > 0 or parent == 0:
+                self.path[b] = name
+                self.moving.append(b)
+            else:
+                self.path[b] = f"{self.path[parent]}/{name}"
 
     def log_static(self, rec: rr.RecordingStream) -> None:
-        """Every geom once, in its body's frame, for the arm and its ghost."""
+        """Every geom once, in its body's frame, for the arm and its ghost; the fixed offsets
+        of bodies without joints."""
+        m = self.model
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for root, rgba in (("world/arm", None), ("world/ghost", _GHOST_RGBA)):
-            for body, name in enumerate(self.names, start=1):
-                for g in np.nonzero(self.model.geom_bodyid == body)[0]:
+            for b, path in self.path.items():
+                if b not in self.moving:
+                    rec.log(f"{root}/{path}", rr.Transform3D(
+                        translation=m.body_pos[b], quaternion=wxyz_to_xyzw(m.body_quat[b])),
+                        static=True)
+                for g in np.nonzero(m.geom_bodyid == b)[0]:
                     if g in self._payload_geoms and root == "world/arm":
                         continue  # drawn in proportion to the true mass, see payload()
                     shape = self._shape(int(g), rgba)
                     if shape is not None:
-                        rec.log(f"{root}/{name}/{self.model.geom(g).name or g}", shape,
-                                static=True)
+                        rec.log(f"{root}/{path}/{m.geom(g).name or g}", shape, static=True)
 
     def payload(self, mass: float) -> dict[str, rr.Ellipsoids3D]:
         """The payload's geoms with their volume in proportion to ``mass`` (kg)."""
@@ -54,13 +70,14 @@ class ArmScene:
         out = {}
         for g in self._payload_geoms:
             r = self._payload_radius[g] * np.cbrt(mass / self._ref_mass)
-            out[f"world/arm/{self.names[self.payload_body - 1]}/{m.geom(g).name or g}"] = (
+            out[f"world/arm/{self.path[self.payload_body]}/{m.geom(g).name or g}"] = (
                 rr.Ellipsoids3D(centers=[m.geom_pos[g]], half_sizes=[[r, r, r]],
                                 colors=[_MASS_RGBA], fill_mode="solid"))
         return out
 
     def poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Body positions (steps, bodies, 3) and x, y, z, w quaternions (steps, bodies, 4)."""
+        """World positions (steps, nbody - 1, 3) and x, y, z, w quaternions (steps, nbody - 1,
+        4) of every body but the world, index b - 1 for body b."""
         m, d = self.model, self._data
         pos = np.empty((len(q), m.nbody, 3))
         quat = np.empty((len(q), m.nbody, 4))

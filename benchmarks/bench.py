@@ -1,0 +1,175 @@
+"""Speed of the testbench, as ratios against raw MuJoCo stepping measured in the same process.
+
+    python benchmarks/bench.py loop  [--json] [--repeat N]
+    python benchmarks/bench.py cli   [--json] [--repeat N]
+    python benchmarks/bench.py sweep [--json] [--runs N]
+    python benchmarks/bench.py all   [--json]
+
+loop:  the paper scenario (20 s) in one process, median of --repeat runs: raw MuJoCo physics
+       alone (same model, integrator and substeps, the run's torques replayed with mj_step),
+       the full loop without recording, the full loop with recording; ratios loop/physics.
+cli:   the whole `robobs run scenarios/paper.yaml` process against a bare
+       `python -c "import mujoco, numpy, rerun, yaml"`, in alternating runs; the ratio.
+sweep: runs per second of a sweep of --runs paper-scenario runs without recordings, at 1 and
+       2 workers.
+Each reports the trajectory error against the scipy reference integration of eq. (38)
+(robobs.ode_plant), so a speed-up that costs accuracy shows at once.
+
+These are measurements, not tests: nothing here fails on a slow machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+import robobs
+from robobs import sweep as sw
+from robobs.ode_plant import ODEPlant
+from robobs.plant import MujocoPlant
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper.yaml"
+
+
+def _median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def reference_error(result) -> dict:
+    """Max |q - q_ref| (rad) and |theta_hat - ref| (kg) against the scipy reference."""
+    s = result.scenario
+    ref = robobs.run(s, plant=ODEPlant(s, m1=1.0, l1=1.0, l2=1.0))
+    return {"max_q_err": float(np.max(np.abs(result["truth/q"] - ref["truth/q"]))),
+            "max_theta_hat_err": float(np.max(np.abs(result["observer/theta_hat"]
+                                                     - ref["observer/theta_hat"])))}
+
+
+def bench_loop(repeat: int) -> dict:
+    scenario = robobs.load_scenario(PAPER)
+    result = robobs.run(scenario)
+    torques = [tuple(t) for t in result["control/tau"][:-1].tolist()]
+
+    def physics():
+        plant = MujocoPlant(scenario)      # same model, integrator, timestep, substeps
+        m, d, n = plant.model, plant.data, plant.substeps
+        for tau in torques:
+            d.ctrl[0], d.ctrl[1] = tau
+            mujoco.mj_step(m, d, n)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "paper.rrd"
+        physics_s = _median_time(physics, repeat)
+        loop_s = _median_time(lambda: robobs.run(scenario), repeat)
+        loop_recording_s = _median_time(lambda: robobs.run(scenario, recording=out), repeat)
+    return {"benchmark": "loop", "scenario": str(PAPER.relative_to(ROOT)), "repeat": repeat,
+            "steps": scenario.steps, "integrator": MujocoPlant(scenario).integrator,
+            "physics_substeps": scenario.physics_substeps,
+            "physics_s": physics_s, "loop_s": loop_s, "loop_recording_s": loop_recording_s,
+            "loop_over_physics": loop_s / physics_s,
+            "loop_recording_over_physics": loop_recording_s / physics_s,
+            **reference_error(result)}
+
+
+def bench_cli(repeat: int) -> dict:
+    bare_cmd = [sys.executable, "-c", "import mujoco, numpy, rerun, yaml"]
+    robobs_cmd = [sys.executable, "-m", "robobs.cli", "run", str(PAPER)]
+    bare, full = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = robobs_cmd + ["-o", str(Path(tmp) / "paper.rrd")]
+        for _ in range(repeat):                      # alternating, so drift hits both alike
+            for cmd_, times in ((bare_cmd, bare), (cmd, full)):
+                start = time.perf_counter()
+                subprocess.run(cmd_, check=True, capture_output=True, cwd=tmp)
+                times.append(time.perf_counter() - start)
+        data = robobs.read_recording(Path(tmp) / "paper.rrd")
+    scenario = robobs.load_scenario(PAPER)
+    ref = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0))
+    return {"benchmark": "cli", "repeat": repeat, "bare_import_s": statistics.median(bare),
+            "robobs_run_s": statistics.median(full),
+            "ratio": statistics.median(full) / statistics.median(bare),
+            "max_q_err": float(np.max(np.abs(data["truth/q"] - ref["truth/q"])))}
+
+
+def bench_sweep(runs: int) -> dict:
+    spec = sw.Sweep(PAPER, PAPER, {}, "grid", {"seed": list(range(runs))}, name="bench")
+    out: dict = {"benchmark": "sweep", "runs": runs}
+    single = sw.run_job(sw.Job(0, str(PAPER), {}, {"seed": 0}))
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers in (1, 2):
+            start = time.perf_counter()
+            rows = sw.run_sweep(spec, Path(tmp) / f"w{workers}.csv", workers)
+            elapsed = time.perf_counter() - start
+            out[f"runs_per_s_{workers}_workers"] = runs / elapsed
+            # every run is the paper scenario (no noise: the seed changes nothing): each row's
+            # metrics must equal the single run's, bit for bit
+            same = all(r.get(k) == single.get(k) for r in rows for k in single
+                       if k not in ("run", "seed", "wall_s"))
+            out[f"rows_equal_single_run_{workers}_workers"] = same
+    result = robobs.run(robobs.load_scenario(PAPER))
+    out.update(reference_error(result))
+    return out
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "mujoco": mujoco.__version__, "robobs": robobs.__version__}
+
+
+def _table(result: dict) -> str:
+    width = max(len(k) for k in result)
+    lines = []
+    for k, v in result.items():
+        if isinstance(v, float):
+            v = f"{v:.3e}" if "err" in k else f"{v:.3f}"
+        lines.append(f"{k:<{width}}  {v}")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("which", choices=["loop", "cli", "sweep", "all"])
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--repeat", type=int, default=5, help="runs per measurement (median)")
+    p.add_argument("--runs", type=int, default=200, help="runs in the sweep benchmark")
+    args = p.parse_args()
+    todo = ["loop", "cli", "sweep"] if args.which == "all" else [args.which]
+    results = {}
+    for name in todo:
+        results[name] = {"loop": lambda: bench_loop(args.repeat), "cli": lambda: bench_cli(args.repeat),
+                         "sweep": lambda: bench_sweep(args.runs)}[name]()
+    if args.json:
+        obj = results[todo[0]] if len(todo) == 1 else results
+        print(json.dumps({**obj, "machine": machine()} if len(todo) == 1 else
+                         {**obj, "machine": machine()}, indent=2))
+    else:
+        print("machine: " + ", ".join(f"{k} {v}" for k, v in machine().items()))
+        for name, result in results.items():
+            print(f"\n[{name}]\n{_table(result)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
