@@ -24,7 +24,7 @@ _COLORS = {"truth/q": [31, 119, 180], "truth/qdot": [31, 119, 180],
            "observer/qdot_hat": [214, 39, 40], "observer/theta_hat": [214, 39, 40],
            "truth/payload_mass": [170, 170, 170], "control/tau": [44, 160, 44],
            "control/tau_applied": [23, 90, 23],
-           "control/z1": [31, 119, 180], "control/z2": [255, 127, 14]}
+           "control/z1": [31, 119, 180], "control/z2": [255, 127, 14], "analysis/lyapunov": [148, 103, 189]}
 
 
 def series_style(path: str, joints: tuple[str, ...], width: int | None) -> rr.SeriesLines:
@@ -63,6 +63,8 @@ def default_blueprint(joints: tuple[str, ...]) -> rrb.Blueprint:
              for j in range(len(joints))]
     plots.append(rrb.TimeSeriesView(name="payload: theta_hat vs true (kg)", origin="/",
                                     contents=["/observer/theta_hat", "/truth/payload_mass"]))
+    plots.append(rrb.TimeSeriesView(name="Lyapunov function V of (30)", origin="/",
+                                    contents=["/analysis/lyapunov"]))
     trail = rrb.VisibleTimeRanges(
         timeline="time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_SECONDS),
         end=rrb.TimeRangeBoundary.cursor_relative())

@@ -8,6 +8,8 @@
   robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR]
   robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
                [--range LO HI]
+  robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR]
+  robobs check SCENARIO.yaml [--omega-max W] [--margin F]
 
 Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
 2 bad input (one line on stderr; nothing written), 3 an internal error (a bug).
@@ -31,7 +33,7 @@ import yaml
 from . import metrics
 from .export import write_csv
 from .readback import RecordingData, RecordingError, read_recording
-from .runner import Outcome, run
+from .runner import ORACLES, Outcome, run
 from .scenario import ScenarioError, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -93,6 +95,21 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--tol", type=float, default=None,
                    help="stop when the bracket is this narrow (default 1 for integers, "
                         "range/1000 otherwise)")
+    cc = sub.add_parser("compare-controllers", help="the same plant, sensor, reference and "
+                                                   "events under several controllers")
+    cc.add_argument("scenario", type=Path)
+    cc.add_argument("--controllers", required=True, help="comma-separated controller types")
+    cc.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
+                    help="directory for one recording per controller (default runs/)")
+    cc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    cc.add_argument("--after", type=float, default=2.0, metavar="S")
+    ck = sub.add_parser("check", help="Theorem 1 and condition (37) for a scenario")
+    ck.add_argument("scenario", type=Path)
+    ck.add_argument("--omega-max", type=float, default=None, metavar="W",
+                    help="rad/s, the velocity bound of (2) (default: from the reference)")
+    ck.add_argument("--margin", type=float, default=0.2,
+                    help="margin on the reference's largest speed (default 0.2)")
+    ck.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     return p
 
 
@@ -119,6 +136,9 @@ def cmd_run(args) -> int:
         raise RecordingError(f"{out}: the recording must be a .rrd file")
     result = run(scenario, recording=out)
     t, s = result.time, result.signals
+    if scenario.controller.type in ORACLES:
+        print(f"ORACLE baseline: {scenario.controller.type} is given the true velocity and "
+              f"payload")
     print(f"{scenario.name}: {result.outcome.value}, {len(t)} steps, "
           f"{t[-1] if len(t) else 0:.2f} s simulated, real-time factor "
           f"{result.realtime_factor:.0f}x")
@@ -158,6 +178,8 @@ def describe(data: RecordingData, after: float) -> dict:
         "last_time_s": float(data.time[-1]) if len(data.time) else None,
         "duration_s": scenario.get("duration"),
         "seed": info.get("seed"),
+        "controller": info.get("controller"),
+        "oracle": bool(info.get("oracle", False)),
         "integrator": info.get("integrator"),
         "physics_timestep_s": info.get("physics_timestep"),
         "control_period_s": info.get("control_period"),
@@ -182,6 +204,8 @@ def cmd_inspect(args) -> int:
         print(f"  WARNING: the file has no footer: the run was cut short; read up to step "
               f"{d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of {d['duration_s']} s")
     print(f"  outcome: {outcome}")
+    print(f"  controller: {d['controller']}" + ("  (ORACLE baseline: given the true velocity "
+                                                "and payload)" if d["oracle"] else ""))
     print(f"  {d['steps']} steps, t = 0 .. {d['last_time_s']:.2f} s; integrator "
           f"{d['integrator']}, physics timestep {d['physics_timestep_s']} s, control period "
           f"{d['control_period_s']} s, seed {d['seed']}")
@@ -330,6 +354,94 @@ def _boundary(args, spec) -> int:
     return EXIT_OK
 
 
+def cmd_compare_controllers(args) -> int:
+    from .baselines import DEFAULTS
+    from .scenario import ControllerSpec
+    import typing
+
+    label = str(args.scenario)
+    overrides = parse_overrides(args.overrides, label)
+    base = load_scenario(args.scenario, overrides)
+    kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
+    known = [typing.get_args(typing.get_type_hints(c)["type"])[0]
+             for c in typing.get_args(ControllerSpec)]
+    for k in kinds:
+        if k not in known + [NON_ADAPTIVE]:
+            raise ScenarioError(f"--controllers {k}: must be among "
+                                f"{', '.join(known + [NON_ADAPTIVE])}")
+    out_dir = args.output or Path("runs")
+    own = base.to_dict()["controller"]
+    shared = {key: own[key] for key in ("known", "K", "Gamma", "qdot_hat0", "theta_hat0")
+              if key in own}
+    rows = []
+    for kind in kinds:
+        if kind == NON_ADAPTIVE:       # a setting of the paper's controller, not a copy
+            if own["type"] != "observer_backstepping":
+                raise ScenarioError(f"--controllers {kind}: needs an observer_backstepping "
+                                    f"controller in the scenario")
+            block = {**own, "Gamma": 0.0}
+        else:
+            block = own if own["type"] == kind else _baseline_block(kind, shared, DEFAULTS)
+        scenario = load_scenario(args.scenario, {**overrides, "controller": block})
+        out = out_dir / f"{base.name}_{kind}.rrd"
+        result = run(scenario, recording=out)
+        m = metrics.summarize(result.time, result.signals, args.after)
+        rows.append((kind, result, m, out))
+    rows.sort(key=lambda r: max(r[2]["tracking_rms_rad"]) if r[1].outcome is Outcome.COMPLETED
+              and None not in r[2]["tracking_rms_rad"] else math.inf)
+    print(f"{base.name}: {len(rows)} controllers, same plant, sensor, reference and events; "
+          f"sorted by RMS tracking error over t >= {args.after:g} s")
+    print(f"  {'controller':40s} {'outcome':10s} {'RMS error (rad)':18s} {'max error (rad)':18s} "
+          f"{'theta_hat end':14s} {'peak |tau| (Nm)':16s}")
+    for kind, result, m, out in rows:
+        name = kind + (" (ORACLE)" if kind in ORACLES else "")
+        print(f"  {name:40s} {result.outcome.value:10s} {_pair(m['tracking_rms_rad']):18s} "
+              f"{_pair(m['tracking_max_rad']):18s} {_num(m['theta_hat_final_kg'], '.4f'):14s} "
+              f"{_pair(m['tau_peak_nm'], '.1f'):16s}")
+    print("  recordings: " + ", ".join(str(r[3]) for r in rows))
+    if any(k in ORACLES for k in kinds):
+        print("  ORACLE: given the true velocity and payload; a bound, not a competitor")
+    return EXIT_OK
+
+
+#: in compare-controllers: the scenario's observer_backstepping controller with Gamma = 0, the
+#: non-adaptive scheme of Lim, Dawson and Anderson (1996) that the paper extends
+NON_ADAPTIVE = "observer_backstepping_nonadaptive"
+
+
+def _baseline_block(kind: str, shared: dict, defaults: dict) -> dict:
+    block = {"type": kind, "known": shared["known"], **defaults.get(kind, {})}
+    if kind == "erlic_lu_pd":
+        block.update({k: shared[k] for k in ("K", "Gamma", "qdot_hat0", "theta_hat0")
+                      if k in shared})
+    if kind == "pd_gravity":
+        block["gravity_payload"] = shared.get("theta_hat0")
+    return block
+
+
+def _pair(x, fmt: str = ".4f") -> str:
+    return ", ".join(_num(v, fmt) for v in x)
+
+
+def cmd_check(args) -> int:
+    from . import stability
+
+    scenario = load_scenario(args.scenario, parse_overrides(args.overrides, str(args.scenario)))
+    checks = stability.evaluate(scenario, args.omega_max, args.margin)
+    print(f"{scenario.name}: the stability conditions of Calugi, Robertsson, Johansson (2002)")
+    width = max(len(c.name) for c in checks)
+    for c in checks:
+        mark = {True: "holds", False: "FAILS", None: ""}[c.holds]
+        print(f"  {c.name:<{width}}  {c.value:<22s} {mark:6s} {c.meaning}")
+    failed = [c.name for c in checks if c.holds is False]
+    if failed:
+        print(f"verdict: the sufficient conditions do NOT hold ({', '.join(failed)}); the "
+              f"proof does not cover this scenario (it may still work: see a run)")
+        return EXIT_DIVERGED
+    print("verdict: every condition holds")
+    return EXIT_OK
+
+
 def _vec(x, unit: str, fmt: str = ".4g") -> str:
     return "[" + ", ".join(_num(v, fmt) for v in x) + f"] {unit}"
 
@@ -343,7 +455,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     args = _parser().parse_args(argv)
     commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
-                "compare": cmd_compare, "plot": cmd_plot, "sweep": cmd_sweep}
+                "compare": cmd_compare, "plot": cmd_plot, "sweep": cmd_sweep,
+                "compare-controllers": cmd_compare_controllers, "check": cmd_check}
     try:
         return commands[args.command](args)
     except (ScenarioError, RecordingError) as exc:

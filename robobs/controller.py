@@ -13,7 +13,7 @@ from typing import NamedTuple, Protocol
 from .arm import Trig, TwoLinkArm
 from .backstepping import BacksteppingGains, BacksteppingLaw
 from .observer import AdaptiveObserver
-from .scenario import Controller as ControllerSpec
+from .scenario import ControllerSpec
 
 
 class ReferenceSample(NamedTuple):
@@ -26,20 +26,30 @@ class ReferenceSample(NamedTuple):
 
 
 class Controller(Protocol):
-    """One control step: measurement in, torque out; ``signals`` for the recording."""
+    """One control step: measurement in, torque out; ``signals`` for the recording
+    (``observer/qdot_hat``, ``observer/theta_hat``, ``control/z1``, ``control/z2``; NaN where a
+    controller has no such quantity). ``oracle`` is True only for a baseline that the runner
+    hands ground truth through ``observe_truth(qdot, payload_mass)`` before each step."""
+
+    oracle: bool
 
     def step(self, t: float, y: tuple[float, float], ref: ReferenceSample
              ) -> tuple[float, float]: ...
 
     def signals(self) -> dict[str, tuple[float, ...]]: ...
 
+    def inertia_definite(self) -> bool: ...
+
 
 class ObserverBackstepping:
     """The discrete observer (64)-(65) feeding the backstepping law (21).
 
     At step i: the observer advances to v_hat(i), theta_hat(i) from y(i) and step i-1; the law
-    gives tau(i); psi(i), phi(i) are formed with theta_hat(i) for the next step.
+    gives tau(i); psi(i), phi(i) are formed with theta_hat(i) for the next step. With
+    ``Gamma = 0`` it is the non-adaptive scheme of Lim, Dawson and Anderson (1996).
     """
+
+    oracle = False
 
     def __init__(self, spec: ControllerSpec, dt: float):
         k = spec.known
@@ -80,6 +90,10 @@ class ObserverBackstepping:
 
 def make_controller(spec: ControllerSpec, dt: float) -> Controller:
     """The controller named by ``spec.type``, from its spec and the control period only."""
-    if spec.type == "observer_backstepping":
-        return ObserverBackstepping(spec, dt)
-    raise ValueError(f"unknown controller type {spec.type!r}")
+    from . import baselines
+
+    kinds = {"observer_backstepping": ObserverBackstepping,
+             "pd_gravity": baselines.PDGravityController,
+             "erlic_lu_pd": baselines.ErlicLuPDController,
+             "computed_torque_true_velocity": baselines.ComputedTorqueOracle}
+    return kinds[spec.type](spec, dt)

@@ -19,6 +19,7 @@ path                        signal                                              
 ``control/tau_applied``     torque the plant applied (after its limits), Nm     joints
 ``control/z1``              z1 = q - q_d (14), rad                              joints
 ``control/z2``              z2 = v_hat - alpha1 (15), rad/s                     joints
+``analysis/lyapunov``       V of (30) from ground truth (see ``analysis``)      1
 ==========================  ==================================================  ======
 
 ``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
@@ -49,6 +50,7 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("observer/qdot_hat", None), ("observer/theta_hat", 1),
     ("control/tau", None), ("control/tau_applied", None),
     ("control/z1", None), ("control/z2", None),
+    ("analysis/lyapunov", 1),
 )
 
 #: A chunk is written once at least CHUNK_STEPS steps (one simulated second at Delta = 10 ms) and

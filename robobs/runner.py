@@ -13,6 +13,7 @@ A run stops at the first non-finite or runaway value, or MuJoCo warning, and rep
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time as wallclock
@@ -24,12 +25,17 @@ import numpy as np
 import rerun
 
 from . import __version__, reference
-from .arm import SingularMatrixError
+from .analysis import lyapunov
+from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
 from .plant import MujocoPlant, PlantError, captured_warnings
 from .recording import CHUNK_STEPS, SIGNALS, Recorder
 from .scenario import Scenario
 from .sensor import PositionSensor
+
+
+#: controller types given ground truth (marked as oracle baselines everywhere)
+ORACLES = ("computed_torque_true_velocity",)
 
 
 class Outcome(enum.Enum):
@@ -128,6 +134,15 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
     pending = sorted(scenario.events, key=lambda e: e.time)   # payload changes, by time
     saturated = [False] * len(plant.joint_names)
+    oracle = bool(getattr(controller, "oracle", False))
+    arm = TwoLinkArm(**dataclasses.asdict(scenario.controller.known))
+
+    def analysed(upto: int) -> None:          # V of (30) from ground truth, for rows not done yet
+        lo = analysed.done
+        buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(scenario.controller, arm, buf, lo, upto)
+        analysed.done = upto
+
+    analysed.done = 0
     definite, done, failure = True, 0, None
     start = wallclock.perf_counter()
     try:
@@ -136,9 +151,11 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 change = pending.pop(0)
                 event(i, f"payload {plant.payload_mass:g} -> {change.payload_mass:g} kg", "WARN")
                 plant.set_payload_mass(change.payload_mass)
-            q, qdot = plant.truth_state()                # ground truth: to the log only
+            q, qdot = plant.truth_state()                # ground truth: to the log only ...
             y = sensor.measure(plant.measure())
             ref = refs[i]
+            if oracle:                                   # ... and to a marked oracle baseline
+                controller.observe_truth(qdot, plant.payload_mass)
             try:
                 tau = controller.step(i * dt, y, ref)
             except SingularMatrixError as exc:
@@ -152,9 +169,9 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 raise _Diverged(i, f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
                                    f"divergence.max_theta_hat = {max_theta:g}")
             applied = plant.applied(tau)
-            table[i] = (*q, *qdot, plant.payload_mass, *y, *ref.q, *ref.qdot, *ref.qddot,
+            table[i, :-1] = (*q, *qdot, plant.payload_mass, *y, *ref.q, *ref.qdot, *ref.qddot,
                         *sig["observer/qdot_hat"], theta_hat, *tau, *applied,
-                        *sig["control/z1"], *sig["control/z2"])               # SIGNALS order
+                        *sig["control/z1"], *sig["control/z2"])    # SIGNALS order; V below
             if applied != tau or any(saturated):       # saturation starts or ends: an event
                 for j, name in enumerate(plant.joint_names):
                     if (applied[j] != tau[j]) != saturated[j]:
@@ -169,6 +186,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                       f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)",
                       "INFO" if definite else "WARN")
             if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
+                analysed(done)
                 recorder.write(time, buf, done)
             if i == n - 1:
                 break
@@ -184,6 +202,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     except _Diverged as exc:
         failure = exc
     wall = wallclock.perf_counter() - start
+    analysed(done)
     signals = {path: np.ascontiguousarray(values[:done]) for path, values in buf.items()}
     if failure is None:
         outcome, diverged_at, reason = Outcome.COMPLETED, None, ""
@@ -204,7 +223,9 @@ def _run_info(scenario: Scenario, plant) -> dict:
             "integrator": getattr(plant, "integrator", type(plant).__name__),
             "control_period": scenario.control_period,
             "physics_timestep": scenario.physics_timestep,
-            "physics_substeps": scenario.physics_substeps}
+            "physics_substeps": scenario.physics_substeps,
+            "controller": scenario.controller.type,
+            "oracle": scenario.controller.type in ORACLES}
 
 
 def _fmt(x: np.ndarray) -> str:

@@ -183,6 +183,55 @@ class Controller:
 
 
 @dataclass(frozen=True)
+class PDGravity:
+    """A practitioner's baseline: PD on a low-pass-filtered finite difference of the measured
+    positions, plus gravity compensation with a nominal payload."""
+
+    type: Literal["pd_gravity"] = _field("controller kind")
+    known: Known = _field("the parameters of eq. (38) the controller knows")
+    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS)
+    Kd: Vector = _field("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS)
+    velocity_filter: float = _field("1/s, cutoff of the first-order low-pass on the finite "
+                                    "difference (y(i) - y(i-1)) / Delta", check="positive")
+    gravity_payload: Optional[float] = _field("kg, the payload assumed in the gravity term G(q); "
+                                              "none: no gravity compensation", default=None)
+
+
+@dataclass(frozen=True)
+class ErlicLuPD:
+    """The reduced-order adaptive observer (64)-(65) feeding a PD law with the estimated gravity
+    term (Erlic and Lu, IEEE T-RA 11(2), 1995: the paper's reference [1])."""
+
+    type: Literal["erlic_lu_pd"] = _field("controller kind")
+    known: Known = _field("the parameters of eq. (38) the controller knows")
+    K: Vector = _field("1/s, observer gain of (64)", check="positive", length=JOINTS)
+    Gamma: float = _field("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
+    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS)
+    Kd: Vector = _field("Nm s/rad, derivative gains on qdot_d - v_hat", check="nonnegative",
+                        length=JOINTS)
+    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS)
+    theta_hat0: float = _field("kg, initial payload estimate")
+    adaptation: Adaptation = _field("the adaptation law and its robust options",
+                                    default=Adaptation())
+
+
+@dataclass(frozen=True)
+class ComputedTorqueOracle:
+    """The ideal reference: computed torque given the TRUE velocity and payload (an oracle
+    baseline; the only controller allowed ground truth)."""
+
+    type: Literal["computed_torque_true_velocity"] = _field("controller kind")
+    known: Known = _field("the parameters of eq. (38) besides the payload")
+    Kp: Vector = _field("1/s^2, position gains of the error dynamics", check="nonnegative",
+                        length=JOINTS)
+    Kd: Vector = _field("1/s, velocity gains of the error dynamics", check="nonnegative",
+                        length=JOINTS)
+
+
+ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOracle]
+
+
+@dataclass(frozen=True)
 class Reference:
     """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
 
@@ -214,7 +263,7 @@ class Scenario:
                                    check="positive")
     physics_substeps: int = _field("MuJoCo steps per control period", check="at least 1")
     plant: Plant = _field("the true plant")
-    controller: Controller = _field("the controller")
+    controller: ControllerSpec = _field("the controller; its fields depend on its type")
     reference: Reference = _field("the reference generator")
     seed: int = _field("seed of every random generator", check="nonnegative", default=0)
     sensor: Sensor = _field("the measurement", default=Sensor())
@@ -389,6 +438,12 @@ class _Parser:
 
     def value(self, hint: Any, raw: Any, name: str, meta: Any) -> Any:
         origin, args = typing.get_origin(hint), typing.get_args(hint)
+        if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
+            kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
+            kind = raw.get("type") if isinstance(raw, dict) else None
+            if kind not in kinds:
+                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got {kind!r}")
+            return self.build(kinds[kind], raw, name + ".")
         if origin is typing.Union:  # Optional[X]
             if raw is None:
                 return None
@@ -478,7 +533,8 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
         parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
                                              "sensor.counts_per_rev, not both")
-    bounds = s.controller.adaptation.theta_bounds
+    adaptation = getattr(s.controller, "adaptation", None)
+    bounds = adaptation.theta_bounds if adaptation else None
     if bounds is not None and not bounds[0] < bounds[1]:
         parser.fail("controller.adaptation.theta_bounds", f"must be [lo, hi] with lo < hi, "
                                                           f"got {list(bounds)}")
@@ -492,19 +548,25 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
 
 def field_info(dotted: str) -> tuple[Any, Any]:
     """(type hint, metadata) of a dotted scenario field, e.g. ``sensor.noise_std``; KeyError if
-    there is no such field."""
-    cls: Any = Scenario
-    hint, meta = None, None
-    for part in dotted.split("."):
+    there is no such field (for the controller: in any controller type)."""
+    def walk(cls: Any, parts: list[str]) -> tuple[Any, Any]:
         if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
             raise KeyError(dotted)
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
-        if part not in fields:
+        if parts[0] not in fields:
             raise KeyError(dotted)
-        hint, meta = typing.get_type_hints(cls)[part], fields[part].metadata
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        cls = args[0] if typing.get_origin(hint) is typing.Union else hint
-    return hint, meta
+        hint, meta = typing.get_type_hints(cls)[parts[0]], fields[parts[0]].metadata
+        if len(parts) == 1:
+            return hint, meta
+        options = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+        for option in options:          # Optional[X] or a union of controller types
+            try:
+                return walk(option, parts[1:])
+            except KeyError:
+                pass
+        raise KeyError(dotted)
+
+    return walk(Scenario, dotted.split("."))
 
 
 def broadcast(dotted: str, value: Any) -> Any:

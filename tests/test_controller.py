@@ -5,6 +5,7 @@ import inspect
 
 import mujoco
 import numpy as np
+import pytest
 
 from robobs import controller as controller_mod
 from robobs import plant as plant_mod
@@ -85,42 +86,84 @@ def test_controller_output_is_a_function_of_time_measurements_and_reference(pape
 
 
 def test_the_controller_is_built_without_the_plant():
+    import typing
+
     params = list(inspect.signature(make_controller).parameters)
     assert params == ["spec", "dt"]
     hints = inspect.get_annotations(make_controller, eval_str=True)
-    assert hints["spec"] is scenario_mod.Controller
-    assert "payload" not in " ".join(f.name for f in
-                                     scenario_mod.dataclasses.fields(scenario_mod.Controller))
+    assert hints["spec"] == scenario_mod.ControllerSpec
+    for spec in typing.get_args(scenario_mod.ControllerSpec):   # no true payload in any spec
+        names = {f.name for f in scenario_mod.dataclasses.fields(spec)}
+        assert not names & {"payload_mass", "plant", "qdot0", "q0"}, spec
 
 
-def test_no_ground_truth_is_reachable_from_a_running_controller(paper_scenario):
-    """Walk every object the controller holds, after a few closed-loop steps: no plant, MuJoCo
-    model or data, ground-truth record or plant/scenario spec is among them."""
+ORACLE_FREE = {
+    "observer_backstepping": {},
+    "pd_gravity": {"type": "pd_gravity", "known": {"m1": 1, "l1": 1, "l2": 1, "g": 9.81},
+                   "Kp": [100, 50], "Kd": [20, 10], "velocity_filter": 50, "gravity_payload": 0.7},
+    "erlic_lu_pd": {"type": "erlic_lu_pd", "known": {"m1": 1, "l1": 1, "l2": 1, "g": 9.81},
+                    "K": [5, 5], "Gamma": 0.1, "Kp": [100, 50], "Kd": [20, 10],
+                    "qdot_hat0": [1, 1], "theta_hat0": 0.7},
+}
+ORACLE = {"type": "computed_torque_true_velocity", "known": {"m1": 1, "l1": 1, "l2": 1,
+                                                             "g": 9.81},
+          "Kp": [100, 100], "Kd": [20, 20]}
+
+
+def _reachable(obj):
+    seen, todo, found = set(), [obj], []
+    forbidden = (plant_mod.MujocoPlant, plant_mod.Truth, mujoco.MjModel, mujoco.MjData,
+                 scenario_mod.Plant, scenario_mod.Scenario)
+    while todo:
+        o = todo.pop()
+        if id(o) in seen or isinstance(o, type) or inspect.ismodule(o):
+            continue
+        seen.add(id(o))
+        if isinstance(o, forbidden):
+            found.append(type(o).__name__)
+        todo.extend(gc.get_referents(o))
+    return seen, found
+
+
+def _run_capturing(scenario, overrides):
     import robobs
+    import robobs.runner as runner_mod
 
-    short = robobs.load_scenario(paper_scenario.source, {"duration": 0.05})
-    captured = []
-    original = controller_mod.make_controller
+    captured, original = [], controller_mod.make_controller
 
     def spy(spec, dt):
         c = original(spec, dt)
         captured.append(c)
         return c
 
-    import robobs.runner as runner_mod
     runner_mod.make_controller = spy
     try:
-        robobs.run(short)
+        robobs.run(robobs.load_scenario(scenario.source, {"duration": 0.05, **overrides}))
     finally:
         runner_mod.make_controller = original
-    forbidden = (plant_mod.MujocoPlant, plant_mod.Truth, mujoco.MjModel, mujoco.MjData,
-                 scenario_mod.Plant, scenario_mod.Scenario)
-    seen, todo = set(), [captured[0]]
-    while todo:
-        obj = todo.pop()
-        if id(obj) in seen or isinstance(obj, type) or inspect.ismodule(obj):
-            continue
-        seen.add(id(obj))
-        assert not isinstance(obj, forbidden), f"controller reaches {type(obj).__name__}"
-        todo.extend(gc.get_referents(obj))
+    return captured[0]
+
+
+@pytest.mark.parametrize("kind", list(ORACLE_FREE))
+def test_no_ground_truth_is_reachable_from_a_running_controller(kind, paper_scenario):
+    """Walk every object the controller holds, after a few closed-loop steps: no plant, MuJoCo
+    model or data, ground-truth record or plant/scenario spec is among them, and it is not an
+    oracle, so the runner never calls observe_truth on it."""
+    overrides = {"controller": ORACLE_FREE[kind]} if ORACLE_FREE[kind] else {}
+    c = _run_capturing(paper_scenario, overrides)
+    seen, found = _reachable(c)
+    assert not found, f"{kind} reaches {found}"
     assert len(seen) > 20   # the walk did go through the controller's state
+    assert c.oracle is False and not hasattr(c, "observe_truth")
+
+
+def test_only_the_marked_oracle_is_given_ground_truth(paper_scenario):
+    import robobs
+
+    c = _run_capturing(paper_scenario, {"controller": ORACLE})
+    assert c.oracle is True and hasattr(c, "observe_truth")
+    _, found = _reachable(c)
+    assert not found          # it is handed values, not the plant
+    r = robobs.run(robobs.load_scenario(paper_scenario.source, {"controller": ORACLE,
+                                                                "duration": 1.0}))
+    np.testing.assert_array_equal(r["observer/qdot_hat"], r["truth/qdot"])   # the true velocity

@@ -70,7 +70,8 @@ CASES = {
                                "controller.K: required field is missing (1/s, observer gain, "
                                "diagonal of K in (6) and (64))"),
     "unknown controller type": (_with("controller.type", "pid"),
-                                "controller.type: must be one of observer_backstepping, got 'pid'"),
+                                "controller.type: must be one of observer_backstepping, pd_gravity, "
+                                "erlic_lu_pd, computed_torque_true_velocity, got 'pid'"),
     "unknown reference type": (_with("reference.type", "ramp"),
                                "reference.type: must be one of step, square, sine, got 'ramp'"),
     "unknown integrator": (_with("plant.integrator", "rk4"),

@@ -1,0 +1,185 @@
+"""The paper's stability conditions, evaluated for a scenario: Theorem 1, (33), (37).
+
+Calugi, Robertsson, Johansson, IROS 2002, sections 4-5. For the two-link arm of eq. (38) with
+the scenario's true payload m2 (the theorem is about the plant):
+
+- sigma of (8): min over the workspace of lambda_min(K M(q) + M(q) K) / 2. M depends on q2 only,
+  so the minimum is over q2 in [-pi, pi] (a dense grid, then a golden-section refinement);
+- C_M of Property 3, ||C(q, qdot)|| <= C_M ||qdot||, for the Christoffel factorisation
+  C(q, qdot) = h [[-qdot2, -(qdot1 + qdot2)], [qdot1, 0]], h = m2 l1 l2 sin q2 (derived in the
+  README; Mdot - 2C is skew for it): C_M = m2 l1 l2 max_{|v| = 1} ||A(v)||_2 with
+  A(v) = [[-v2, -(v1 + v2)], [v1, 0]];
+- omega_max of (2): the reference's largest speed ||qdot_d|| over the run times (1 + margin),
+  or given;
+- p of (33): the sum of 1/d_i over all 2n damping gains;
+- P = diag(M(q), Gamma^-1) of Theorem 1: p_l, p_u its extreme eigenvalues over the workspace;
+- the ball B_e: ||e(0)|| < sqrt(p_l / p_u) ((sigma - beta) / C_M - omega_max), with
+  beta = p / 4 for the closed loop (37), and e(0) = (qdot(0) - qdot_hat0, m2 - theta_hat0).
+
+Plus discrete-time sanity checks the continuous proof does not cover: Delta K < 1 (the factor
+I - Delta K of (64)), the step gains Delta (C1 + D1) and Delta (C2 + D2) of the error dynamics
+(19), (22) below 1, and no measurement delay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import reference
+from .arm import Trig, TwoLinkArm
+from .backstepping import BacksteppingGains
+from .scenario import Controller, Scenario, ScenarioError
+
+_GRID = 4001   # grid points before the golden-section refinement
+
+
+def _golden_min(f, a: float, b: float, iters: int = 80) -> tuple[float, float]:
+    g = (math.sqrt(5) - 1) / 2
+    c, d = b - g * (b - a), a + g * (b - a)
+    for _ in range(iters):
+        if f(c) < f(d):
+            b, d = d, c
+            c = b - g * (b - a)
+        else:
+            a, c = c, d
+            d = a + g * (b - a)
+    x = (a + b) / 2
+    return x, f(x)
+
+
+def _grid_min(f, lo: float, hi: float) -> tuple[float, float]:
+    xs = np.linspace(lo, hi, _GRID)
+    vals = np.array([f(x) for x in xs])
+    k = int(np.argmin(vals))
+    step = xs[1] - xs[0]
+    return _golden_min(f, max(lo, xs[k] - step), min(hi, xs[k] + step))
+
+
+def sym2_eigs(a: float, b: float, d: float) -> tuple[float, float]:
+    """Eigenvalues (min, max) of [[a, b], [b, d]]."""
+    mean, rad = (a + d) / 2, math.hypot((a - d) / 2, b)
+    return mean - rad, mean + rad
+
+
+def sigma(arm: TwoLinkArm, m2: float, K) -> tuple[float, float]:
+    """(sigma of (8), the q2 where it is attained)."""
+    k1, k2 = K
+
+    def half_lmin(q2: float) -> float:
+        m11, m12, m22 = arm.mass_matrix(Trig.of(0.0, q2), m2)
+        return sym2_eigs(2 * k1 * m11, (k1 + k2) * m12, 2 * k2 * m22)[0] / 2
+
+    q2, value = _grid_min(half_lmin, -math.pi, math.pi)
+    return value, q2
+
+
+def c_m(arm: TwoLinkArm, m2: float) -> float:
+    """C_M of Property 3 for the Christoffel factorisation (see the module docstring)."""
+    def neg_norm(phi: float) -> float:     # largest singular value of A(v), v = (cos, sin)
+        v1, v2 = math.cos(phi), math.sin(phi)
+        frob2, det = v2 * v2 + (v1 + v2) ** 2 + v1 * v1, (v1 + v2) * v1
+        return -math.sqrt((frob2 + math.sqrt(max(frob2 * frob2 - 4 * det * det, 0.0))) / 2)
+
+    _, value = _grid_min(neg_norm, 0.0, math.pi)
+    return m2 * arm.l1 * arm.l2 * -value
+
+
+def christoffel_c(arm: TwoLinkArm, m2: float, q, qdot) -> np.ndarray:
+    """C(q, qdot) of the Christoffel factorisation: C qdot is the vector of eq. (38)."""
+    h = m2 * arm.l1 * arm.l2 * math.sin(q[1])
+    return h * np.array([[-qdot[1], -(qdot[0] + qdot[1])], [qdot[0], 0.0]])
+
+
+def inertia_bounds(arm: TwoLinkArm, m2: float) -> tuple[float, float]:
+    """min over q of lambda_min(M(q)), max over q of lambda_max(M(q))."""
+    lo = _grid_min(lambda q2: sym2_eigs(*arm.mass_matrix(Trig.of(0.0, q2), m2))[0],
+                   -math.pi, math.pi)[1]
+    hi = -_grid_min(lambda q2: -sym2_eigs(*arm.mass_matrix(Trig.of(0.0, q2), m2))[1],
+                    -math.pi, math.pi)[1]
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str
+    value: str
+    holds: bool | None       # None: information only
+    meaning: str
+
+
+def evaluate(scenario: Scenario, omega_max: float | None = None,
+             margin: float = 0.2) -> list[Check]:
+    """Every quantity and condition, in the order ``robobs check`` prints them."""
+    spec = scenario.controller
+    if not isinstance(spec, Controller):
+        raise ScenarioError(f"{scenario.source}: controller.type: robobs check applies to "
+                            f"observer_backstepping, got {spec.type}")
+    k = spec.known
+    arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
+    m2, dt = scenario.plant.payload_mass, scenario.control_period
+    gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
+    sig, q2_min = sigma(arm, m2, spec.K)
+    cm = c_m(arm, m2)
+    if omega_max is None:
+        _, qdot_d, _ = reference.trajectory(scenario.reference, dt, scenario.steps)
+        omega_max = float(np.max(np.linalg.norm(qdot_d, axis=1))) * (1 + margin)
+        omega_note = f"max ||qdot_d|| over the run x {1 + margin:g}"
+    else:
+        omega_note = "given"
+    p = float(np.sum(1.0 / np.asarray(spec.d)))
+    m_lo, m_hi = inertia_bounds(arm, m2)
+    inv_gamma = 1.0 / spec.Gamma if spec.Gamma > 0 else math.inf
+    p_l, p_u = min(m_lo, inv_gamma), max(m_hi, inv_gamma)
+    shrink = math.sqrt(p_l / p_u) if math.isfinite(p_u) else 0.0
+    x_tilde0 = np.asarray(scenario.plant.qdot0) - np.asarray(spec.qdot_hat0)
+    theta_tilde0 = m2 - spec.theta_hat0
+    e0 = math.sqrt(float(x_tilde0 @ x_tilde0) + (theta_tilde0 ** 2 if spec.Gamma > 0 else 0.0))
+    r_obs = shrink * (sig / cm - omega_max)
+    r_cl = shrink * ((sig - p / 4) / cm - omega_max)
+    need37 = cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4
+    delay = scenario.sensor.delay_steps
+    return [
+        Check("sigma (8)", f"{sig:.6g}", None, f"min over q of lambda_min(KM + MK)/2, at q2 = "
+                                              f"{q2_min:.4f} rad (true payload {m2:g} kg)"),
+        Check("C_M (Property 3)", f"{cm:.6g}", None, "||C(q, qdot)|| <= C_M ||qdot||, "
+                                                     "Christoffel factorisation"),
+        Check("omega_max (2)", f"{omega_max:.6g} rad/s", None, omega_note),
+        Check("p (33)", f"{p:.6g}", None, "sum of 1/d_i over all 2n damping gains"),
+        Check("p_l, p_u (10)", f"{p_l:.6g}, {p_u:.6g}", None, "extreme eigenvalues of "
+                                                              "diag(M(q), 1/Gamma)"),
+        Check("||e(0)|| (9)", f"{e0:.6g}", None, f"x1_tilde(0) = {x_tilde0.tolist()}, "
+                                                 f"theta_tilde(0) = {theta_tilde0:g} kg"),
+        Check("(11) sigma > C_M omega_max", f"{sig:.6g} vs {cm * omega_max:.6g}",
+              sig > cm * omega_max, "Theorem 1 (beta -> 0): the observer's region is not empty"),
+        Check("B_e radius, Theorem 1", f"{r_obs:.6g}", r_obs > e0,
+              f"||e(0)|| = {e0:.4g} must be below it (beta -> 0)"),
+        Check("(37) at t = 0", f"{sig:.6g} vs {need37:.6g}", sig > need37,
+              "sigma > C_M omega_max + C_M ||x1_tilde(0)|| + p/4 (closed loop: Vdot <= 0)"),
+        Check("B_e radius, closed loop", f"{r_cl:.6g}", r_cl > e0,
+              f"with beta = p/4 of (37); ||e(0)|| = {e0:.4g} must be below it"),
+        Check("K = k I needed for (37)", f"k > {need37_k(arm, m2, cm, omega_max, x_tilde0, p):.4g}"
+              f" 1/s", None, f"the smallest uniform observer gain meeting (37) at t = 0 "
+                             f"(scenario: K = {list(spec.K)})"),
+        Check("Delta K < 1", f"{_fmt(dt * np.asarray(spec.K))}",
+              bool(np.all(dt * np.asarray(spec.K) < 1)), "the factor I - Delta K of (64) "
+                                                         "stays in (0, 1)"),
+        Check("Delta (C1 + D1) < 1", f"{_fmt(dt * (gains.C1 + gains.D1))}",
+              bool(np.all(dt * (gains.C1 + gains.D1) < 1)), "step gain of the z1 dynamics (19)"),
+        Check("Delta (C2 + D2) < 1", f"{_fmt(dt * (gains.C2 + gains.D2))}",
+              bool(np.all(dt * (gains.C2 + gains.D2) < 1)), "step gain of the z2 dynamics (22)"),
+        Check("measurement delay", f"{delay} steps ({delay * dt:g} s)", delay == 0,
+              "the proof assumes none"),
+    ]
+
+
+def need37_k(arm, m2, cm, omega_max, x_tilde0, p) -> float:
+    """With K = k I, sigma = k min_q lambda_min(M): the k at which (37) holds at t = 0."""
+    m_lo, _ = inertia_bounds(arm, m2)
+    return (cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4) / m_lo
+
+
+def _fmt(x) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"

@@ -1,0 +1,74 @@
+"""robobs check: sigma (8) and C_M (Property 3) against dense sampling; the Christoffel C."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import robobs
+from robobs import stability
+from robobs.arm import TwoLinkArm
+
+from conftest import PAPER
+
+ARM = TwoLinkArm(m1=1.0, l1=1.0, l2=1.0, g=9.81)
+
+
+@pytest.mark.parametrize("K, m2", [((5.0, 5.0), 1.5), ((3.0, 8.0), 0.7), ((20.0, 2.0), 4.0)])
+def test_sigma_against_sampling(K, m2):
+    sig, _ = stability.sigma(ARM, m2, K)
+    rng = np.random.default_rng(0)
+    Kd = np.diag(K)
+    samples = []
+    for q in rng.uniform(-np.pi, np.pi, (20000, 2)):
+        M = ARM.inertia(q, m2)
+        samples.append(np.linalg.eigvalsh(Kd @ M + M @ Kd)[0] / 2)
+    samples = np.array(samples)
+    assert samples.min() >= sig - 1e-9            # sigma is a lower bound over the workspace
+    assert samples.min() - sig < 1e-4 * abs(sig) + 1e-9   # and attained
+
+
+def test_c_m_against_sampling_and_the_christoffel_factorisation():
+    m2 = 1.5
+    cm = stability.c_m(ARM, m2)
+    rng = np.random.default_rng(1)
+    ratios = []
+    for _ in range(20000):
+        q, v = rng.uniform(-np.pi, np.pi, 2), rng.normal(size=2)
+        C = stability.christoffel_c(ARM, m2, q, v)
+        ratios.append(np.linalg.norm(C, 2) / np.linalg.norm(v))
+        if len(ratios) <= 200:
+            np.testing.assert_allclose(C @ v, ARM.coriolis(q, v, m2), atol=1e-12)  # C qdot
+            # Mdot - 2C is skew (Property 4): Mdot by central differences along qdot = v
+            h = 1e-6
+            Mdot = (ARM.inertia(q + h * v, m2) - ARM.inertia(q - h * v, m2)) / (2 * h)
+            S = Mdot - 2 * C
+            np.testing.assert_allclose(S + S.T, 0, atol=1e-6)
+    assert max(ratios) <= cm + 1e-12
+    assert cm - max(ratios) < 1e-3 * cm
+
+
+def test_check_cli_on_the_paper_scenario(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "robobs.cli", "check", str(PAPER)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1                      # the sufficient conditions do not hold
+    out = p.stdout
+    assert "sigma (8)                   0.901474" in out
+    assert "C_M (Property 3)            2.46674" in out
+    assert "p (33)                      4 " in out
+    assert "verdict: the sufficient conditions do NOT hold" in out
+    big = subprocess.run([sys.executable, "-m", "robobs.cli", "check", str(PAPER), "--set",
+                          "controller.K=[400,400]", "--set", "control_period=0.001",
+                          "--set", "duration=2.0"], capture_output=True, text=True, timeout=120)
+    assert "(37) at t = 0" in big.stdout and big.stdout.count("FAILS") < out.count("FAILS")
+
+
+def test_the_paper_values_by_hand():
+    """sigma = k lambda_min(M) for K = k I; lambda_min(M) is smallest at q2 = 0 for this arm."""
+    s = robobs.load_scenario(PAPER)
+    sig, q2 = stability.sigma(ARM, 1.5, (5.0, 5.0))
+    M0 = ARM.inertia([0.0, 0.0], 1.5)
+    assert sig == pytest.approx(5 * np.linalg.eigvalsh(M0)[0], rel=1e-9)
+    assert abs(q2) < 1e-6
+    assert float(np.sum(1 / np.asarray(s.controller.d))) == 4.0
