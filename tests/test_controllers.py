@@ -60,8 +60,9 @@ def test_the_pd_baseline_degrades_with_noise(runs):
 
 
 def test_v_of_30_decreases_along_the_paper_run(runs):
-    """V falls monotonically from the first step to the command flip at 10 s (by 7 orders);
-    each later flip kicks it up (see README) but it stays below 1e-3 of its start."""
+    """V falls monotonically from the first step to the command flip at 10 s (by 8 orders);
+    each later flip kicks it up (see README; at most 4.1e-3) but it stays below 1e-3 of its
+    start (11.45)."""
     r = runs["paper"]
     V, t = r["analysis/lyapunov"][:, 0], r.time
     window = (t >= 0.01) & (t < 10.0)
