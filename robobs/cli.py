@@ -204,12 +204,13 @@ def cmd_inspect(args) -> int:
                               if d["outcome"] == "diverged" else "")
     print(f"{d['file']}: robobs recording of scenario {d['name']!r}")
     if not d["complete"]:
-        print(f"  WARNING: the file has no footer: the run was cut short; read up to step "
-              f"{d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of {d['duration_s']} s")
+        print(f"  WARNING: the file has no footer: the run was cut short; "
+              + (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
+                 f"{d['duration_s']} s" if d["steps"] else "no complete step was written"))
     print(f"  outcome: {outcome}")
     print(f"  controller: {d['controller']}" + ("  (ORACLE baseline: given the true velocity "
                                                 "and payload)" if d["oracle"] else ""))
-    print(f"  {d['steps']} steps, t = 0 .. {d['last_time_s']:.2f} s; integrator "
+    print(f"  {d['steps']} steps, t = 0 .. {_num(d['last_time_s'], '.2f')} s; integrator "
           f"{d['integrator']}, physics timestep {d['physics_timestep_s']} s, control period "
           f"{d['control_period_s']} s, seed {d['seed']}")
     print("  versions: " + ", ".join(f"{k} {v}" for k, v in d["versions"].items()))
@@ -251,7 +252,8 @@ def cmd_compare(args) -> int:
     da, db = describe(a, args.after), describe(b, args.after)
     diffs = metrics.largest_differences(a.step, a.signals, b.step, b.signals)
     if args.json:
-        print(json.dumps({"a": da, "b": db, "largest_differences": diffs}, indent=2))
+        diffs_json = {k: (v if v is None or math.isfinite(v) else None) for k, v in diffs.items()}
+        print(json.dumps({"a": da, "b": db, "largest_differences": diffs_json}, indent=2))
         return EXIT_OK
     print(f"A: {da['file']} ({da['name']}, {da['outcome']}, {da['steps']} steps)")
     print(f"B: {db['file']} ({db['name']}, {db['outcome']}, {db['steps']} steps)")
@@ -269,14 +271,17 @@ def cmd_compare(args) -> int:
 def cmd_plot(args) -> int:
     from .plot import plot_run
 
+    if args.output.suffix.lower() != ".png":
+        raise RecordingError(f"{args.output}: the figure must be a .png file")
     data = read_recording(args.recording)
     try:
         name = yaml.safe_load(data.properties["scenario"].get("yaml", "")).get("name")
         plot_run(data, args.output, title=f"{name} ({data.path})")
     except ImportError as exc:
         raise RecordingError(str(exc)) from None
-    except OSError as exc:
-        raise RecordingError(f"{args.output}: cannot write the figure ({exc.strerror})") from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
+        raise RecordingError(f"{args.output}: cannot write the figure ({reason})") from None
     print(f"{args.output}: figures 1-3 of {data.path}")
     return EXIT_OK
 
@@ -298,10 +303,22 @@ def cmd_sweep(args) -> int:
     runs = spec.runs()
     progress = sw.Progress(len(runs))
     workers = args.workers or os.cpu_count() or 1
+    for target, what in ((out.parent, "the CSV"), (args.save_recordings, "the recordings")):
+        if target is None:
+            continue
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RecordingError(f"{target}: cannot write {what} there ({exc.strerror})") \
+                from None
+    if out.is_dir():
+        raise RecordingError(f"{out}: is a directory; the sweep writes a CSV file")
     print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out}",
           file=sys.stderr)
     try:
         rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress)
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot write the sweep ({exc.strerror})") from None
     except KeyboardInterrupt:
         print(f"\nrobobs: interrupted: the runs finished so far are in {out}", file=sys.stderr)
         return 130
@@ -338,15 +355,19 @@ def _boundary(args, spec) -> int:
         raise ScenarioError(f"--metric {args.metric}: must be one of {', '.join(sorted(known))}")
     criterion = ("completes (does not diverge)" if args.metric == "diverged" else
                  f"completes with {args.metric} <= {args.threshold:g}")
-    print(f"searching {name} in [{lo:g}, {hi:g}] for where a run of {spec.base.name} stops: "
-          f"it {criterion}", file=sys.stderr)
+    header = (f"searching {name} in [{lo:g}, {hi:g}] for where a run of {spec.base.name} "
+              f"stops: it {criterion}")
 
     def show(p):
+        if show.header:                     # printed once the search has really started
+            print(show.header, file=sys.stderr)
+            show.header = None
         print(f"  {name} = {p['value']:.6g}: {p['outcome']}"
               + ("" if args.metric == "diverged" or not math.isfinite(p["metric"]) else
                  f", {args.metric} = {p['metric']:.4g}")
               + (" -> passes" if p["passes"] else " -> fails"), file=sys.stderr)
 
+    show.header = header
     b = sw.find_boundary(spec, name, lo, hi, args.metric, args.threshold, args.workers,
                          args.tol, on_probe=show)
     if not b.found:
@@ -372,20 +393,31 @@ def cmd_compare_controllers(args) -> int:
         if k not in known + [NON_ADAPTIVE]:
             raise ScenarioError(f"--controllers {k}: must be among "
                                 f"{', '.join(known + [NON_ADAPTIVE])}")
+    if not kinds or len(set(kinds)) != len(kinds):
+        raise ScenarioError(f"--controllers {args.controllers!r}: give each controller type "
+                            f"once, separated by commas")
     out_dir = args.output or Path("runs")
     own = base.to_dict()["controller"]
-    shared = {key: own[key] for key in ("known", "K", "Gamma", "qdot_hat0", "theta_hat0")
-              if key in own}
-    rows = []
+    shared = {key: own[key] for key in ("known", "K", "Gamma", "qdot_hat0", "theta_hat0",
+                                        "adaptation") if key in own}
+    scenarios = []                     # every one validated before anything is written
     for kind in kinds:
         if kind == NON_ADAPTIVE:       # a setting of the paper's controller, not a copy
             if own["type"] != "observer_backstepping":
                 raise ScenarioError(f"--controllers {kind}: needs an observer_backstepping "
                                     f"controller in the scenario")
             block = {**own, "Gamma": 0.0}
+        elif own["type"] == kind:
+            block = own
+        elif kind == "observer_backstepping":
+            raise ScenarioError(f"--controllers {kind}: the scenario's controller is "
+                                f"{own['type']}; the paper's needs its own gains (use a "
+                                f"scenario with an observer_backstepping controller)")
         else:
-            block = own if own["type"] == kind else _baseline_block(kind, shared, DEFAULTS)
-        scenario = load_scenario(args.scenario, {**overrides, "controller": block})
+            block = _baseline_block(kind, shared, DEFAULTS)
+        scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))
+    rows = []
+    for kind, scenario in scenarios:
         out = out_dir / f"{base.name}_{kind}.rrd"
         result = run(scenario, recording=out)
         m = metrics.summarize(result.time, result.signals, args.after)
@@ -415,8 +447,8 @@ NON_ADAPTIVE = "observer_backstepping_nonadaptive"
 def _baseline_block(kind: str, shared: dict, defaults: dict) -> dict:
     block = {"type": kind, "known": shared["known"], **defaults.get(kind, {})}
     if kind == "erlic_lu_pd":
-        block.update({k: shared[k] for k in ("K", "Gamma", "qdot_hat0", "theta_hat0")
-                      if k in shared})
+        block.update({k: shared[k] for k in ("K", "Gamma", "qdot_hat0", "theta_hat0",
+                                             "adaptation") if k in shared})
     if kind == "pd_gravity":
         block["gravity_payload"] = shared.get("theta_hat0")
     return block
@@ -435,7 +467,7 @@ def cmd_check(args) -> int:
     width = max(len(c.name) for c in checks)
     for c in checks:
         mark = {True: "holds", False: "FAILS", None: ""}[c.holds]
-        print(f"  {c.name:<{width}}  {c.value:<22s} {mark:6s} {c.meaning}")
+        print(f"  {c.name:<{width}}  {c.value:<30s} {mark:6s} {c.meaning}")
     failed = [c.name for c in checks if c.holds is False]
     if failed:
         print(f"verdict: the sufficient conditions do NOT hold ({', '.join(failed)}); the "

@@ -74,21 +74,19 @@ def read_recording(path: str | Path) -> RecordingData:
         parts.setdefault(entity, []).append((step, time, values))
     if "scenario" not in properties:
         raise RecordingError(f"{path}: not a robobs recording (it has no scenario property)")
-    if not parts:   # a run that diverged at step 0, or a file cut before its first chunk
-        joints = 2
-        return RecordingData(path, np.zeros(0, dtype=np.int64), np.zeros(0),
-                             {p: np.zeros((0, w or joints)) for p, w in SIGNALS}, properties,
-                             complete)
     sorted_parts = {}
     for entity, chunks_ in parts.items():
         step = np.concatenate([c[0] for c in chunks_])
         order = np.argsort(step, kind="stable")
         sorted_parts[entity] = (step[order], np.concatenate([c[1] for c in chunks_])[order],
                                 np.concatenate([c[2] for c in chunks_])[order])
-    # a cut file may hold one chunk less of some signals: keep the steps every signal has
-    n = min(len(step) for step, _, _ in sorted_parts.values())
-    step_ref, time_ref, _ = next(iter(sorted_parts.values()))
-    signals = {path: sorted_parts[path][2][:n] for path, _ in SIGNALS if path in sorted_parts}
+    # A cut file may hold a chunk less of some signals, or none yet of some (a run that
+    # diverged at step 0 has none at all): keep the steps that every signal has.
+    n = min(len(sorted_parts[p][0]) if p in sorted_parts else 0 for p, _ in SIGNALS)
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0), None)
+    step_ref, time_ref, _ = next(iter(sorted_parts.values()), empty)
+    signals = {p: (sorted_parts[p][2][:n] if p in sorted_parts else np.zeros((0, w or 2)))
+               for p, w in SIGNALS}
     return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete)
 
 

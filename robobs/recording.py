@@ -90,6 +90,9 @@ class Recorder:
         for path_, width in SIGNALS:
             self._rec.log(path_, series_style(path_, joints, width), static=True)
         self._scene.log_static(self._rec)
+        # Properties and static data first in the file, so a file cut anywhere after them is
+        # still recognisably a robobs recording (Rerun's batcher would write them later).
+        self._rec.flush()
         self._payload_mass = None
         self._sent = 0
         self._last_write = _clock.monotonic()

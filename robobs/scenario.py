@@ -383,10 +383,19 @@ def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
     return _merge(base_raw, raw)
 
 
-def _merge(base: dict, top: dict) -> dict:
+def _merge(base: dict, top: dict, key: str = "") -> dict:
+    """``top`` over ``base``, mapping by mapping; a ``controller`` of another ``type`` replaces
+    the base's instead of merging with it (the types have different fields)."""
     out = dict(base)
     for k, v in top.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        old = out.get(k)
+        other_controller = (not key and k == "controller" and isinstance(v, dict)
+                            and isinstance(old, dict)
+                            and v.get("type", old.get("type")) != old.get("type"))
+        if isinstance(v, dict) and isinstance(old, dict) and not other_controller:
+            out[k] = _merge(old, v, k)
+        else:
+            out[k] = v
     return out
 
 

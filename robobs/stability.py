@@ -14,7 +14,14 @@ the scenario's true payload m2 (the theorem is about the plant):
 - p of (33): the sum of 1/d_i over all 2n damping gains;
 - P = diag(M(q), Gamma^-1) of Theorem 1: p_l, p_u its extreme eigenvalues over the workspace;
 - the ball B_e: ||e(0)|| < sqrt(p_l / p_u) ((sigma - beta) / C_M - omega_max), with
-  beta = p / 4 for the closed loop (37), and e(0) = (qdot(0) - qdot_hat0, m2 - theta_hat0).
+  e(0) = (qdot(0) - qdot_hat0, m2 - theta_hat0) for the observer (beta -> 0); for the closed
+  loop, whose V (30) also holds z^T z, beta = p / 4 of (37), P = diag(I, M(q), Gamma^-1) and
+  e(0) = (z1(0), z2(0), x1_tilde(0), theta_tilde(0)). With Gamma = 0 theta_hat is fixed and
+  the parameter block is left out.
+
+Payload events are covered by taking the worst case over every payload of the run (sigma and
+p_l at the lightest, C_M and p_u at the heaviest). Assumption (2), ||qdot(t)|| <= omega_max,
+is checked on an actual run of the scenario.
 
 Plus discrete-time sanity checks the continuous proof does not cover: Delta K < 1 (the factor
 I - Delta K of (64)), the step gains Delta (C1 + D1) and Delta (C2 + D2) of the error dynamics
@@ -113,54 +120,81 @@ class Check:
 def evaluate(scenario: Scenario, omega_max: float | None = None,
              margin: float = 0.2) -> list[Check]:
     """Every quantity and condition, in the order ``robobs check`` prints them."""
+    from .runner import run
+
     spec = scenario.controller
+    label = str(scenario.source)
     if not isinstance(spec, Controller):
-        raise ScenarioError(f"{scenario.source}: controller.type: robobs check applies to "
+        raise ScenarioError(f"{label}: controller.type: robobs check applies to "
                             f"observer_backstepping, got {spec.type}")
+    if omega_max is not None and not (math.isfinite(omega_max) and omega_max > 0):
+        raise ScenarioError(f"--omega-max: must be a finite number > 0, got {omega_max}")
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ScenarioError(f"--margin: must be a finite number >= 0, got {margin}")
     k = spec.known
     arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
-    m2, dt = scenario.plant.payload_mass, scenario.control_period
+    m2 = scenario.plant.payload_mass
+    payloads = [m2] + [e.payload_mass for e in scenario.events]
+    dt = scenario.control_period
     gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
-    sig, q2_min = sigma(arm, m2, spec.K)
-    cm = c_m(arm, m2)
+    sig, q2_min = min((sigma(arm, m, spec.K) for m in payloads), key=lambda x: x[0])
+    cm = max(c_m(arm, m) for m in payloads)
+    qd, qdot_d, _ = reference.trajectory(scenario.reference, dt, scenario.steps)
     if omega_max is None:
-        _, qdot_d, _ = reference.trajectory(scenario.reference, dt, scenario.steps)
-        omega_max = float(np.max(np.linalg.norm(qdot_d, axis=1))) * (1 + margin)
-        omega_note = f"max ||qdot_d|| over the run x {1 + margin:g}"
+        fastest = max(float(np.max(np.linalg.norm(qdot_d, axis=1))),
+                      float(np.linalg.norm(scenario.plant.qdot0)))
+        omega_max = fastest * (1 + margin)
+        omega_note = f"max(||qdot_d||, ||qdot(0)||) x {1 + margin:g}"
     else:
         omega_note = "given"
     p = float(np.sum(1.0 / np.asarray(spec.d)))
-    m_lo, m_hi = inertia_bounds(arm, m2)
-    inv_gamma = 1.0 / spec.Gamma if spec.Gamma > 0 else math.inf
-    p_l, p_u = min(m_lo, inv_gamma), max(m_hi, inv_gamma)
-    shrink = math.sqrt(p_l / p_u) if math.isfinite(p_u) else 0.0
+    m_lo = min(inertia_bounds(arm, m)[0] for m in payloads)
+    m_hi = max(inertia_bounds(arm, m)[1] for m in payloads)
+    adaptive = spec.Gamma > 0
+    blocks = [m_lo, m_hi] + ([1.0 / spec.Gamma] if adaptive else [])
+    p_l, p_u = min(blocks), max(blocks)
     x_tilde0 = np.asarray(scenario.plant.qdot0) - np.asarray(spec.qdot_hat0)
     theta_tilde0 = m2 - spec.theta_hat0
-    e0 = math.sqrt(float(x_tilde0 @ x_tilde0) + (theta_tilde0 ** 2 if spec.Gamma > 0 else 0.0))
-    r_obs = shrink * (sig / cm - omega_max)
-    r_cl = shrink * ((sig - p / 4) / cm - omega_max)
+    theta_part = theta_tilde0 ** 2 if adaptive else 0.0
+    e0 = math.sqrt(float(x_tilde0 @ x_tilde0) + theta_part)
+    z1 = np.asarray(scenario.plant.q0) - qd[0]
+    z2 = np.asarray(spec.qdot_hat0) - (-(gains.C1 + gains.D1) * z1 + qdot_d[0])
+    e0_cl = math.sqrt(float(z1 @ z1 + z2 @ z2) + e0 * e0)
+    p_l_cl, p_u_cl = min(1.0, p_l), max(1.0, p_u)
+    r_obs = math.sqrt(p_l / p_u) * (sig / cm - omega_max)
+    r_cl = math.sqrt(p_l_cl / p_u_cl) * ((sig - p / 4) / cm - omega_max)
     need37 = cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4
     delay = scenario.sensor.delay_steps
+    result = run(scenario)
+    v_run = float(np.max(np.linalg.norm(result["truth/qdot"], axis=1)))
+    payload_note = (f"true payload {m2:g} kg" if len(payloads) == 1 else
+                    f"worst over the payloads {', '.join(f'{m:g}' for m in payloads)} kg")
+    theta_note = (f"theta_tilde(0) = {theta_tilde0:g} kg" if adaptive else
+                  "Gamma = 0: theta_hat fixed, left out")
     return [
         Check("sigma (8)", f"{sig:.6g}", None, f"min over q of lambda_min(KM + MK)/2, at q2 = "
-                                              f"{q2_min:.4f} rad (true payload {m2:g} kg)"),
+                                              f"{q2_min:.4f} rad ({payload_note})"),
         Check("C_M (Property 3)", f"{cm:.6g}", None, "||C(q, qdot)|| <= C_M ||qdot||, "
                                                      "Christoffel factorisation"),
         Check("omega_max (2)", f"{omega_max:.6g} rad/s", None, omega_note),
+        Check("(2) in a run", f"max ||qdot|| = {v_run:.4g} rad/s", v_run <= omega_max,
+              f"the velocity bound assumed, on a run of the scenario ({result.outcome.value})"),
         Check("p (33)", f"{p:.6g}", None, "sum of 1/d_i over all 2n damping gains"),
-        Check("p_l, p_u (10)", f"{p_l:.6g}, {p_u:.6g}", None, "extreme eigenvalues of "
-                                                              "diag(M(q), 1/Gamma)"),
+        Check("p_l, p_u (10)", f"{p_l:.6g}, {p_u:.6g}", None,
+              "extreme eigenvalues of diag(M(q), 1/Gamma)" if adaptive else
+              "extreme eigenvalues of M(q)"),
         Check("||e(0)|| (9)", f"{e0:.6g}", None, f"x1_tilde(0) = {x_tilde0.tolist()}, "
-                                                 f"theta_tilde(0) = {theta_tilde0:g} kg"),
+                                                 + theta_note),
         Check("(11) sigma > C_M omega_max", f"{sig:.6g} vs {cm * omega_max:.6g}",
               sig > cm * omega_max, "Theorem 1 (beta -> 0): the observer's region is not empty"),
         Check("B_e radius, Theorem 1", f"{r_obs:.6g}", r_obs > e0,
               f"||e(0)|| = {e0:.4g} must be below it (beta -> 0)"),
         Check("(37) at t = 0", f"{sig:.6g} vs {need37:.6g}", sig > need37,
               "sigma > C_M omega_max + C_M ||x1_tilde(0)|| + p/4 (closed loop: Vdot <= 0)"),
-        Check("B_e radius, closed loop", f"{r_cl:.6g}", r_cl > e0,
-              f"with beta = p/4 of (37); ||e(0)|| = {e0:.4g} must be below it"),
-        Check("K = k I needed for (37)", f"k > {need37_k(arm, m2, cm, omega_max, x_tilde0, p):.4g}"
+        Check("B_e radius, closed loop", f"{r_cl:.6g}", r_cl > e0_cl,
+              f"beta = p/4, P = diag(I, M, 1/Gamma); ||(z(0), e(0))|| = {e0_cl:.4g} must be "
+              f"below it"),
+        Check("K = k I needed for (37)", f"k > {need37_k(arm, min(payloads), cm, omega_max, x_tilde0, p):.4g}"
               f" 1/s", None, f"the smallest uniform observer gain meeting (37) at t = 0 "
                              f"(scenario: K = {list(spec.K)})"),
         Check("Delta K < 1", f"{_fmt(dt * np.asarray(spec.K))}",
@@ -171,7 +205,8 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
         Check("Delta (C2 + D2) < 1", f"{_fmt(dt * (gains.C2 + gains.D2))}",
               bool(np.all(dt * (gains.C2 + gains.D2) < 1)), "step gain of the z2 dynamics (22)"),
         Check("measurement delay", f"{delay} steps ({delay * dt:g} s)", delay == 0,
-              "the proof assumes none"),
+              "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
+              "checked)"),
     ]
 
 

@@ -122,10 +122,11 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
         elif not (isinstance(spec, dict) and (("choices" in spec and isinstance(
                 spec["choices"], list) and spec["choices"]) or ("low" in spec and "high" in spec
                                                                   and _numbers(spec)))):
-            fail(f"axes.{key}", "must be {low: x, high: y[, integer: true]} or {choices: [...]} "
-                                "in random mode")
+            fail(f"axes.{key}", "must be {low: x, high: y[, integer: true]} (x <= y, integers "
+                                "with integer: true) or {choices: [...]} in random mode")
     samples, seed = raw.get("samples", 0), raw.get("seed", 0)
-    if mode == "random" and not (isinstance(samples, int) and samples >= 1):
+    if mode == "random" and not (isinstance(samples, int) and not isinstance(samples, bool)
+                                 and samples >= 1):
         fail("samples", f"must be an integer >= 1 in random mode, got {samples!r}")
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         fail("seed", f"must be an integer >= 0, got {seed!r}")
@@ -134,7 +135,8 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
 
 
 def _numbers(spec: dict) -> bool:
-    ok = all(isinstance(spec[k], (int, float)) and not isinstance(spec[k], bool)
+    kind = int if spec.get("integer") else (int, float)
+    ok = all(isinstance(spec[k], kind) and not isinstance(spec[k], bool)
              for k in ("low", "high"))
     return ok and spec["low"] <= spec["high"]
 
@@ -315,6 +317,12 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
     integer = hint is int
     workers = max(1, workers or os.cpu_count() or 1)
     tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
+    if not (math.isfinite(tol) and tol > 0) or not (math.isfinite(lo) and math.isfinite(hi)
+                                                   and lo < hi):
+        raise ScenarioError(f"--find-boundary {field_name}: needs a finite range lo < hi and "
+                            f"a tolerance > 0, got [{lo}, {hi}] and {tol}")
+    if integer:
+        tol = max(tol, 1)
     probes: list[dict] = []
 
     def evaluate(values: list) -> list[bool]:
@@ -350,7 +358,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
                            - {lo, hi})
             points = [int(p) for p in inner] or [(lo + hi) // 2]
         else:
-            points = list(np.linspace(lo, hi, workers + 2)[1:-1])
+            points = [float(p) for p in np.linspace(lo, hi, workers + 2)[1:-1]]
+        points = [p for p in points if lo < p < hi]
+        if not points:          # the bracket cannot be split any further (adjacent values)
+            break
         passes = evaluate(points)
         for p, ok in zip(points, passes):
             if ok:

@@ -88,3 +88,19 @@ def test_compare_controllers_cli(tmp_path):
                               str(tmp_path / "paper_computed_torque_true_velocity.rrd")],
                              capture_output=True, text=True, timeout=120)
     assert "ORACLE baseline" in inspect.stdout
+
+
+def test_compare_controllers_checks_every_controller_before_writing(tmp_path):
+    pd_scenario = tmp_path / "pd.yaml"
+    pd_scenario.write_text(f"base: {PAPER}\nname: pdscen\ncontroller:\n"
+                           "  type: pd_gravity\n  known: {m1: 1, l1: 1, l2: 1, g: 9.81}\n"
+                           "  Kp: [100, 50]\n  Kd: [20, 10]\n  velocity_filter: 50\n")
+    assert robobs.load_scenario(pd_scenario).controller.type == "pd_gravity"  # base: replaced
+    p = subprocess.run([sys.executable, "-m", "robobs.cli", "compare-controllers",
+                        str(pd_scenario), "--controllers",
+                        "computed_torque_true_velocity,observer_backstepping_nonadaptive",
+                        "-o", str(tmp_path / "out")], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "needs an observer_backstepping controller" in p.stderr
+    assert not (tmp_path / "out").exists()

@@ -76,3 +76,8 @@ def test_each_random_stage_has_its_own_stream():
     np.testing.assert_array_equal(with_outliers[clean], noise[clean])
     outliers_alone = _run(Sensor(outlier_probability=0.1, outlier_magnitude=1.0), qs, seed=9)
     np.testing.assert_array_equal(np.abs(outliers_alone) > 0.5, ~clean)
+    # dropouts on: every sample that does arrive carries the same noise draw as without them
+    with_dropouts = _run(Sensor(noise_std=(1e-3, 1e-3), dropout_probability=0.3), qs, seed=9)
+    arrived = np.r_[True, np.any(with_dropouts[1:] != with_dropouts[:-1], axis=1)]
+    assert 0.5 < arrived.mean() < 0.9
+    np.testing.assert_array_equal(with_dropouts[arrived], noise[arrived])

@@ -200,3 +200,51 @@ def test_bad_files_exit_2_with_one_line(kind, tmp_path, paper_rrd, capsys):
         lines = err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(f"robobs: error: {f}: "), err
     assert not (tmp_path / "x.csv").exists() and not (tmp_path / "x.png").exists()
+
+
+def test_a_run_that_diverged_at_step_0_can_be_inspected(tmp_path, capsys):
+    out = tmp_path / "d0.rrd"
+    r = robobs.run(robobs.load_scenario(PAPER, {"controller.theta_hat0": 0.0}), recording=out)
+    assert r.outcome is robobs.Outcome.DIVERGED and len(r.time) == 0
+    for cmd in (["inspect", str(out)], ["inspect", str(out), "--json"],
+                ["export", str(out), "-o", str(tmp_path / "d0.csv")]):
+        assert robobs.cli.main(cmd) == 0, cmd
+    assert "0 steps" in capsys.readouterr().out
+    assert robobs.read_recording(out)["control/tau"].shape == (0, 2)
+
+
+def test_a_file_cut_anywhere_is_read_or_refused_in_one_line(paper_rrd, tmp_path, capsys):
+    """Cuts at every 50 kB: either a robobs recording cut short (exit 0) or, before its first
+    message, exit 2; never a crash. The properties are flushed first, so any cut that holds
+    data is still recognisably a robobs recording."""
+    data = paper_rrd[0].read_bytes()
+    f = tmp_path / "cut.rrd"
+    kinds = set()
+    for size in range(50_000, len(data), 50_000):
+        f.write_bytes(data[:size])
+        code = robobs.cli.main(["inspect", str(f), "--json"])
+        captured = capsys.readouterr()
+        assert code in (0, 2), (size, captured.err)
+        if code == 0:
+            d = json.loads(captured.out)
+            assert d["complete"] is False and d["name"] == "paper"
+            kinds.add("cut short")
+        else:
+            assert len(captured.err.strip().splitlines()) == 1
+            kinds.add("refused")
+    assert "cut short" in kinds
+
+
+def test_compare_json_is_strict_json(paper_rrd, tmp_path):
+    other = tmp_path / "pd.rrd"
+    robobs.run(robobs.load_scenario(PAPER, {"duration": 3.0, "controller": {
+        "type": "pd_gravity", "known": {"m1": 1, "l1": 1, "l2": 1, "g": 9.81}, "Kp": [100, 50],
+        "Kd": [20, 10], "velocity_filter": 50}}), recording=other)
+    p = _cli("compare", str(paper_rrd[0]), str(other), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+
+    def no_nan(token):
+        raise ValueError(f"non-JSON constant {token}")
+
+    d = json.loads(p.stdout, parse_constant=no_nan)
+    assert d["largest_differences"]["control/z2"] is None

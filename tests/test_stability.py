@@ -54,14 +54,41 @@ def test_check_cli_on_the_paper_scenario(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 1                      # the sufficient conditions do not hold
     out = p.stdout
-    assert "sigma (8)                   0.901474" in out
-    assert "C_M (Property 3)            2.46674" in out
+    assert "sigma (8)                   0.901474 " in out
+    assert "C_M (Property 3)            2.46674 " in out
     assert "p (33)                      4 " in out
+    assert "closed loop" in out and "||(z(0), e(0))|| = 2.154" in out     # z2(0) = (1, 1)
     assert "verdict: the sufficient conditions do NOT hold" in out
-    big = subprocess.run([sys.executable, "-m", "robobs.cli", "check", str(PAPER), "--set",
-                          "controller.K=[400,400]", "--set", "control_period=0.001",
-                          "--set", "duration=2.0"], capture_output=True, text=True, timeout=120)
-    assert "(37) at t = 0" in big.stdout and big.stdout.count("FAILS") < out.count("FAILS")
+
+
+def test_check_passes_where_the_conditions_hold():
+    """K = 10 I, Delta = 5 ms, a small command and exact initial estimates: sigma = 1.80 >
+    C_M omega_max + p/4 = 1.31, and the discrete step gains stay below 1 (0.855)."""
+    args = ["controller.K=[10,10]", "control_period=0.005", "duration=10.0",
+            "reference.amplitude=[0.05,0.05]", "controller.qdot_hat0=[0,0]",
+            "controller.theta_hat0=1.5", "physics_substeps=1"]
+    cmd = [sys.executable, "-m", "robobs.cli", "check", str(PAPER)]
+    for a in args:
+        cmd += ["--set", a]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout
+    assert "FAILS" not in p.stdout and "verdict: every condition holds" in p.stdout
+
+
+def test_check_takes_payload_events_into_account():
+    base = stability.evaluate(robobs.load_scenario(PAPER))
+    heavy = stability.evaluate(robobs.load_scenario(PAPER, {"events": [
+        {"time": 5.0, "payload_mass": 3.0}]}))
+    cm = lambda checks: float(next(c.value for c in checks if c.name.startswith("C_M")))
+    assert cm(heavy) == pytest.approx(2 * cm(base), rel=1e-5)   # C_M is proportional to m2
+    # (the printed values carry 6 digits)
+
+
+def test_check_rejects_nonsense_bounds():
+    s = robobs.load_scenario(PAPER)
+    for kwargs in ({"omega_max": -1.0}, {"omega_max": float("nan")}, {"margin": -2.0}):
+        with pytest.raises(robobs.ScenarioError):
+            stability.evaluate(s, **kwargs)
 
 
 def test_the_paper_values_by_hand():

@@ -138,3 +138,19 @@ def test_every_sweep_file_is_valid(path):
     for values in (runs[0], runs[-1]):
         overrides = {k: sw.broadcast(k, v) for k, v in {**spec.overrides, **values}.items()}
         robobs.load_scenario(spec.base, overrides)
+
+
+def test_boundary_tolerances_are_checked_and_the_search_ends():
+    spec = sw.load_sweep(PAPER)
+    b = sw.find_boundary(spec, "sensor.delay_steps", 0, 20, workers=2, tol=0.5)  # ints: >= 1
+    assert (b.passing, b.failing) == (6, 7)
+    with pytest.raises(robobs_error()):
+        sw.find_boundary(spec, "controller.Gamma", 0.1, 1000, tol=0.0)
+    with pytest.raises(robobs_error()):
+        sw.find_boundary(spec, "controller.Gamma", 5.0, 1.0)
+
+
+def robobs_error():
+    import robobs
+
+    return robobs.ScenarioError
