@@ -67,7 +67,7 @@ class Result:
     diverged_at: float | None = None      # s, time of the first bad value
     reason: str = ""
     events: tuple[Event, ...] = ()
-    wall_time: float = 0.0                # s, the loop alone
+    wall_time: float = 0.0                # s, the loop with its analysis and recording
     recording: Path | None = field(default=None)
 
     def __getitem__(self, path: str) -> np.ndarray:
@@ -201,7 +201,6 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                                        f"beyond divergence.max_velocity = {max_v:g}")
     except _Diverged as exc:
         failure = exc
-    wall = wallclock.perf_counter() - start
     analysed(done)
     signals = {path: np.ascontiguousarray(values[:done]) for path, values in buf.items()}
     if failure is None:
@@ -213,6 +212,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
         recorder.write(time, buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at
                         if diverged_at is not None else float("nan"), "reason": reason})
+    wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
     return Result(scenario, time[:done], signals, outcome, diverged_at, reason, tuple(events),
                   wall, Path(recording) if recording is not None else None)
 
