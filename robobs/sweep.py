@@ -30,6 +30,8 @@ import itertools
 import json
 import math
 import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 import os
 import sys
 import time
@@ -199,14 +201,19 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
             on_row(run_job(job))
         return
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    with ctx.Pool(min(workers, len(jobs))) as pool:
-        try:
-            for row in pool.imap_unordered(run_job, jobs, chunksize=max(1, len(jobs) //
-                                                                        (workers * 16))):
-                on_row(row)
-        except BaseException:
-            pool.terminate()
-            raise
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx)
+    futures = {pool.submit(run_job, job): job for job in jobs}
+    try:
+        for future in as_completed(futures):
+            try:
+                row = future.result()
+            except BrokenProcessPool:      # a worker died hard (a crash in native code)
+                job = futures[future]
+                row = {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()},
+                       "outcome": "error", "reason": "a worker process died during the run"}
+            on_row(row)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,

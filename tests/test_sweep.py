@@ -154,3 +154,25 @@ def robobs_error():
     import robobs
 
     return robobs.ScenarioError
+
+
+def test_a_worker_that_dies_hard_does_not_hang_the_sweep(monkeypatch):
+    """A crash in native code kills a worker: the pool breaks, and every unfinished run is a
+    row with outcome 'error' instead of a sweep that waits forever."""
+    monkeypatch.setattr(sw, "run_job", _crashing_run_job)   # inherited by the forked workers
+    jobs = [sw.Job(k, str(PAPER), {"duration": 0.5}, {"seed": k}) for k in range(4)]
+    rows = []
+    sw.run_jobs(jobs, 2, rows.append)
+    assert sorted(r["run"] for r in rows) == [0, 1, 2, 3]
+    assert any(r["outcome"] == "error" and "worker process died" in r["reason"] for r in rows)
+
+
+_REAL_RUN_JOB = sw.run_job
+
+
+def _crashing_run_job(job):
+    import os
+
+    if job.index == 1:
+        os._exit(1)        # like a segfault: no exception, no row
+    return _REAL_RUN_JOB(job)
