@@ -93,7 +93,9 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) 
     """Run ``scenario`` and return its ``Result``; write an ``.rrd`` file if ``recording``.
 
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
-    it must offer ``measure()``, ``truth()``, ``step(tau)`` and ``joint_names``.
+    it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
+    ``step(tau)``, ``applied(tau)``, ``payload_mass``, ``set_payload_mass(m)`` and
+    ``joint_names``.
 
     Raises ``ScenarioError`` if the model cannot be used and ``RecordingError`` if the
     recording cannot be written; nothing is written then. MuJoCo's own warning printout is
