@@ -61,11 +61,11 @@ class BacksteppingLaw:
         a = self._a[j]
         return -(-a * a * z1 + a * z2 - qddot_d + self._b[j] * z2 + z1)
 
-    def torque(self, trig: Trig, v1: float, v2: float, theta_hat: float, w1: float,
-               w2: float) -> tuple[float, float]:
-        """tau = M_hat w + C_hat v_hat + G_hat, (21), for the desired accelerations w."""
-        m11, m12, m22 = self.arm.mass_matrix(trig, theta_hat)
-        b1, b2 = self.arm.bias(trig, v1, v2, theta_hat)
+    @staticmethod
+    def torque(mass, bias, w1: float, w2: float) -> tuple[float, float]:
+        """tau = M_hat w + C_hat v_hat + G_hat, (21), for the desired accelerations w, with
+        ``mass`` = (M11, M12, M22) of M_hat and ``bias`` = C_hat v_hat + G_hat."""
+        (m11, m12, m22), (b1, b2) = mass, bias
         return m11 * w1 + m12 * w2 + b1, m12 * w1 + m22 * w2 + b2
 
 
@@ -75,5 +75,7 @@ def torque(arm: TwoLinkArm, g: BacksteppingGains, y, qdot_hat, theta_hat, qd, qd
     law = BacksteppingLaw(arm, g)
     z = [law.errors(j, y[j], qdot_hat[j], qd[j], qdot_d[j]) for j in range(2)]
     w = [law.desired_acceleration(j, z[j][0], z[j][1], qddot_d[j]) for j in range(2)]
-    tau = law.torque(Trig.of(y[0], y[1]), qdot_hat[0], qdot_hat[1], theta_hat, w[0], w[1])
+    trig = Trig.of(y[0], y[1])
+    tau = law.torque(arm.mass_matrix(trig, theta_hat),
+                     arm.bias(trig, qdot_hat[0], qdot_hat[1], theta_hat), w[0], w[1])
     return np.array(tau), np.array([z[0][0], z[1][0]]), np.array([z[0][1], z[1][1]])

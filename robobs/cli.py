@@ -204,7 +204,7 @@ def cmd_inspect(args) -> int:
                               if d["outcome"] == "diverged" else "")
     print(f"{d['file']}: robobs recording of scenario {d['name']!r}")
     if not d["complete"]:
-        print(f"  WARNING: the file has no footer: the run was cut short; "
+        print("  WARNING: the file has no footer: the run was cut short; "
               + (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
                  f"{d['duration_s']} s" if d["steps"] else "no complete step was written"))
     print(f"  outcome: {outcome}")

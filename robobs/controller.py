@@ -59,7 +59,7 @@ class ObserverBackstepping:
         self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt, spec.qdot_hat0,
                                          spec.theta_hat0, spec.adaptation)
         self.z1 = self.z2 = (0.0, 0.0)
-        self._trig = None
+        self._mass = (1.0, 0.0, 1.0)
 
     def step(self, t: float, y: tuple[float, float], ref: ReferenceSample
              ) -> tuple[float, float]:
@@ -70,11 +70,12 @@ class ObserverBackstepping:
         z11, z21 = law.errors(0, y1, v1, ref.q[0], ref.qdot[0])
         z12, z22 = law.errors(1, y2, v2, ref.q[1], ref.qdot[1])
         self.z1, self.z2 = (z11, z12), (z21, z22)
-        self._trig = trig = Trig.of(y1, y2)
-        tau = law.torque(trig, v1, v2, obs.theta_hat,
-                         law.desired_acceleration(0, z11, z21, ref.qddot[0]),
+        trig = Trig.of(y1, y2)
+        self._mass = mass = self.arm.mass_matrix(trig, obs.theta_hat)      # M_hat(y), once
+        bias = self.arm.bias(trig, v1, v2, obs.theta_hat)
+        tau = law.torque(mass, bias, law.desired_acceleration(0, z11, z21, ref.qddot[0]),
                          law.desired_acceleration(1, z12, z22, ref.qddot[1]))
-        obs.remember(trig, tau[0], tau[1])
+        obs.remember(trig, tau[0], tau[1], mass, bias)
         return tau
 
     def signals(self) -> dict[str, tuple[float, ...]]:
@@ -84,7 +85,7 @@ class ObserverBackstepping:
 
     def inertia_definite(self) -> bool:
         """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
-        m11, m12, m22 = self.arm.mass_matrix(self._trig, self.observer.theta_hat)
+        m11, m12, m22 = self._mass
         return m11 > 0 and m11 * m22 - m12 * m12 > 0
 
 

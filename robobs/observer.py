@@ -31,7 +31,7 @@ default, which is exactly (65)).
 
 from __future__ import annotations
 
-from .arm import Trig, TwoLinkArm
+from .arm import Trig, TwoLinkArm, solve2
 from .scenario import Adaptation
 
 
@@ -72,10 +72,14 @@ class AdaptiveObserver:
             self.v2 = (1.0 - dt * self.K2) * v2 + dt * psi2 + self.K2 * dy2
         self._y = (y1, y2)
 
-    def remember(self, trig: Trig, tau1: float, tau2: float) -> None:
+    def remember(self, trig: Trig, tau1: float, tau2: float, mass=None, bias=None) -> None:
         """Form psi(i), phi(i) from this step's y (through ``trig``), v_hat, theta_hat and the
-        torque tau(i). Raises ``arm.SingularMatrixError`` where M_hat(y) is numerically singular.
+        torque tau(i); ``mass``, ``bias``: M_hat and C_hat v_hat + G_hat at this step, if the
+        caller has them already. Raises ``arm.SingularMatrixError`` where M_hat(y) is
+        numerically singular.
         """
-        v1, v2 = self.v1, self.v2
-        self._psi = psi = self.arm.acceleration(trig, v1, v2, tau1, tau2, self.theta_hat)
+        v1, v2, th = self.v1, self.v2, self.theta_hat
+        (a, b, d) = mass if mass is not None else self.arm.mass_matrix(trig, th)
+        b1, b2 = bias if bias is not None else self.arm.bias(trig, v1, v2, th)
+        self._psi = psi = solve2(a, b, d, tau1 - b1, tau2 - b2)     # M_hat^-1 (tau - ...)
         self._phi = self.arm.regressor_terms(trig, v1, v2, psi[0], psi[1])

@@ -148,8 +148,8 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     else:
         omega_note = "given"
     p = float(np.sum(1.0 / np.asarray(spec.d)))
-    m_lo = min(inertia_bounds(arm, m)[0] for m in payloads)
-    m_hi = max(inertia_bounds(arm, m)[1] for m in payloads)
+    bounds = [inertia_bounds(arm, m) for m in payloads]
+    m_lo, m_hi = min(b[0] for b in bounds), max(b[1] for b in bounds)
     adaptive = spec.Gamma > 0
     blocks = [m_lo, m_hi] + ([1.0 / spec.Gamma] if adaptive else [])
     p_l, p_u = min(blocks), max(blocks)
@@ -194,8 +194,8 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
         Check("B_e radius, closed loop", f"{r_cl:.6g}", r_cl > e0_cl,
               f"beta = p/4, P = diag(I, M, 1/Gamma); ||(z(0), e(0))|| = {e0_cl:.4g} must be "
               f"below it"),
-        Check("K = k I needed for (37)", f"k > {need37_k(arm, min(payloads), cm, omega_max, x_tilde0, p):.4g}"
-              f" 1/s", None, f"the smallest uniform observer gain meeting (37) at t = 0 "
+        # with K = k I, sigma = k min_q lambda_min(M): (37) at t = 0 holds for k > need37 / m_lo
+        Check("K = k I needed for (37)", f"k > {need37 / m_lo:.4g} 1/s", None, f"the smallest uniform observer gain meeting (37) at t = 0 "
                              f"(scenario: K = {list(spec.K)})"),
         Check("Delta K < 1", f"{_fmt(dt * np.asarray(spec.K))}",
               bool(np.all(dt * np.asarray(spec.K) < 1)), "the factor I - Delta K of (64) "
@@ -208,12 +208,6 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
               "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
               "checked)"),
     ]
-
-
-def need37_k(arm, m2, cm, omega_max, x_tilde0, p) -> float:
-    """With K = k I, sigma = k min_q lambda_min(M): the k at which (37) holds at t = 0."""
-    m_lo, _ = inertia_bounds(arm, m2)
-    return (cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4) / m_lo
 
 
 def _fmt(x) -> str:
