@@ -112,7 +112,8 @@ class MujocoPlant:
         mujoco.mj_forward(m, d)
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
         self._a1, self._a2 = (int(a) for a in self._sensor_qpos)
-        self._warnings = d.warning.number.tolist()
+        self._warning_counts = d.warning.number                       # a view, kept current
+        self._warnings = self._warning_counts.tolist()
 
     def _unmodelled(self, spec, m: mujoco.MjModel) -> None:
         """Torque limits, joint damping and friction, link inertia: the plant's, not eq. (38)'s."""
@@ -151,7 +152,8 @@ class MujocoPlant:
 
     def measure(self) -> tuple[float, float]:
         """Joint positions, rad: what the position sensors see now."""
-        return self._qpos[self._a1], self._qpos[self._a2]
+        qpos = self._qpos.tolist()
+        return qpos[self._a1], qpos[self._a2]
 
     @property
     def payload_mass(self) -> float:
@@ -172,7 +174,7 @@ class MujocoPlant:
         ctrl = self._ctrl
         ctrl[0], ctrl[1] = tau
         mujoco.mj_step(self.model, self.data, self.substeps)
-        counts = self.data.warning.number.tolist()
+        counts = self._warning_counts.tolist()
         if counts != self._warnings:
             fired = [w for w in _FATAL_WARNINGS if counts[int(w)] > self._warnings[int(w)]]
             self._warnings = counts

@@ -38,6 +38,12 @@ from .sensor import PositionSensor
 ORACLES = ("computed_torque_true_velocity",)
 
 
+#: indices into SIGNALS of what the loop itself collects each step, in its tuple's order (the
+#: reference comes from its precomputed arrays, V of (30) from the analysis)
+_ROW = tuple(k for k, (path, _) in enumerate(SIGNALS)
+             if not path.startswith("reference/") and path != "analysis/lyapunov")
+
+
 class Outcome(enum.Enum):
     COMPLETED = "completed"
     DIVERGED = "diverged"
@@ -131,21 +137,33 @@ def _run(scenario: Scenario, recording, plant) -> Result:
             recorder.event(step, step * dt, text, level)
 
     event(0, f"run started: {scenario.name}")
-    refs = [ReferenceSample(*row) for row in zip(*(map(tuple, x.tolist())
-                                                    for x in (qd, qdot_d, qddot_d)))]
+    refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in (qd, qdot_d, qddot_d))))
     max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
     pending = sorted(scenario.events, key=lambda e: e.time)   # payload changes, by time
     saturated = [False] * len(plant.joint_names)
     oracle = bool(getattr(controller, "oracle", False))
     arm = TwoLinkArm(**dataclasses.asdict(scenario.controller.known))
 
-    def analysed(upto: int) -> None:          # V of (30) from ground truth, for rows not done yet
-        lo = analysed.done
-        buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(scenario.controller, arm, buf, lo, upto)
-        analysed.done = upto
+    # Per step the loop appends one tuple of the signals it alone knows (_ROW order) to ``rows``;
+    # ``fill`` moves them into ``table`` with the reference, and adds V of (30) from ground truth.
+    rows: list[tuple] = []
+    row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in _ROW])
+    reference_signals = (("reference/q", qd), ("reference/qdot", qdot_d),
+                         ("reference/qddot", qddot_d))
 
-    analysed.done = 0
+    def fill(upto: int) -> None:
+        lo = fill.done
+        if upto <= lo:
+            return
+        table[lo:upto, row_cols] = rows[lo:upto]
+        for path, values in reference_signals:
+            buf[path][lo:upto] = values[lo:upto]
+        buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(scenario.controller, arm, buf, lo, upto)
+        fill.done = upto
+
+    fill.done = 0
     definite, done, failure = True, 0, None
+    q, qdot = plant.truth_state()                    # ground truth: to the log only ...
     start = wallclock.perf_counter()
     try:
         for i in range(n):
@@ -153,7 +171,6 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 change = pending.pop(0)
                 event(i, f"payload {plant.payload_mass:g} -> {change.payload_mass:g} kg", "WARN")
                 plant.set_payload_mass(change.payload_mass)
-            q, qdot = plant.truth_state()                # ground truth: to the log only ...
             y = sensor.measure(plant.measure())
             ref = refs[i]
             if oracle:                                   # ... and to a marked oracle baseline
@@ -171,9 +188,8 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 raise _Diverged(i, f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
                                    f"divergence.max_theta_hat = {max_theta:g}")
             applied = plant.applied(tau)
-            table[i, :-1] = (*q, *qdot, plant.payload_mass, *y, *ref.q, *ref.qdot, *ref.qddot,
-                        *sig["observer/qdot_hat"], theta_hat, *tau, *applied,
-                        *sig["control/z1"], *sig["control/z2"])    # SIGNALS order; V below
+            rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,
+                         *tau, *applied, *sig["control/z1"], *sig["control/z2"]))   # _ROW order
             if applied != tau or any(saturated):       # saturation starts or ends: an event
                 for j, name in enumerate(plant.joint_names):
                     if (applied[j] != tau[j]) != saturated[j]:
@@ -188,7 +204,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                       f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)",
                       "INFO" if definite else "WARN")
             if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
-                analysed(done)
+                fill(done)
                 recorder.write(time, buf, done)
             if i == n - 1:
                 break
@@ -196,14 +212,14 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 plant.step(tau)
             except PlantError as exc:
                 raise _Diverged(i + 1, str(exc)) from None
-            q_next, v_next = plant.truth_state()
-            if not (abs(v_next[0]) <= max_v and abs(v_next[1]) <= max_v
-                    and math.isfinite(q_next[0]) and math.isfinite(q_next[1])):
-                raise _Diverged(i + 1, f"joint velocity {_fmt(v_next)} rad/s is non-finite or "
+            q, qdot = plant.truth_state()
+            if not (abs(qdot[0]) <= max_v and abs(qdot[1]) <= max_v
+                    and math.isfinite(q[0]) and math.isfinite(q[1])):
+                raise _Diverged(i + 1, f"joint velocity {_fmt(qdot)} rad/s is non-finite or "
                                        f"beyond divergence.max_velocity = {max_v:g}")
     except _Diverged as exc:
         failure = exc
-    analysed(done)
+    fill(done)
     signals = {path: np.ascontiguousarray(values[:done]) for path, values in buf.items()}
     if failure is None:
         outcome, diverged_at, reason = Outcome.COMPLETED, None, ""

@@ -128,7 +128,7 @@ class PositionSensor:
 
     def measure(self, q) -> tuple[float, ...]:
         """y(i) from the true q(i); call once per control step, in step order."""
-        y = tuple(float(x) for x in q)
+        y = tuple(map(float, q))
         for stage in self.stages:
             y = stage(y)
         return y

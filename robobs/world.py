@@ -4,8 +4,9 @@
 ``Transform3D``), with its geoms as static children; a body without joints (the point masses
 ``tip1`` and ``payload``) is a static child of its parent's entity at its fixed offset.
 ``world/ghost/...`` is the same for the desired pose q_d, drawn faint; ``world/trail`` the
-payload's position (the blueprint shows its last seconds as a trail). Poses come from ``mj_kinematics`` on a scratch ``MjData`` at the recorded joint
-angles: after ``mj_step`` the plant's own ``xpos`` still lag one substep behind ``qpos``.
+payload's position (the blueprint shows its last seconds as a trail). Poses are MuJoCo's
+forward kinematics at the recorded joint angles (``poses``, checked against ``mj_kinematics``):
+after ``mj_step`` the plant's own ``xpos`` still lag one substep behind ``qpos``.
 MuJoCo quaternions are w, x, y, z; Rerun's are x, y, z, w.
 """
 
@@ -77,7 +78,35 @@ class ArmScene:
 
     def poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World positions (steps, nbody - 1, 3) and x, y, z, w quaternions (steps, nbody - 1,
-        4) of every body but the world, index b - 1 for body b."""
+        4) of every body but the world, index b - 1 for body b.
+
+        For a tree of hinges this is ``mj_kinematics`` written over all steps at once (the
+        same composition, body by body from the root); other joints fall back to calling it.
+        """
+        m = self.model
+        if not all(t == mujoco.mjtJoint.mjJNT_HINGE for t in m.jnt_type):
+            return self._poses_by_mj_kinematics(q)
+        one, zero = np.ones(len(q)), np.zeros(len(q))
+        pos, quat = [(zero, zero, zero)], [(one, zero, zero, zero)]   # per body, per component
+        for b in range(1, m.nbody):                                    # parents come first
+            p = m.body_parentid[b]
+            xpos = _add(pos[p], _rotate(quat[p], m.body_pos[b]))
+            xquat = _multiply(quat[p], m.body_quat[b])
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                anchor = _add(xpos, _rotate(xquat, m.jnt_pos[j]))
+                half = 0.5 * (q[:, m.jnt_qposadr[j]] - m.qpos0[m.jnt_qposadr[j]])
+                sin = np.sin(half)
+                xquat = _multiply(xquat, (np.cos(half), *(sin * a for a in m.jnt_axis[j])))
+                norm = np.sqrt(sum(c * c for c in xquat))
+                xquat = tuple(c / norm for c in xquat)
+                xpos = _add(anchor, tuple(-c for c in _rotate(xquat, m.jnt_pos[j])))
+            pos.append(xpos)
+            quat.append(xquat)
+        pos_out = np.stack([np.stack(p, axis=-1) for p in pos[1:]], axis=1)   # body 0: world
+        quat_out = np.stack([np.stack(x, axis=-1) for x in quat[1:]], axis=1)
+        return pos_out, wxyz_to_xyzw(quat_out)
+
+    def _poses_by_mj_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.model, self._data
         pos = np.empty((len(q), m.nbody, 3))
         quat = np.empty((len(q), m.nbody, 4))
@@ -86,7 +115,7 @@ class ArmScene:
             qpos[:] = qi
             kinematics(m, d)
             pos[i], quat[i] = xpos, xquat
-        return pos[:, 1:], wxyz_to_xyzw(quat[:, 1:])   # body 0 is the world
+        return pos[:, 1:], wxyz_to_xyzw(quat[:, 1:])
 
     def _shape(self, g: int, rgba):
         m = self.model
@@ -95,7 +124,7 @@ class ArmScene:
         color = rgba or (_MASS_RGBA if kind == mujoco.mjtGeom.mjGEOM_SPHERE else _ARM_RGBA)
         if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
             # MuJoCo: centred, along the geom's z; Rerun: starts at the translation, along +z
-            axis = _rotate(m.geom_quat[g], np.array([0.0, 0.0, 1.0]))
+            axis = _rotate_vector(m.geom_quat[g], np.array([0.0, 0.0, 1.0]))
             start = pos - size[1] * axis
             return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[start],
                                  quaternions=[quat], colors=[color])
@@ -105,7 +134,33 @@ class ArmScene:
         return None
 
 
-def _rotate(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+# Quaternions (w, x, y, z) and vectors below are tuples of per-step component arrays (or of
+# constants): contiguous arrays keep these few dozen numpy operations fast.
+
+def _multiply(a, b):
+    """The Hamilton product a b."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _rotate(quat, v):
+    """The constant 3-vector v rotated by the unit quaternion quat: v + 2w (u x v) + 2u x (u x v)."""
+    w, *u = quat
+    t = tuple(2.0 * c for c in _cross(u, v))
+    return _add(v, _add(tuple(w * c for c in t), _cross(u, t)))
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _add(a, b):
+    return tuple(x + y for x, y in zip(a, b))
+
+
+def _rotate_vector(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
     out = np.zeros(3)
     mujoco.mju_rotVecQuat(out, v, wxyz)
     return out

@@ -248,3 +248,30 @@ def test_compare_json_is_strict_json(paper_rrd, tmp_path):
 
     d = json.loads(p.stdout, parse_constant=no_nan)
     assert d["largest_differences"]["control/z2"] is None
+
+
+def test_3d_poses_equal_mujoco_kinematics(tmp_path):
+    """The vectorised forward kinematics of ``world.ArmScene.poses`` against ``mj_kinematics``,
+    on the arm and on a chain with rotated bodies, offset joint anchors and skew axes."""
+    from robobs.world import ArmScene
+
+    chain = tmp_path / "chain.xml"
+    chain.write_text("""<mujoco><worldbody>
+      <body name="a" pos="0.1 0.2 0.3" quat="0.9 0.1 -0.3 0.2">
+        <joint type="hinge" axis="0.3 -1 0.2" pos="0.05 0 -0.1" ref="0.4"/>
+        <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+        <body name="b" pos="0.5 -0.2 0.1" euler="0.3 0.2 0.1">
+          <joint type="hinge" axis="1 0 0"/>
+          <joint type="hinge" axis="0 0.6 0.8" pos="0 0.1 0"/>
+          <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+          <body name="payload" pos="0.3 0 0"><geom type="sphere" size="0.05"/></body>
+        </body>
+      </body></worldbody></mujoco>""")
+    rng = np.random.default_rng(3)
+    for model in (ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml", chain):
+        scene = ArmScene(model)
+        q = rng.uniform(-7, 7, (500, scene.model.nq))
+        pos, quat = scene.poses(q)
+        ref_pos, ref_quat = scene._poses_by_mj_kinematics(q)
+        np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(quat, ref_quat, rtol=0, atol=1e-14)
