@@ -11,7 +11,9 @@ equation numbers below are the paper's.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import re
 import typing
@@ -65,7 +67,13 @@ YamlLoader.add_implicit_resolver(
 
 
 def parse_yaml(text: str):
-    """YAML text to plain data with ``YamlLoader``."""
+    """YAML text to plain data with ``YamlLoader`` (a fresh copy: callers may change it)."""
+    return copy.deepcopy(_parse_yaml(text))
+
+
+@functools.lru_cache(maxsize=64)
+def _parse_yaml(text: str):
+    # pure-Python YAML takes about 7 ms for a scenario: a sweep worker parses its base once
     return yaml.load(text, Loader=YamlLoader)
 
 

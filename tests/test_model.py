@@ -130,3 +130,20 @@ def test_the_plant_rejects_motors_it_cannot_trust(paper_scenario, tmp_path):
                                plant=dataclasses.replace(paper_scenario.plant, model=bad))
     with pytest.raises(ScenarioError, match="two unlimited motors with gear 1"):
         MujocoPlant(spec)
+
+
+def test_switching_collisions_off_changes_nothing():
+    """The MJCF disables contacts for speed; with them on, 1000 steps are bit-identical."""
+    m_off = mujoco.MjModel.from_xml_path(str(MODEL))
+    m_on = mujoco.MjModel.from_xml_path(str(MODEL))
+    assert m_off.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    m_on.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    states = []
+    for m in (m_off, m_on):
+        d = mujoco.MjData(m)
+        d.qpos[:] = [0.3, -1.2]
+        for i in range(1000):
+            d.ctrl[:] = [20 * np.sin(0.01 * i), 5 * np.cos(0.02 * i)]
+            mujoco.mj_step(m, d)
+        states.append(np.concatenate([d.qpos, d.qvel]))
+    np.testing.assert_array_equal(states[0], states[1])

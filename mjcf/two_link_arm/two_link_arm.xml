@@ -14,7 +14,11 @@
 
   <!-- RK4: the integrator the testbench's accuracy bar is checked with (README). The timestep is
        set by the scenario (control_period / physics_substeps); this value is only the default. -->
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <!-- No geom collides (all have contype = conaffinity = 0): collision detection is switched
+       off, which saves MuJoCo its broad phase at every step and changes nothing else. -->
+  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81">
+    <flag contact="disable"/>
+  </option>
 
   <default>
     <default class="arm">
