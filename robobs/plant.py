@@ -11,6 +11,9 @@ The plant hands out two things, deliberately apart:
 from __future__ import annotations
 
 import contextlib
+import copy
+import functools
+import os
 from dataclasses import dataclass
 
 import mujoco
@@ -49,6 +52,22 @@ def captured_warnings():
         mujoco.set_mju_user_warning(previous)
 
 
+def _file_key(path) -> tuple[str, int, int]:
+    path = str(path)
+    try:
+        st = os.stat(path)
+    except OSError:
+        return path, -1, -1             # MuJoCo reports it
+    return path, st.st_mtime_ns, st.st_size
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(path: str, mtime_ns: int, size: int) -> mujoco.MjModel:
+    """The MJCF compiled once per process (and again if the file changes; files it includes
+    are not watched); plants copy it."""
+    return mujoco.MjModel.from_xml_path(path)
+
+
 class PlantError(RuntimeError):
     """The physics can no longer be trusted (a MuJoCo warning fired)."""
 
@@ -69,7 +88,7 @@ class MujocoPlant:
         spec = scenario.plant
         where = f"{scenario.source}: plant.model"
         try:
-            self.model = mujoco.MjModel.from_xml_path(str(spec.model))
+            self.model = copy.copy(_compiled(*_file_key(spec.model)))   # the plant's own copy
         except ValueError as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid MJCF"
             raise ScenarioError(f"{where}: MuJoCo cannot load {spec.model}: {first}") from None
@@ -106,7 +125,9 @@ class MujocoPlant:
         self.substeps = scenario.physics_substeps
         self._unmodelled(spec, m)
         self.data = d = mujoco.MjData(m)
+        self._scratch = d               # mj_setConst may overwrite it: qpos is set below
         self.set_payload_mass(spec.payload_mass)
+        self._scratch = None
         d.qpos[:] = spec.q0
         d.qvel[:] = spec.qdot0
         mujoco.mj_forward(m, d)
@@ -148,7 +169,7 @@ class MujocoPlant:
         m.body_inertia[self._payload] = 0.0
         # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
         # overwrite the plant's qpos with qpos0.
-        mujoco.mj_setConst(m, mujoco.MjData(m))
+        mujoco.mj_setConst(m, self._scratch if self._scratch is not None else mujoco.MjData(m))
 
     def measure(self) -> tuple[float, float]:
         """Joint positions, rad: what the position sensors see now."""

@@ -21,6 +21,7 @@ its derivative there under the command r(i). Time is i * Delta, from the integer
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -58,12 +59,21 @@ def filter_matrices(a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return ad, bd
 
 
+@functools.lru_cache(maxsize=16)
 def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]:
-    """q_d, qdot_d, qddot_d at steps 0..steps-1, each of shape (steps, joints).
+    """q_d, qdot_d, qddot_d at steps 0..steps-1, each of shape (steps, joints), read-only.
 
     The filter starts at rest at ``spec.start``; its state advances after each step under the
-    command held over that step.
+    command held over that step. Remembered per (spec, dt, steps): the runs of a sweep mostly
+    share their reference.
     """
+    out = _trajectory(spec, dt, steps)
+    for x in out:
+        x.flags.writeable = False
+    return out
+
+
+def _trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]:
     a = spec.filter_pole
     r = command(spec, np.arange(steps) * dt)
     ad, bd = filter_matrices(a, dt)

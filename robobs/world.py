@@ -146,7 +146,7 @@ def _multiply(a, b):
 
 
 def _rotate(quat, v):
-    """The constant 3-vector v rotated by the unit quaternion quat: v + 2w (u x v) + 2u x (u x v)."""
+    """The constant vector v rotated by the unit quaternion: v + 2w (u x v) + 2u x (u x v)."""
     w, *u = quat
     t = tuple(2.0 * c for c in _cross(u, v))
     return _add(v, _add(tuple(w * c for c in t), _cross(u, t)))
