@@ -50,6 +50,7 @@ class ObserverBackstepping:
     """
 
     oracle = False
+    _trig = staticmethod(Trig.of)       # sines and cosines of y, once per step
 
     def __init__(self, spec: ControllerSpec, dt: float):
         k = spec.known
@@ -70,7 +71,7 @@ class ObserverBackstepping:
         z11, z21 = law.errors(0, y1, v1, ref.q[0], ref.qdot[0])
         z12, z22 = law.errors(1, y2, v2, ref.q[1], ref.qdot[1])
         self.z1, self.z2 = (z11, z12), (z21, z22)
-        trig = Trig.of(y1, y2)
+        trig = self._trig(y1, y2)
         self._mass = mass = self.arm.mass_matrix(trig, obs.theta_hat)      # M_hat(y), once
         bias = self.arm.bias(trig, v1, v2, obs.theta_hat)
         tau = law.torque(mass, bias, law.desired_acceleration(0, z11, z21, ref.qddot[0]),

@@ -89,12 +89,6 @@ class Result:
         return simulated / self.wall_time if self.wall_time > 0 else math.inf
 
 
-class _Diverged(Exception):
-    def __init__(self, step: int, reason: str):
-        super().__init__(reason)
-        self.step, self.reason = step, reason
-
-
 def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) -> Result:
     """Run ``scenario`` and return its ``Result``; write an ``.rrd`` file if ``recording``.
 
@@ -116,14 +110,8 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     plant = MujocoPlant(scenario) if plant is None else plant
     sensor = PositionSensor(scenario.sensor, scenario.seed)
     controller = make_controller(scenario.controller, dt)
-    qd, qdot_d, qddot_d = reference.trajectory(scenario.reference, dt, n)
-    time = np.arange(n) * dt
-    # one row per step holding every signal of SIGNALS side by side; buf[path] are its columns
-    widths = [width or 2 for _, width in SIGNALS]
-    table = np.full((n, sum(widths)), np.nan)
-    edges = np.cumsum([0] + widths)
-    buf = {path: table[:, a:b] for (path, _), a, b in zip(SIGNALS, edges[:-1], edges[1:])}
-    bounds = scenario.divergence
+    qd, qdot_d, qddot_d = trajectory = reference.trajectory(scenario.reference, dt, n)
+    log = Table(scenario, trajectory)
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -137,31 +125,13 @@ def _run(scenario: Scenario, recording, plant) -> Result:
             recorder.event(step, step * dt, text, level)
 
     event(0, f"run started: {scenario.name}")
-    refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in (qd, qdot_d, qddot_d))))
+    refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in trajectory)))
+    bounds = scenario.divergence
     max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
     pending = sorted(scenario.events, key=lambda e: e.time)   # payload changes, by time
     saturated = [False] * len(plant.joint_names)
     oracle = bool(getattr(controller, "oracle", False))
-    arm = TwoLinkArm(**dataclasses.asdict(scenario.controller.known))
-
-    # Per step the loop appends one tuple of the signals it alone knows (_ROW order) to ``rows``;
-    # ``fill`` moves them into ``table`` with the reference, and adds V of (30) from ground truth.
-    rows: list[tuple] = []
-    row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in _ROW])
-    reference_signals = (("reference/q", qd), ("reference/qdot", qdot_d),
-                         ("reference/qddot", qddot_d))
-
-    def fill(upto: int) -> None:
-        lo = fill.done
-        if upto <= lo:
-            return
-        table[lo:upto, row_cols] = rows[lo:upto]
-        for path, values in reference_signals:
-            buf[path][lo:upto] = values[lo:upto]
-        buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(scenario.controller, arm, buf, lo, upto)
-        fill.done = upto
-
-    fill.done = 0
+    rows: list[tuple] = []        # per step, the signals the loop itself collects (_ROW order)
     definite, done, failure = True, 0, None
     q, qdot = plant.truth_state()                    # ground truth: to the log only ...
     start = wallclock.perf_counter()
@@ -169,7 +139,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
         for i in range(n):
             while pending and pending[0].time <= i * dt + 1e-9 * dt:   # unknown to the controller
                 change = pending.pop(0)
-                event(i, f"payload {plant.payload_mass:g} -> {change.payload_mass:g} kg", "WARN")
+                event(i, payload_text(plant.payload_mass, change.payload_mass), "WARN")
                 plant.set_payload_mass(change.payload_mass)
             y = sensor.measure(plant.measure())
             ref = refs[i]
@@ -178,15 +148,13 @@ def _run(scenario: Scenario, recording, plant) -> Result:
             try:
                 tau = controller.step(i * dt, y, ref)
             except SingularMatrixError as exc:
-                raise _Diverged(i, f"M_hat(q) is numerically singular ({exc})") from None
+                raise Diverged(i, singular_reason(exc)) from None
             if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau):
-                raise _Diverged(i, f"torque {_fmt(tau)} Nm is non-finite or beyond "
-                                   f"divergence.max_torque = {max_tau:g}")
+                raise Diverged(i, torque_reason(tau, max_tau))
             sig = controller.signals()
             theta_hat = sig["observer/theta_hat"][0]
             if not abs(theta_hat) <= max_theta:
-                raise _Diverged(i, f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
-                                   f"divergence.max_theta_hat = {max_theta:g}")
+                raise Diverged(i, theta_reason(theta_hat, max_theta))
             applied = plant.applied(tau)
             rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,
                          *tau, *applied, *sig["control/z1"], *sig["control/z2"]))   # _ROW order
@@ -194,45 +162,122 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 for j, name in enumerate(plant.joint_names):
                     if (applied[j] != tau[j]) != saturated[j]:
                         saturated[j] = not saturated[j]
-                        event(i, f"{name} torque saturated at {applied[j]:.4g} Nm (commanded "
-                                 f"{tau[j]:.4g})" if saturated[j] else
-                              f"{name} torque back within its limit", "WARN")
+                        event(i, saturation_text(name, saturated[j], applied[j], tau[j]), "WARN")
             done = i + 1
             if controller.inertia_definite() != definite:
                 definite = not definite
-                event(i, "M_hat(q) is positive definite again" if definite else
-                      f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)",
-                      "INFO" if definite else "WARN")
+                event(i, *definite_text(definite, theta_hat))
             if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
-                fill(done)
-                recorder.write(time, buf, done)
+                log.fill(rows, done)
+                recorder.write(log.time, log.buf, done)
             if i == n - 1:
                 break
             try:
                 plant.step(tau)
             except PlantError as exc:
-                raise _Diverged(i + 1, str(exc)) from None
+                raise Diverged(i + 1, str(exc)) from None
             q, qdot = plant.truth_state()
             if not (abs(qdot[0]) <= max_v and abs(qdot[1]) <= max_v
                     and math.isfinite(q[0]) and math.isfinite(q[1])):
-                raise _Diverged(i + 1, f"joint velocity {_fmt(qdot)} rad/s is non-finite or "
-                                       f"beyond divergence.max_velocity = {max_v:g}")
-    except _Diverged as exc:
+                raise Diverged(i + 1, velocity_reason(qdot, max_v))
+    except Diverged as exc:
         failure = exc
-    fill(done)
-    signals = {path: np.ascontiguousarray(values[:done]) for path, values in buf.items()}
-    if failure is None:
-        outcome, diverged_at, reason = Outcome.COMPLETED, None, ""
-    else:
-        outcome, diverged_at, reason = Outcome.DIVERGED, failure.step * dt, failure.reason
-        event(failure.step, f"diverged at t = {diverged_at:.2f} s: {reason}", "ERROR")
+    log.fill(rows, done)
+    outcome, diverged_at, reason = ending(failure, dt, event)
     if recorder:
-        recorder.write(time, buf, done)
+        recorder.write(log.time, log.buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at
                         if diverged_at is not None else float("nan"), "reason": reason})
     wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
-    return Result(scenario, time[:done], signals, outcome, diverged_at, reason, tuple(events),
-                  wall, Path(recording) if recording is not None else None)
+    return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
+                  tuple(events), wall, Path(recording) if recording is not None else None)
+
+
+# -- what the loop and its lockstep twin (``lockstep``) share -------------------------------
+
+class Table:
+    """One run's signals, a row per step with every signal of SIGNALS side by side;
+    ``buf[path]`` are its columns. Rows not filled yet hold NaN."""
+
+    def __init__(self, scenario: Scenario, trajectory):
+        n = scenario.steps
+        widths = [width or 2 for _, width in SIGNALS]
+        edges = np.cumsum([0] + widths)
+        self.time = np.arange(n) * scenario.control_period
+        self.table = np.full((n, sum(widths)), np.nan)
+        self.buf = {path: self.table[:, a:b]
+                    for (path, _), a, b in zip(SIGNALS, edges[:-1], edges[1:])}
+        self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in _ROW])
+        self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
+                                    trajectory))
+        self._spec = scenario.controller
+        self._arm = TwoLinkArm(**dataclasses.asdict(scenario.controller.known))
+        self.done = 0
+
+    def fill(self, rows, upto: int) -> None:
+        """Rows [filled so far, upto): the loop's ``rows`` (per step the _ROW signals), the
+        reference from its precomputed arrays, and V of (30) from ground truth."""
+        lo = self.done
+        if upto <= lo:
+            return
+        self.table[lo:upto, self._row_cols] = rows[lo:upto]
+        for path, values in self._reference:
+            self.buf[path][lo:upto] = values[lo:upto]
+        self.buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(self._spec, self._arm, self.buf,
+                                                             lo, upto)
+        self.done = upto
+
+    def signals(self, upto: int) -> dict[str, np.ndarray]:
+        return {path: np.ascontiguousarray(values[:upto]) for path, values in self.buf.items()}
+
+
+class Diverged(Exception):
+    def __init__(self, step: int, reason: str):
+        super().__init__(reason)
+        self.step, self.reason = step, reason
+
+
+def ending(failure: Diverged | None, dt: float, event) -> tuple[Outcome, float | None, str]:
+    """(outcome, diverged_at, reason); a divergence is logged as the last event."""
+    if failure is None:
+        return Outcome.COMPLETED, None, ""
+    diverged_at = failure.step * dt
+    event(failure.step, f"diverged at t = {diverged_at:.2f} s: {failure.reason}", "ERROR")
+    return Outcome.DIVERGED, diverged_at, failure.reason
+
+
+def payload_text(old: float, new: float) -> str:
+    return f"payload {old:g} -> {new:g} kg"
+
+
+def saturation_text(joint: str, saturated: bool, applied: float, tau: float) -> str:
+    return (f"{joint} torque saturated at {applied:.4g} Nm (commanded {tau:.4g})" if saturated
+            else f"{joint} torque back within its limit")
+
+
+def definite_text(definite: bool, theta_hat: float) -> tuple[str, str]:
+    """(text, level) of the event when M_hat(q) turns positive definite or stops being so."""
+    if definite:
+        return "M_hat(q) is positive definite again", "INFO"
+    return f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)", "WARN"
+
+
+def singular_reason(exc: SingularMatrixError) -> str:
+    return f"M_hat(q) is numerically singular ({exc})"
+
+
+def torque_reason(tau, max_tau: float) -> str:
+    return f"torque {_fmt(tau)} Nm is non-finite or beyond divergence.max_torque = {max_tau:g}"
+
+
+def theta_reason(theta_hat: float, max_theta: float) -> str:
+    return (f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
+            f"divergence.max_theta_hat = {max_theta:g}")
+
+
+def velocity_reason(qdot, max_v: float) -> str:
+    return (f"joint velocity {_fmt(qdot)} rad/s is non-finite or beyond "
+            f"divergence.max_velocity = {max_v:g}")
 
 
 def _run_info(scenario: Scenario, plant) -> dict:

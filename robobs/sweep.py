@@ -158,18 +158,54 @@ def run_job(job: Job) -> dict:
     """One run of a sweep, as a CSV row (in a worker process)."""
     from .runner import run
 
-    row: dict[str, Any] = {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()}}
     start = time.perf_counter()
     try:
-        overrides = {k: broadcast(k, v) for k, v in {**job.overrides, **job.axis_values}.items()}
-        scenario = load_scenario(job.base, overrides)
-        result = run(scenario, recording=job.recording)
+        result = run(_scenario(job), recording=job.recording)
     except ScenarioError as exc:
-        return {**row, "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
+        return {**_head(job), "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
     except Exception as exc:  # a failed run is a row, never a crashed sweep
-        return {**row, "outcome": "error", "reason": f"{type(exc).__name__}: {exc}"}
-    row.update(outcome=result.outcome.value, diverged_at_s=result.diverged_at,
-               reason=result.reason or None, wall_s=round(time.perf_counter() - start, 4))
+        return {**_head(job), "outcome": "error", "reason": f"{type(exc).__name__}: {exc}"}
+    return _row(job, result, time.perf_counter() - start)
+
+
+def run_batch_jobs(jobs: list[Job]) -> list[dict]:
+    """The rows of ``jobs`` (in a worker process): the runs ``lockstep`` can take advance
+    together in one batch if there are at least ``lockstep.MIN_BATCH`` of them; the others
+    (and all of them, should the batch fail) run one by one through ``run_job``."""
+    from . import lockstep
+
+    together, scenarios, rows = [], [], []
+    for job in jobs:
+        try:
+            scenario = _scenario(job)
+        except Exception:
+            scenario = None                      # run_job makes its row
+        if scenario is not None and job.recording is None and lockstep.batchable(scenario):
+            together.append(job)
+            scenarios.append(scenario)
+        else:
+            rows.append(run_job(job))
+    if len(together) < lockstep.MIN_BATCH:
+        return rows + [run_job(job) for job in together]
+    try:
+        results = lockstep.run_batch(scenarios)
+    except Exception:
+        return rows + [run_job(job) for job in together]
+    return rows + [_row(job, result, result.wall_time) for job, result in zip(together, results)]
+
+
+def _scenario(job: Job):
+    overrides = {k: broadcast(k, v) for k, v in {**job.overrides, **job.axis_values}.items()}
+    return load_scenario(job.base, overrides)
+
+
+def _head(job: Job) -> dict[str, Any]:
+    return {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()}}
+
+
+def _row(job: Job, result, wall: float) -> dict:
+    row = {**_head(job), "outcome": result.outcome.value, "diverged_at_s": result.diverged_at,
+           "reason": result.reason or None, "wall_s": round(wall, 4)}
     if result.outcome.value == "completed":
         summary = metrics.summarize(result.time, result.signals)
         for key in METRIC_COLUMNS:
@@ -195,25 +231,42 @@ def columns(sweep_axes: list[str]) -> list[str]:
 
 
 def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
-    """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each finishes."""
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            on_row(run_job(job))
+    """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes."""
+    batches = _batches(jobs, workers)
+    if workers <= 1 or len(batches) <= 1:
+        for batch in batches:
+            for row in run_batch_jobs(batch):
+                on_row(row)
         return
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx)
-    futures = {pool.submit(run_job, job): job for job in jobs}
+    pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx)
+    futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
     try:
         for future in as_completed(futures):
             try:
-                row = future.result()
+                rows = future.result()
             except BrokenProcessPool:      # a worker died hard (a crash in native code)
-                job = futures[future]
-                row = {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()},
-                       "outcome": "error", "reason": "a worker process died during the run"}
-            on_row(row)
+                rows = [{**_head(job), "outcome": "error",
+                         "reason": "a worker process died during the run"}
+                        for job in futures[future]]
+            for row in rows:
+                on_row(row)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+#: the most runs a worker advances in lockstep (beyond this the gain is below 2 %)
+BATCH = 64
+
+
+def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
+    """Jobs in batches of up to ``BATCH``, at least two per worker so the workers finish
+    together; single jobs where batches would be too small for lockstep to pay."""
+    from .lockstep import MIN_BATCH
+
+    size = min(BATCH, math.ceil(len(jobs) / (2 * max(workers, 1))))
+    size = size if size >= MIN_BATCH else 1
+    return [jobs[k:k + size] for k in range(0, len(jobs), size)]
 
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,

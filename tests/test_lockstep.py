@@ -1,0 +1,105 @@
+"""Lockstep batches: every run's result equals ``runner.run``'s bit for bit, whatever else
+shares its batch; sweeps use them and give the rows of one-by-one runs."""
+
+import numpy as np
+import pytest
+
+import robobs
+from robobs import lockstep, sweep as sw
+
+from conftest import PAPER, ROOT
+
+SCENARIOS = ROOT / "scenarios"
+
+#: one batch mixing every way runs can differ: gains, adaptation options, sensor stages,
+#: payload events, torque limits, friction, durations, and every way a run can stop early
+MIXED = [
+    ("paper.yaml", {"duration": 3.0}),
+    ("payload_step.yaml", {}),                                  # a payload event
+    ("saturation.yaml", {"duration": 3.0}),                     # saturation events
+    ("friction.yaml", {"duration": 2.0}),
+    ("noise_high.yaml", {"duration": 4.0}),                     # M_hat indefinite episodes
+    ("noise_high_projection.yaml", {"duration": 4.0}),          # theta_bounds
+    ("quantization.yaml", {"duration": 2.0}),
+    ("paper_delay.yaml", {"duration": 2.0}),
+    ("sine.yaml", {"duration": 2.5}),
+    ("paper.yaml", {"duration": 2.0, "controller.adaptation.sigma": 0.5,
+                    "controller.adaptation.dead_zone": 1e-4, "controller.K": [8.0, 3.0],
+                    "controller.Gamma": 0.3, "sensor.noise_std": [1e-3, 2e-3],
+                    "sensor.dropout_probability": 0.1, "sensor.outlier_probability": 0.05,
+                    "sensor.outlier_magnitude": 0.01, "sensor.bias": [0.01, -0.02]}),
+    ("paper.yaml", {"duration": 1.5, "control_period": 0.005, "physics_substeps": 1,
+                    "controller.known.m1": 1.2}),
+    ("paper.yaml", {"duration": 2.0, "divergence.max_torque": 100.0}),       # at step 0
+    ("paper.yaml", {"duration": 2.0, "divergence.max_theta_hat": 1.0}),      # theta_hat
+    ("paper.yaml", {"duration": 2.0, "divergence.max_velocity": 0.5}),       # the plant
+    ("paper.yaml", {"duration": 2.0, "controller.theta_hat0": 0.0,
+                    "controller.Gamma": 0.0}),                               # M_hat singular
+    ("paper.yaml", {"duration": 0.3, "seed": 4}),
+]
+
+
+def _mixed():
+    return [robobs.load_scenario(SCENARIOS / name, overrides) for name, overrides in MIXED]
+
+
+def _assert_same(a, b):
+    assert (a.outcome, a.diverged_at, a.reason) == (b.outcome, b.diverged_at, b.reason)
+    assert a.events == b.events
+    np.testing.assert_array_equal(a.time, b.time)
+    assert a.keys() == b.keys()
+    for path in a.keys():
+        np.testing.assert_array_equal(a[path], b[path], err_msg=path)
+
+
+def test_a_mixed_batch_equals_the_runs_one_by_one():
+    scenarios = _mixed()
+    batch = lockstep.run_batch(scenarios)
+    single = [robobs.run(s) for s in scenarios]
+    for (name, overrides), a, b in zip(MIXED, batch, single):
+        _assert_same(a, b)
+    outcomes = [r.outcome.value for r in single]
+    reasons = " | ".join(r.reason for r in single)
+    # the batch really holds every kind of ending, and the events worth comparing
+    assert outcomes.count("diverged") == 4 and outcomes.count("completed") == len(MIXED) - 4
+    for cause in ("max_torque", "max_theta_hat", "max_velocity", "numerically singular"):
+        assert cause in reasons
+    texts = " | ".join(e.text for r in single for e in r.events)
+    for kind in ("payload 1.5 ->", "torque saturated", "not positive definite"):
+        assert kind in texts
+
+
+def test_a_run_does_not_depend_on_its_batch():
+    scenarios = _mixed()
+    alone = lockstep.run_batch(scenarios[4:5])[0]
+    reversed_batch = lockstep.run_batch(scenarios[::-1])
+    _assert_same(alone, reversed_batch[len(scenarios) - 1 - 4])
+
+
+def test_only_the_observer_backstepping_controller_is_batchable():
+    assert lockstep.batchable(robobs.load_scenario(PAPER))
+    pd = robobs.load_scenario(PAPER, {"controller": {"type": "pd_gravity",
+                                                     "known": {"m1": 1, "l1": 1, "l2": 1,
+                                                               "g": 9.81},
+                                                     "Kp": [50, 20], "Kd": [10, 5],
+                                                     "velocity_filter": 50}})
+    assert not lockstep.batchable(pd)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_sweep_in_lockstep_gives_the_rows_of_runs_one_by_one(tmp_path, workers):
+    """64 runs make lockstep batches (each batch's rows share its wall_s: each run's share);
+    every row, metrics included, equals ``run_job``'s, which runs through ``runner.run``."""
+    spec = sw.Sweep(PAPER, PAPER, {"duration": 0.5}, "grid",
+                    {"controller.Gamma": [0.05, 0.1, 0.2, 0.4], "seed": list(range(16)),
+                     "sensor.noise_std": [1e-3]})
+    batches = sw._batches(list(range(64)), workers)
+    assert min(len(b) for b in batches) >= lockstep.MIN_BATCH
+    rows = sw.run_sweep(spec, tmp_path / "s.csv", workers=workers)
+    assert len({row["wall_s"] for row in rows}) <= len(batches)
+    jobs = [sw.Job(k, str(PAPER), spec.overrides, values) for k, values in enumerate(spec.runs())]
+    for row, job in zip(rows, jobs):
+        single = sw.run_job(job)
+        assert {k: v for k, v in row.items() if k != "wall_s"} == \
+            {k: v for k, v in single.items() if k != "wall_s"}
+    assert len({row["theta_hat_final_kg"] for row in rows}) == 64     # 64 different runs
