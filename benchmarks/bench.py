@@ -11,7 +11,7 @@ loop:  the paper scenario (20 s) in one process, median of --repeat runs: raw Mu
 cli:   the whole `robobs run scenarios/paper.yaml` process against a bare
        `python -c "import mujoco, numpy, rerun, yaml"`, in alternating runs; the ratio.
 sweep: runs per second of a sweep of --runs paper-scenario runs without recordings, at 1 and
-       2 workers.
+       2 workers (lockstep batches, see robobs.lockstep), and at 2 workers one run at a time.
 Each reports the trajectory error against the scipy reference integration of eq. (38)
 (robobs.ode_plant), so a speed-up that costs accuracy shows at once.
 
@@ -112,18 +112,25 @@ def bench_cli(repeat: int) -> dict:
 def bench_sweep(runs: int) -> dict:
     spec = sw.Sweep(PAPER, PAPER, {}, "grid", {"seed": list(range(runs))}, name="bench")
     out: dict = {"benchmark": "sweep", "runs": runs}
-    single = sw.run_job(sw.Job(0, str(PAPER), {}, {"seed": 0}))
+    single = sw.run_job(sw.Job(0, str(PAPER), {}, {"seed": 0}))   # runner.run, one run
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
-            start = time.perf_counter()
-            rows = sw.run_sweep(spec, Path(tmp) / f"w{workers}.csv", workers)
-            elapsed = time.perf_counter() - start
-            out[f"runs_per_s_{workers}_workers"] = runs / elapsed
+        for workers, lockstep in ((1, True), (2, True), (2, False)):
+            label = f"{workers}_workers" + ("" if lockstep else "_one_by_one")
+            saved = sw.BATCH
+            sw.BATCH = saved if lockstep else 1          # batches of one: no lockstep
+            try:
+                out[f"batches_{label}"] = len(sw._batches(list(range(runs)), workers))
+                start = time.perf_counter()
+                rows = sw.run_sweep(spec, Path(tmp) / f"{label}.csv", workers)
+                elapsed = time.perf_counter() - start
+            finally:
+                sw.BATCH = saved
+            out[f"runs_per_s_{label}"] = runs / elapsed
             # every run is the paper scenario (no noise: the seed changes nothing): each row's
             # metrics must equal the single run's, bit for bit
             same = all(r.get(k) == single.get(k) for r in rows for k in single
                        if k not in ("run", "seed", "wall_s"))
-            out[f"rows_equal_single_run_{workers}_workers"] = same
+            out[f"rows_equal_single_run_{label}"] = same
     result = robobs.run(robobs.load_scenario(PAPER))
     out.update(reference_error(result))
     return out
