@@ -167,3 +167,29 @@ def test_only_the_marked_oracle_is_given_ground_truth(paper_scenario):
     r = robobs.run(robobs.load_scenario(paper_scenario.source, {"controller": ORACLE,
                                                                 "duration": 1.0}))
     np.testing.assert_array_equal(r["observer/qdot_hat"], r["truth/qdot"])   # the true velocity
+
+
+def test_no_ground_truth_is_reachable_from_a_running_lockstep_controller(paper_scenario):
+    """The same walk for the batch controller of ``lockstep``, after a few steps of a batch:
+    it is built from the controller specs and control periods only."""
+    import robobs
+    from robobs import lockstep
+
+    captured, original = [], lockstep.BatchObserverBackstepping
+
+    class Spy(original):
+        def __init__(self, specs, dts):
+            super().__init__(specs, dts)
+            captured.append(self)
+
+    scenarios = [robobs.load_scenario(paper_scenario.source, {"duration": 0.05, "seed": k})
+                 for k in range(3)]
+    lockstep.BatchObserverBackstepping = Spy
+    try:
+        lockstep.run_batch(scenarios)
+    finally:
+        lockstep.BatchObserverBackstepping = original
+    seen, found = _reachable(captured[0])
+    assert not found, f"the batch controller reaches {found}"
+    assert len(seen) > 20
+    assert captured[0].oracle is False and not hasattr(captured[0], "observe_truth")
