@@ -48,8 +48,9 @@ def _column(values) -> np.ndarray:
 
 
 class _Observer(AdaptiveObserver):
-    """``AdaptiveObserver`` with one value per run in every number: the branches of (65)'s
-    robust options become masks, and a singular M_hat(y) marks its run instead of raising."""
+    """``AdaptiveObserver`` with one value per run in every number; ``update`` and
+    ``remember`` are inherited. The branches of (65)'s robust options become masks, and a
+    singular M_hat(y) marks its run instead of raising."""
 
     def __init__(self, arm: TwoLinkArm, specs, dts):
         self.arm, self.dt = arm, _column(dts)
@@ -69,42 +70,30 @@ class _Observer(AdaptiveObserver):
         self.singular = np.zeros(len(specs), dtype=bool)
         self.det = self.scale = zero
 
-    def update(self, y1, y2) -> None:
-        """``AdaptiveObserver.update``, expression for expression."""
-        if self._y is not None:
-            dy1, dy2 = y1 - self._y[0], y2 - self._y[1]
-            v1, v2, dt = self.v1, self.v2, self.dt
-            (psi1, psi2), (phi1, phi2) = self._psi, self._phi
-            e1, e2 = dt * v1 - dy1, dt * v2 - dy2
-            theta = self.theta_hat
-            step = theta + self.Gamma * (phi1 * e1 + phi2 * e2)                            # (65)
-            if self.dead_zone.any():       # (a zero dead zone never holds back an update)
-                step = np.where((np.abs(e1) < self.dead_zone) & (np.abs(e2) < self.dead_zone),
-                                theta, step)
-            theta = step
-            if self.sigma.any():
-                theta = np.where(self.sigma != 0,
-                                 theta - dt * self.sigma * (self.theta_hat - self.theta_hat0),
-                                 theta)
-            if self.bounded.any():
-                theta = np.where(self.bounded, np.minimum(np.maximum(theta, self.lo), self.hi),
-                                 theta)
-            self.theta_hat = theta
-            self.v1 = (1.0 - dt * self.K1) * v1 + dt * psi1 + self.K1 * dy1                   # (64)
-            self.v2 = (1.0 - dt * self.K2) * v2 + dt * psi2 + self.K2 * dy2
-        self._y = (y1, y2)
+    def _adapted(self, e1, e2):
+        """``AdaptiveObserver._adapted`` with its branches as masks, expression for expression."""
+        phi1, phi2 = self._phi
+        theta = self.theta_hat
+        step = theta + self.Gamma * (phi1 * e1 + phi2 * e2)                                # (65)
+        if self.dead_zone.any():           # (a zero dead zone never holds back an update)
+            step = np.where((np.abs(e1) < self.dead_zone) & (np.abs(e2) < self.dead_zone),
+                            theta, step)
+        theta = step
+        if self.sigma.any():
+            theta = np.where(self.sigma != 0,
+                             theta - self.dt * self.sigma * (self.theta_hat - self.theta_hat0),
+                             theta)
+        if self.bounded.any():
+            theta = np.where(self.bounded, np.minimum(np.maximum(theta, self.lo), self.hi), theta)
+        return theta
 
-    def remember(self, trig: Trig, tau1, tau2, mass=None, bias=None) -> None:
-        """``AdaptiveObserver.remember`` with ``arm.solve2`` over the batch."""
-        v1, v2 = self.v1, self.v2
-        (a, b, d), (b1, b2) = mass, bias
-        r1, r2 = tau1 - b1, tau2 - b2
+    def _solve(self, a, b, d, r1, r2):
+        """``arm.solve2`` over the batch: a singular M_hat(y) marks its run instead of raising."""
         det = a * d - b * b
         scale = a * a + 2.0 * b * b + d * d
         self.singular = ~(np.abs(det) > SINGULAR_RCOND * scale)
         self.det, self.scale = det, scale
-        self._psi = psi = ((d * r1 - b * r2) / det, (a * r2 - b * r1) / det)
-        self._phi = self.arm.regressor_terms(trig, v1, v2, psi[0], psi[1])
+        return (d * r1 - b * r2) / det, (a * r2 - b * r1) / det
 
 
 class _Law(BacksteppingLaw):

@@ -58,19 +58,23 @@ class AdaptiveObserver:
         if self._y is not None:
             dy1, dy2 = y1 - self._y[0], y2 - self._y[1]
             v1, v2, dt = self.v1, self.v2, self.dt
-            (psi1, psi2), (phi1, phi2) = self._psi, self._phi
-            e1, e2 = dt * v1 - dy1, dt * v2 - dy2
-            theta = self.theta_hat
-            if not (abs(e1) < self.dead_zone and abs(e2) < self.dead_zone):
-                theta += self.Gamma * (phi1 * e1 + phi2 * e2)                            # (65)
-            if self.sigma:
-                theta -= dt * self.sigma * (self.theta_hat - self.theta_hat0)
-            if self.bounds is not None:
-                theta = min(max(theta, self.bounds[0]), self.bounds[1])
-            self.theta_hat = theta
+            psi1, psi2 = self._psi
+            self.theta_hat = self._adapted(dt * v1 - dy1, dt * v2 - dy2)                    # (65)
             self.v1 = (1.0 - dt * self.K1) * v1 + dt * psi1 + self.K1 * dy1                   # (64)
             self.v2 = (1.0 - dt * self.K2) * v2 + dt * psi2 + self.K2 * dy2
         self._y = (y1, y2)
+
+    def _adapted(self, e1: float, e2: float) -> float:
+        """theta_hat(i) by (65) and its robust options, from the innovation e."""
+        phi1, phi2 = self._phi
+        theta = self.theta_hat
+        if not (abs(e1) < self.dead_zone and abs(e2) < self.dead_zone):
+            theta += self.Gamma * (phi1 * e1 + phi2 * e2)                                # (65)
+        if self.sigma:
+            theta -= self.dt * self.sigma * (self.theta_hat - self.theta_hat0)
+        if self.bounds is not None:
+            theta = min(max(theta, self.bounds[0]), self.bounds[1])
+        return theta
 
     def remember(self, trig: Trig, tau1: float, tau2: float, mass=None, bias=None) -> None:
         """Form psi(i), phi(i) from this step's y (through ``trig``), v_hat, theta_hat and the
@@ -81,5 +85,7 @@ class AdaptiveObserver:
         v1, v2, th = self.v1, self.v2, self.theta_hat
         (a, b, d) = mass if mass is not None else self.arm.mass_matrix(trig, th)
         b1, b2 = bias if bias is not None else self.arm.bias(trig, v1, v2, th)
-        self._psi = psi = solve2(a, b, d, tau1 - b1, tau2 - b2)     # M_hat^-1 (tau - ...)
+        self._psi = psi = self._solve(a, b, d, tau1 - b1, tau2 - b2)     # M_hat^-1 (tau - ...)
         self._phi = self.arm.regressor_terms(trig, v1, v2, psi[0], psi[1])
+
+    _solve = staticmethod(solve2)
