@@ -36,6 +36,24 @@ from .sensor import PositionSensor
 #: below this many runs a batch costs more than the runs one by one (numpy's fixed cost per
 #: operation against Python's per float)
 MIN_BATCH = 16
+#: a batch holds every signal of all its runs at once: at most this many run-steps (about
+#: 130 MB; 64 runs of the 20 s paper scenario)
+MAX_RUN_STEPS = 64 * 2001
+
+
+def batches(items: list, key) -> list[list]:
+    """``items`` in order, cut into batches of at most ``MAX_RUN_STEPS`` run-steps (``key``:
+    an item's steps); a run longer than that is a batch of its own."""
+    out: list[list] = []
+    total = 0
+    for item in items:
+        steps = key(item)
+        if not out or total + steps > MAX_RUN_STEPS:
+            out.append([])
+            total = 0
+        out[-1].append(item)
+        total += steps
+    return out
 
 
 def batchable(scenario: Scenario) -> bool:
@@ -45,6 +63,13 @@ def batchable(scenario: Scenario) -> bool:
 
 def _column(values) -> np.ndarray:
     return np.array([float(v) for v in values])
+
+
+def _clip(x, lo, hi):
+    """Python's ``min(max(x, lo), hi)`` element by element, signed zeros and NaN included
+    (``np.maximum`` and ``np.minimum`` differ from it on both)."""
+    x = np.where(lo > x, lo, x)
+    return np.where(hi < x, hi, x)
 
 
 class _Observer(AdaptiveObserver):
@@ -57,7 +82,8 @@ class _Observer(AdaptiveObserver):
         self.Gamma = _column(s.Gamma for s in specs)
         self.K1, self.K2 = (_column(s.K[j] for s in specs) for j in range(2))
         self.v1, self.v2 = (_column(s.qdot_hat0[j] for s in specs) for j in range(2))
-        self.theta_hat = self.theta_hat0 = _column(s.theta_hat0 for s in specs)
+        self.theta_hat0 = _column(s.theta_hat0 for s in specs)
+        self.theta_hat = self.theta_hat0.copy()
         bounds = [s.adaptation.theta_bounds for s in specs]
         self.bounded = np.array([b is not None for b in bounds])
         self.lo, self.hi = (_column(b[j] if b is not None else 0.0 for b in bounds)
@@ -84,7 +110,7 @@ class _Observer(AdaptiveObserver):
                              theta - self.dt * self.sigma * (self.theta_hat - self.theta_hat0),
                              theta)
         if self.bounded.any():
-            theta = np.where(self.bounded, np.minimum(np.maximum(theta, self.lo), self.hi), theta)
+            theta = np.where(self.bounded, _clip(theta, self.lo, self.hi), theta)
         return theta
 
     def _solve(self, a, b, d, r1, r2):
@@ -106,7 +132,11 @@ class _Law(BacksteppingLaw):
 
 
 class BatchObserverBackstepping(ObserverBackstepping):
-    """``ObserverBackstepping`` over a batch: ``step`` is inherited, every number an array."""
+    """``ObserverBackstepping`` over a batch: ``step`` is inherited, every number an array.
+
+    These classes set, in their own ``__init__``, every attribute their parents' set (as
+    arrays): an attribute added there must be added here too (the lockstep tests fail
+    otherwise)."""
 
     def __init__(self, specs: list[Controller], dts: list[float]):
         self.arm = TwoLinkArm(*(_column(getattr(s.known, f) for s in specs)
@@ -202,7 +232,7 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
             obs = controller.observer
             theta_hat = obs.theta_hat
             bad_tau = ~((np.abs(tau[0]) <= max_tau) & (np.abs(tau[1]) <= max_tau))
-            bad_theta = ~(np.abs(theta_hat) <= max_theta)
+            bad_theta = np.abs(theta_hat) > max_theta
             for k in np.flatnonzero(active & (obs.singular | bad_tau | bad_theta)).tolist():
                 if obs.singular[k]:
                     reason = singular_reason(SingularMatrixError(float(obs.det[k]),
@@ -214,7 +244,7 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
                     reason = theta_reason(float(theta_hat[k]),
                                           scenarios[k].divergence.max_theta_hat)
                 stop(k, Diverged(i, reason))
-            applied = [np.minimum(np.maximum(tau[j], -limit[j]), limit[j]) for j in range(2)]
+            applied = [_clip(tau[j], -limit[j], limit[j]) for j in range(2)]   # plant.applied
             row = np.array((q1, q2, v1, v2, payload, *y, *obs.qdot_hat, theta_hat, *tau,
                             *applied, *controller.z1, *controller.z2))   # runner's row order
             if store is None:
@@ -247,13 +277,13 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
                     stop(k, Diverged(i + 1, velocity_reason(qdot, max_v[k])))
                     continue
                 measure(k, i + 1)
-    wall = (wallclock.perf_counter() - start) / len(scenarios)
     results = []
     for k, s in enumerate(scenarios):
         if store is not None:
             logs[k].fill(store[:, :, k], done[k])
         outcome, diverged_at, reason = ending(failure[k], dts[k],
                                               lambda *a, k=k: event(k, *a))
-        results.append(Result(s, logs[k].time[:done[k]], logs[k].signals(done[k]), outcome,
-                              diverged_at, reason, tuple(events[k]), wall))
-    return results
+        results.append((s, logs[k].time[:done[k]], logs[k].signals(done[k]), outcome,
+                        diverged_at, reason, tuple(events[k])))
+    wall = (wallclock.perf_counter() - start) / len(scenarios)   # the loop and the analysis
+    return [Result(*r, wall) for r in results]

@@ -21,7 +21,6 @@ its derivative there under the command r(i). Time is i * Delta, from the integer
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -59,18 +58,26 @@ def filter_matrices(a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return ad, bd
 
 
-@functools.lru_cache(maxsize=16)
 def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]:
     """q_d, qdot_d, qddot_d at steps 0..steps-1, each of shape (steps, joints), read-only.
 
     The filter starts at rest at ``spec.start``; its state advances after each step under the
-    command held over that step. Remembered per (spec, dt, steps): the runs of a sweep mostly
-    share their reference.
+    command held over that step. Remembered per (spec, dt, steps), compared by ``repr`` (so
+    -0.0 is not 0.0): the runs of a sweep mostly share their reference.
     """
-    out = _trajectory(spec, dt, steps)
-    for x in out:
-        x.flags.writeable = False
+    key = (repr(spec), repr(dt), steps)
+    out = _REMEMBERED.get(key)
+    if out is None:
+        out = _trajectory(spec, dt, steps)
+        for x in out:
+            x.flags.writeable = False
+        if len(_REMEMBERED) >= 16:
+            _REMEMBERED.pop(next(iter(_REMEMBERED)))      # the oldest
+        _REMEMBERED[key] = out
     return out
+
+
+_REMEMBERED: dict[tuple, tuple[np.ndarray, ...]] = {}
 
 
 def _trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]:

@@ -153,7 +153,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 raise Diverged(i, torque_reason(tau, max_tau))
             sig = controller.signals()
             theta_hat = sig["observer/theta_hat"][0]
-            if not abs(theta_hat) <= max_theta:
+            if abs(theta_hat) > max_theta:    # NaN: a controller without an estimate
                 raise Diverged(i, theta_reason(theta_hat, max_theta))
             applied = plant.applied(tau)
             rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,

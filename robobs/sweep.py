@@ -154,13 +154,14 @@ class Job:
     recording: str | None = None
 
 
-def run_job(job: Job) -> dict:
-    """One run of a sweep, as a CSV row (in a worker process)."""
+def run_job(job: Job, scenario=None) -> dict:
+    """One run of a sweep, as a CSV row (in a worker process); ``scenario``: the job's
+    scenario if it is built already."""
     from .runner import run
 
     start = time.perf_counter()
     try:
-        result = run(_scenario(job), recording=job.recording)
+        result = run(_scenario(job) if scenario is None else scenario, recording=job.recording)
     except ScenarioError as exc:
         return {**_head(job), "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
     except Exception as exc:  # a failed run is a row, never a crashed sweep
@@ -169,29 +170,38 @@ def run_job(job: Job) -> dict:
 
 
 def run_batch_jobs(jobs: list[Job]) -> list[dict]:
-    """The rows of ``jobs`` (in a worker process): the runs ``lockstep`` can take advance
-    together in one batch if there are at least ``lockstep.MIN_BATCH`` of them; the others
-    (and all of them, should the batch fail) run one by one through ``run_job``."""
+    """The rows of ``jobs`` (in a worker process). The runs ``lockstep`` can take advance
+    together, in batches of at least ``lockstep.MIN_BATCH`` runs and at most
+    ``lockstep.MAX_RUN_STEPS`` run-steps (a batch holds all its runs' signals at once); the
+    others run one by one through ``run_job``."""
     from . import lockstep
 
-    together, scenarios, rows = [], [], []
+    together, rows = [], []
     for job in jobs:
         try:
             scenario = _scenario(job)
         except Exception:
-            scenario = None                      # run_job makes its row
-        if scenario is not None and job.recording is None and lockstep.batchable(scenario):
-            together.append(job)
-            scenarios.append(scenario)
+            rows.append(run_job(job))                 # it makes the row of a run that fails
+            continue
+        if job.recording is None and lockstep.batchable(scenario):
+            together.append((job, scenario))
         else:
-            rows.append(run_job(job))
-    if len(together) < lockstep.MIN_BATCH:
-        return rows + [run_job(job) for job in together]
-    try:
-        results = lockstep.run_batch(scenarios)
-    except Exception:
-        return rows + [run_job(job) for job in together]
-    return rows + [_row(job, result, result.wall_time) for job, result in zip(together, results)]
+            rows.append(run_job(job, scenario))
+    for batch in lockstep.batches(together, key=lambda pair: pair[1].steps):
+        if len(batch) < lockstep.MIN_BATCH:
+            rows += [run_job(job, scenario) for job, scenario in batch]
+            continue
+        try:
+            results = lockstep.run_batch([scenario for _, scenario in batch])
+        except Exception as exc:  # e.g. a model MuJoCo cannot load: each run says so alone
+            if not isinstance(exc, ScenarioError):
+                print(f"robobs: a lockstep batch failed ({type(exc).__name__}: {exc}); running "
+                      f"its {len(batch)} runs one by one", file=sys.stderr)
+            rows += [run_job(job, scenario) for job, scenario in batch]
+            continue
+        rows += [_row(job, result, result.wall_time)
+                 for (job, _), result in zip(batch, results)]
+    return rows
 
 
 def _scenario(job: Job):

@@ -104,3 +104,16 @@ def test_compare_controllers_checks_every_controller_before_writing(tmp_path):
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     assert "needs an observer_backstepping controller" in p.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_pd_without_gravity_compensation_runs(paper_scenario):
+    """pd_gravity with no gravity_payload records theta_hat as NaN (it has no estimate): that
+    is not a divergence."""
+    import robobs
+
+    spec = {"type": "pd_gravity", "known": {"m1": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81},
+            "Kp": [100.0, 50.0], "Kd": [20.0, 10.0], "velocity_filter": 50.0}
+    result = robobs.run(robobs.load_scenario(paper_scenario.source,
+                                             {"duration": 2.0, "controller": spec}))
+    assert result.outcome.value == "completed", result.reason
+    assert np.isnan(result["observer/theta_hat"]).all()

@@ -103,3 +103,21 @@ def test_a_sweep_in_lockstep_gives_the_rows_of_runs_one_by_one(tmp_path, workers
         assert {k: v for k, v in row.items() if k != "wall_s"} == \
             {k: v for k, v in single.items() if k != "wall_s"}
     assert len({row["theta_hat_final_kg"] for row in rows}) == 64     # 64 different runs
+
+
+def test_clip_is_pythons_min_max_to_the_bit():
+    values = [-0.0, 0.0, 1.0, -1.0, 2.5, -2.5, np.inf, -np.inf, np.nan]
+    for lo in (-0.0, 0.0, -1.0):
+        for hi in (0.0, -0.0, 1.0):
+            x = np.array(values)
+            got = lockstep._clip(x, lo, hi)
+            want = [min(max(v, lo), hi) for v in values]
+            assert [repr(float(g)) for g in got] == [repr(w) for w in want]
+
+
+def test_batches_are_cut_by_run_steps():
+    steps = [2001] * 70 + [200_000, 5]
+    cut = lockstep.batches(list(range(len(steps))), key=lambda k: steps[k])
+    assert [len(b) for b in cut] == [64, 6, 1, 1]
+    assert sum(cut, []) == list(range(len(steps)))
+    assert all(sum(steps[k] for k in b) <= lockstep.MAX_RUN_STEPS for b in cut if len(b) > 1)

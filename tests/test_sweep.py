@@ -156,23 +156,30 @@ def robobs_error():
     return robobs.ScenarioError
 
 
-def test_a_worker_that_dies_hard_does_not_hang_the_sweep(monkeypatch):
-    """A crash in native code kills a worker: the pool breaks, and every unfinished run is a
-    row with outcome 'error' instead of a sweep that waits forever."""
-    monkeypatch.setattr(sw, "run_job", _crashing_run_job)   # inherited by the forked workers
-    jobs = [sw.Job(k, str(PAPER), {"duration": 0.5}, {"seed": k}) for k in range(4)]
+@pytest.mark.parametrize("runs", [4, 64])
+def test_a_worker_that_dies_hard_does_not_hang_the_sweep(monkeypatch, runs):
+    """A crash in native code kills a worker: the pool breaks, and every run not delivered
+    by then is a row with outcome 'error' instead of a sweep that waits forever. With 64 runs
+    the workers hold lockstep batches, each delivered (or lost) as a whole."""
+    monkeypatch.setattr(sw, "_scenario", _crashing_scenario)   # inherited by the forked workers
+    jobs = [sw.Job(k, str(PAPER), {"duration": 0.2}, {"seed": k}) for k in range(runs)]
+    if runs == 64:
+        assert [len(b) for b in sw._batches(jobs, 2)] == [16, 16, 16, 16]
     rows = []
     sw.run_jobs(jobs, 2, rows.append)
-    assert sorted(r["run"] for r in rows) == [0, 1, 2, 3]
-    assert any(r["outcome"] == "error" and "worker process died" in r["reason"] for r in rows)
+    assert sorted(r["run"] for r in rows) == list(range(runs))
+    died = [r for r in rows if r["outcome"] == "error" and "worker process died" in r["reason"]]
+    assert died and all(r["outcome"] in ("completed", "error") for r in rows)
+    if runs == 64:
+        assert {r["run"] for r in died} >= set(range(16))         # the dead worker's batch
 
 
-_REAL_RUN_JOB = sw.run_job
+_REAL_SCENARIO = sw._scenario
 
 
-def _crashing_run_job(job):
+def _crashing_scenario(job):
     import os
 
     if job.index == 1:
         os._exit(1)        # like a segfault: no exception, no row
-    return _REAL_RUN_JOB(job)
+    return _REAL_SCENARIO(job)
