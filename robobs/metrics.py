@@ -45,7 +45,7 @@ def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):
 
 def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
     """First time from which |estimate - truth| <= band |truth| holds to the end, or None."""
-    outside = np.abs(estimate - truth) > band * np.abs(truth)
+    outside = ~(np.abs(estimate - truth) <= band * np.abs(truth))   # NaN: not settled
     if not len(outside) or outside[-1]:
         return None
     last_out = np.nonzero(outside)[0]
@@ -57,14 +57,14 @@ def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float 
     """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
     theta, true = signals["observer/theta_hat"][:, 0], signals["truth/payload_mass"][:, 0]
     peak, when = peak_torque(time, signals)
-    final = float(theta[-1]) if len(theta) else None
+    final = _list(theta[-1:])[0] if len(theta) else None    # None: no estimate (NaN)
     return {
         "after_s": after,
         "tracking_rms_rad": _list(tracking_rms(time, signals, after)),
         "tracking_max_rad": _list(tracking_max(time, signals, after)),
         "theta_hat_final_kg": final,
         "payload_true_kg": float(true[-1]) if len(true) else None,
-        "theta_hat_error_kg": final - float(true[-1]) if len(theta) else None,
+        "theta_hat_error_kg": final - float(true[-1]) if final is not None else None,
         "theta_hat_settle_s": settle_time(time, theta, true),
         "qdot_hat_rms_error_rad_s": _list(velocity_estimate_rms(time, signals, after)),
         "tau_peak_nm": _list(peak),

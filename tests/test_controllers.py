@@ -117,3 +117,6 @@ def test_pd_without_gravity_compensation_runs(paper_scenario):
                                              {"duration": 2.0, "controller": spec}))
     assert result.outcome.value == "completed", result.reason
     assert np.isnan(result["observer/theta_hat"]).all()
+    summary = metrics.summarize(result.time, result.signals)     # no estimate: no figures
+    assert summary["theta_hat_final_kg"] is None and summary["theta_hat_error_kg"] is None
+    assert summary["theta_hat_settle_s"] is None
