@@ -36,23 +36,19 @@ from .sensor import PositionSensor
 #: below this many runs a batch costs more than the runs one by one (numpy's fixed cost per
 #: operation against Python's per float)
 MIN_BATCH = 16
-#: a batch holds every signal of all its runs at once: at most this many run-steps (about
-#: 130 MB; 64 runs of the 20 s paper scenario)
+#: a batch holds every signal of all its runs at once, and runs until its longest run ends:
+#: at most this many runs x steps of the longest (about 80 MB; 64 runs of the 20 s paper run)
 MAX_RUN_STEPS = 64 * 2001
 
 
 def batches(items: list, key) -> list[list]:
-    """``items`` in order, cut into batches of at most ``MAX_RUN_STEPS`` run-steps (``key``:
-    an item's steps); a run longer than that is a batch of its own."""
+    """``items`` (``key``: an item's steps) sorted by length and cut into batches of at most
+    ``MAX_RUN_STEPS`` runs x steps of the batch's longest run."""
     out: list[list] = []
-    total = 0
-    for item in items:
-        steps = key(item)
-        if not out or total + steps > MAX_RUN_STEPS:
+    for item in sorted(items, key=key):              # stable: equal lengths keep their order
+        if not out or (len(out[-1]) + 1) * key(item) > MAX_RUN_STEPS:
             out.append([])
-            total = 0
         out[-1].append(item)
-        total += steps
     return out
 
 
@@ -234,9 +230,12 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
             bad_tau = ~((np.abs(tau[0]) <= max_tau) & (np.abs(tau[1]) <= max_tau))
             bad_theta = np.abs(theta_hat) > max_theta
             for k in np.flatnonzero(active & (obs.singular | bad_tau | bad_theta)).tolist():
-                if obs.singular[k]:
+                if obs.singular[k] and abs(theta_hat[k]) <= max_theta[k]:
                     reason = singular_reason(SingularMatrixError(float(obs.det[k]),
                                                                  float(obs.scale[k])))
+                elif obs.singular[k]:
+                    reason = theta_reason(float(theta_hat[k]),
+                                          scenarios[k].divergence.max_theta_hat)
                 elif bad_tau[k]:
                     reason = torque_reason((float(tau[0][k]), float(tau[1][k])),
                                            scenarios[k].divergence.max_torque)

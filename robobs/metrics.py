@@ -57,7 +57,7 @@ def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float 
     """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
     theta, true = signals["observer/theta_hat"][:, 0], signals["truth/payload_mass"][:, 0]
     peak, when = peak_torque(time, signals)
-    final = _list(theta[-1:])[0] if len(theta) else None    # None: no estimate (NaN)
+    final = _number(theta[-1]) if len(theta) else None      # None: no estimate (NaN)
     return {
         "after_s": after,
         "tracking_rms_rad": _list(tracking_rms(time, signals, after)),
@@ -78,7 +78,11 @@ def _rms(err: np.ndarray, keep: np.ndarray) -> np.ndarray:
 
 
 def _list(x: np.ndarray) -> list:
-    return [None if not np.isfinite(v) else float(v) for v in x]
+    return [_number(v) for v in x]
+
+
+def _number(v) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 def largest_differences(step_a, signals_a, step_b, signals_b) -> dict[str, float | None]:

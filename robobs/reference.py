@@ -66,14 +66,15 @@ def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]
     -0.0 is not 0.0): the runs of a sweep mostly share their reference.
     """
     key = (repr(spec), repr(dt), steps)
-    out = _REMEMBERED.get(key)
+    out = _REMEMBERED.pop(key, None)
     if out is None:
         out = _trajectory(spec, dt, steps)
         for x in out:
             x.flags.writeable = False
-        if len(_REMEMBERED) >= 16:
-            _REMEMBERED.pop(next(iter(_REMEMBERED)))      # the oldest
-        _REMEMBERED[key] = out
+    if steps <= 100_000:                                   # at most 4.8 MB an entry
+        _REMEMBERED[key] = out                             # the most recently used, last
+        if len(_REMEMBERED) > 16:
+            _REMEMBERED.pop(next(iter(_REMEMBERED)))       # the least recently used
     return out
 
 

@@ -147,13 +147,15 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 controller.observe_truth(qdot, plant.payload_mass)
             try:
                 tau = controller.step(i * dt, y, ref)
-            except SingularMatrixError as exc:
-                raise Diverged(i, singular_reason(exc)) from None
+            except SingularMatrixError as exc:   # theta_hat beyond its bound makes M_hat so
+                theta_hat = controller.signals()["observer/theta_hat"][0]
+                raise Diverged(i, singular_reason(exc) if abs(theta_hat) <= max_theta else
+                               theta_reason(theta_hat, max_theta)) from None
             if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau):
                 raise Diverged(i, torque_reason(tau, max_tau))
             sig = controller.signals()
             theta_hat = sig["observer/theta_hat"][0]
-            if abs(theta_hat) > max_theta:    # NaN: a controller without an estimate
+            if abs(theta_hat) > max_theta:    # NaN here: a controller without an estimate
                 raise Diverged(i, theta_reason(theta_hat, max_theta))
             applied = plant.applied(tau)
             rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,

@@ -35,6 +35,7 @@ from concurrent.futures.process import BrokenProcessPool
 import os
 import sys
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -42,7 +43,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import metrics
-from .scenario import JOINTS, ScenarioError, broadcast, field_info, load_scenario, \
+from .scenario import JOINTS, Scenario, ScenarioError, broadcast, field_info, load_scenario, \
     read_yaml_mapping
 
 #: inspect metrics in the CSV, per joint where they have one value per joint
@@ -154,19 +155,18 @@ class Job:
     recording: str | None = None
 
 
-def run_job(job: Job, scenario=None) -> dict:
+def run_job(job: Job, scenario: "Scenario | None" = None) -> dict:
     """One run of a sweep, as a CSV row (in a worker process); ``scenario``: the job's
     scenario if it is built already."""
     from .runner import run
 
-    start = time.perf_counter()
     try:
         result = run(_scenario(job) if scenario is None else scenario, recording=job.recording)
     except ScenarioError as exc:
         return {**_head(job), "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
     except Exception as exc:  # a failed run is a row, never a crashed sweep
         return {**_head(job), "outcome": "error", "reason": f"{type(exc).__name__}: {exc}"}
-    return _row(job, result, time.perf_counter() - start)
+    return _row(job, result)
 
 
 def run_batch_jobs(jobs: list[Job]) -> list[dict]:
@@ -195,12 +195,13 @@ def run_batch_jobs(jobs: list[Job]) -> list[dict]:
             results = lockstep.run_batch([scenario for _, scenario in batch])
         except Exception as exc:  # e.g. a model MuJoCo cannot load: each run says so alone
             if not isinstance(exc, ScenarioError):
-                print(f"robobs: a lockstep batch failed ({type(exc).__name__}: {exc}); running "
-                      f"its {len(batch)} runs one by one", file=sys.stderr)
+                where = traceback.extract_tb(exc.__traceback__)[-1]
+                print(f"robobs: a lockstep batch failed ({type(exc).__name__}: {exc}, at "
+                      f"{where.filename}:{where.lineno}); running its {len(batch)} runs one "
+                      f"by one", file=sys.stderr)
             rows += [run_job(job, scenario) for job, scenario in batch]
             continue
-        rows += [_row(job, result, result.wall_time)
-                 for (job, _), result in zip(batch, results)]
+        rows += [_row(job, result) for (job, _), result in zip(batch, results)]
     return rows
 
 
@@ -213,9 +214,11 @@ def _head(job: Job) -> dict[str, Any]:
     return {"run": job.index, **{k: _cell(v) for k, v in job.axis_values.items()}}
 
 
-def _row(job: Job, result, wall: float) -> dict:
+def _row(job: Job, result) -> dict:
+    """The CSV row of a run; ``wall_s`` is its loop with the analysis (``Result.wall_time``;
+    in a lockstep batch, its share of the batch's)."""
     row = {**_head(job), "outcome": result.outcome.value, "diverged_at_s": result.diverged_at,
-           "reason": result.reason or None, "wall_s": round(wall, 4)}
+           "reason": result.reason or None, "wall_s": round(result.wall_time, 4)}
     if result.outcome.value == "completed":
         summary = metrics.summarize(result.time, result.signals)
         for key in METRIC_COLUMNS:

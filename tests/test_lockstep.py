@@ -36,6 +36,7 @@ MIXED = [
     ("paper.yaml", {"duration": 2.0, "controller.theta_hat0": 0.0,
                     "controller.Gamma": 0.0}),                               # M_hat singular
     ("paper.yaml", {"duration": 0.3, "seed": 4}),
+    ("paper.yaml", {"duration": 1.0, "controller.Gamma": 1e300}),          # theta_hat overflows
 ]
 
 
@@ -61,9 +62,10 @@ def test_a_mixed_batch_equals_the_runs_one_by_one():
     outcomes = [r.outcome.value for r in single]
     reasons = " | ".join(r.reason for r in single)
     # the batch really holds every kind of ending, and the events worth comparing
-    assert outcomes.count("diverged") == 4 and outcomes.count("completed") == len(MIXED) - 4
+    assert outcomes.count("diverged") == 5 and outcomes.count("completed") == len(MIXED) - 5
     for cause in ("max_torque", "max_theta_hat", "max_velocity", "numerically singular"):
         assert cause in reasons
+    assert single[-1].reason.startswith("theta_hat -") and single[-1].diverged_at == 0.01
     texts = " | ".join(e.text for r in single for e in r.events)
     for kind in ("payload 1.5 ->", "torque saturated", "not positive definite"):
         assert kind in texts
@@ -115,9 +117,12 @@ def test_clip_is_pythons_min_max_to_the_bit():
             assert [repr(float(g)) for g in got] == [repr(w) for w in want]
 
 
-def test_batches_are_cut_by_run_steps():
-    steps = [2001] * 70 + [200_000, 5]
+def test_batches_are_cut_by_runs_times_the_longest_run():
+    steps = [60001] + [2001] * 70 + [200_000, 5]
     cut = lockstep.batches(list(range(len(steps))), key=lambda k: steps[k])
-    assert [len(b) for b in cut] == [64, 6, 1, 1]
-    assert sum(cut, []) == list(range(len(steps)))
-    assert all(sum(steps[k] for k in b) <= lockstep.MAX_RUN_STEPS for b in cut if len(b) > 1)
+    assert [[steps[k] for k in b] for b in cut] == \
+        [[5] + [2001] * 63, [2001] * 7, [60001], [200_000]]           # by length, then cut
+    assert sorted(sum(cut, [])) == list(range(len(steps)))
+    assert all(len(b) * max(steps[k] for k in b) <= lockstep.MAX_RUN_STEPS
+               for b in cut if len(b) > 1)
+    assert [len(b) for b in lockstep.batches([2001] * 128, key=int)] == [64, 64]
