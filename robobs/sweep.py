@@ -171,9 +171,8 @@ def run_job(job: Job, scenario: "Scenario | None" = None) -> dict:
 
 def run_batch_jobs(jobs: list[Job]) -> list[dict]:
     """The rows of ``jobs`` (in a worker process). The runs ``lockstep`` can take advance
-    together, in batches of at least ``lockstep.MIN_BATCH`` runs and at most
-    ``lockstep.MAX_RUN_STEPS`` run-steps (a batch holds all its runs' signals at once); the
-    others run one by one through ``run_job``."""
+    together in batches of similar length (``lockstep.batches``) of at least
+    ``lockstep.MIN_BATCH`` runs; the others run one by one through ``run_job``."""
     from . import lockstep
 
     together, rows = [], []
