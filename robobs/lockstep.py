@@ -28,8 +28,7 @@ from .controller import ObserverBackstepping, ReferenceSample
 from .observer import AdaptiveObserver
 from .plant import MujocoPlant, PlantError, captured_warnings
 from .runner import (Diverged, Event, Result, Table, definite_text, ending, payload_text,
-                     saturation_text, singular_reason, theta_reason, torque_reason,
-                     velocity_reason)
+                     saturation_text, step_failure, velocity_reason)
 from .scenario import Controller, Scenario
 from .sensor import PositionSensor
 
@@ -230,19 +229,10 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
             bad_tau = ~((np.abs(tau[0]) <= max_tau) & (np.abs(tau[1]) <= max_tau))
             bad_theta = np.abs(theta_hat) > max_theta
             for k in np.flatnonzero(active & (obs.singular | bad_tau | bad_theta)).tolist():
-                if obs.singular[k] and abs(theta_hat[k]) <= max_theta[k]:
-                    reason = singular_reason(SingularMatrixError(float(obs.det[k]),
-                                                                 float(obs.scale[k])))
-                elif obs.singular[k]:
-                    reason = theta_reason(float(theta_hat[k]),
-                                          scenarios[k].divergence.max_theta_hat)
-                elif bad_tau[k]:
-                    reason = torque_reason((float(tau[0][k]), float(tau[1][k])),
-                                           scenarios[k].divergence.max_torque)
-                else:
-                    reason = theta_reason(float(theta_hat[k]),
-                                          scenarios[k].divergence.max_theta_hat)
-                stop(k, Diverged(i, reason))
+                singular = (SingularMatrixError(float(obs.det[k]), float(obs.scale[k]))
+                            if obs.singular[k] else None)
+                stop(k, Diverged(i, step_failure(singular, (float(tau[0][k]), float(tau[1][k])),
+                                                 float(theta_hat[k]), scenarios[k].divergence)))
             applied = [_clip(tau[j], -limit[j], limit[j]) for j in range(2)]   # plant.applied
             row = np.array((q1, q2, v1, v2, payload, *y, *obs.qdot_hat, theta_hat, *tau,
                             *applied, *controller.z1, *controller.z2))   # runner's row order

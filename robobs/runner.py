@@ -147,16 +147,14 @@ def _run(scenario: Scenario, recording, plant) -> Result:
                 controller.observe_truth(qdot, plant.payload_mass)
             try:
                 tau = controller.step(i * dt, y, ref)
-            except SingularMatrixError as exc:   # theta_hat beyond its bound makes M_hat so
+            except SingularMatrixError as exc:
                 theta_hat = controller.signals()["observer/theta_hat"][0]
-                raise Diverged(i, singular_reason(exc) if abs(theta_hat) <= max_theta else
-                               theta_reason(theta_hat, max_theta)) from None
-            if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau):
-                raise Diverged(i, torque_reason(tau, max_tau))
+                raise Diverged(i, step_failure(exc, None, theta_hat, bounds)) from None
             sig = controller.signals()
             theta_hat = sig["observer/theta_hat"][0]
-            if abs(theta_hat) > max_theta:    # NaN here: a controller without an estimate
-                raise Diverged(i, theta_reason(theta_hat, max_theta))
+            if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau) or \
+                    abs(theta_hat) > max_theta:   # a NaN theta_hat: a controller without one
+                raise Diverged(i, step_failure(None, tau, theta_hat, bounds))
             applied = plant.applied(tau)
             rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,
                          *tau, *applied, *sig["control/z1"], *sig["control/z2"]))   # _ROW order
@@ -262,6 +260,19 @@ def definite_text(definite: bool, theta_hat: float) -> tuple[str, str]:
     if definite:
         return "M_hat(q) is positive definite again", "INFO"
     return f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)", "WARN"
+
+
+def step_failure(singular: SingularMatrixError | None, tau, theta_hat: float,
+                 bounds) -> str:
+    """Why a control step stops the run, in the order the loop checks: a numerically singular
+    M_hat (reported as the estimate's divergence when theta_hat is beyond its bound, which
+    makes M_hat so), then the torque, then theta_hat (``bounds``: ``scenario.divergence``)."""
+    if singular is not None and abs(theta_hat) <= bounds.max_theta_hat:
+        return singular_reason(singular)
+    if singular is None and not (abs(tau[0]) <= bounds.max_torque
+                                 and abs(tau[1]) <= bounds.max_torque):
+        return torque_reason(tau, bounds.max_torque)
+    return theta_reason(theta_hat, bounds.max_theta_hat)
 
 
 def singular_reason(exc: SingularMatrixError) -> str:
