@@ -13,6 +13,7 @@
 
 Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
 2 bad input (one line on stderr; nothing written), 3 an internal error (a bug).
+130: interrupted by Ctrl-C (run: the recording is closed and left at OUT.rrd.partial).
 """
 
 from __future__ import annotations
@@ -32,11 +33,13 @@ import yaml
 
 from . import metrics
 from .export import write_csv
+from .outputs import check_output, default_output, partial_path
 from .readback import RecordingData, RecordingError, read_recording
-from .runner import ORACLES, Outcome, run
+from .runner import ORACLES, Outcome, RunInterrupted, run
 from .scenario import ScenarioError, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130                    # 128 + SIGINT, as a shell reports Ctrl-C
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,7 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scenario and write its recording")
     r.add_argument("scenario", type=Path, help="scenario YAML file")
     r.add_argument("-o", "--output", type=Path, default=None,
-                   help="recording to write (default: runs/<name>.rrd)")
+                   help="recording to write (default: runs/<name>.rrd, with --set: "
+                   "runs/<name>@<key>=<value>...rrd)")
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a field, value in YAML "
                    "(e.g. --set sensor.delay_steps=2 --set sensor.noise_std=[0.001,0.001])")
@@ -133,11 +137,20 @@ def parse_overrides(items: list[str], label: str) -> dict:
 
 
 def cmd_run(args) -> int:
-    scenario = load_scenario(args.scenario, parse_overrides(args.overrides, str(args.scenario)))
-    out = args.output or Path("runs") / f"{scenario.name}.rrd"
-    if out.suffix != ".rrd" or out.is_dir():
-        raise RecordingError(f"{out}: the recording must be a .rrd file")
-    result = run(scenario, recording=out)
+    overrides = parse_overrides(args.overrides, str(args.scenario))
+    scenario = load_scenario(args.scenario, overrides)
+    out = args.output or default_output(Path("runs"), scenario.name, overrides, ".rrd")
+    check_output(out, ".rrd", "the recording", (args.scenario, scenario.plant.model))
+    try:
+        result = run(scenario, recording=out, overrides=overrides)
+    except RunInterrupted as exc:
+        where = "before the first step" if exc.time is None else f"at t = {exc.time:.2f} s"
+        print(f"robobs: interrupted {where}; partial recording in {exc.recording}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:             # before the run started, or after it ended
+        print("robobs: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     t, s = result.time, result.signals
     if scenario.controller.type in ORACLES:
         print(f"ORACLE baseline: {scenario.controller.type} is given the true velocity and "
@@ -186,6 +199,7 @@ def describe(data: RecordingData, after: float) -> dict:
         "integrator": info.get("integrator"),
         "physics_timestep_s": info.get("physics_timestep"),
         "control_period_s": info.get("control_period"),
+        "overrides": json.loads(info.get("overrides") or "{}"),
         "versions": {k.removesuffix("_version"): v for k, v in info.items()
                      if k.endswith("_version")},
         "channels": {path: {"samples": int(v.shape[0]), "width": int(v.shape[1])}
@@ -203,11 +217,20 @@ def cmd_inspect(args) -> int:
     outcome = d["outcome"] + (f" at t = {d['diverged_at_s']:.2f} s: {d['reason']}"
                               if d["outcome"] == "diverged" else "")
     print(f"{d['file']}: robobs recording of scenario {d['name']!r}")
+    upto = (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
+            f"{d['duration_s']} s" if d["steps"] else "no complete step was written")
     if not d["complete"]:
-        print("  WARNING: the file has no footer: the run was cut short; "
-              + (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
-                 f"{d['duration_s']} s" if d["steps"] else "no complete step was written"))
+        print("  WARNING: the file has no footer: the run was cut short; " + upto)
+    elif d["outcome"] == "interrupted":
+        print("  WARNING: the run was interrupted (Ctrl-C); " + upto)
+    partial = partial_path(args.recording)
+    if partial.is_file():
+        print(f"  note: {partial} also exists: another run to this output was killed or "
+              f"interrupted, or is still running")
     print(f"  outcome: {outcome}")
+    if d["overrides"]:
+        print("  overrides: " + " ".join(f"--set {k}={json.dumps(v)}"
+                                         for k, v in d["overrides"].items()))
     print(f"  controller: {d['controller']}" + ("  (ORACLE baseline: given the true velocity "
                                                 "and payload)" if d["oracle"] else ""))
     print(f"  {d['steps']} steps, t = 0 .. {_num(d['last_time_s'], '.2f')} s; integrator "
@@ -237,13 +260,15 @@ def _metric_lines(m: dict) -> list[str]:
 
 
 def cmd_export(args) -> int:
+    check_output(args.output, ".csv", "the CSV", (args.recording,))
     data = read_recording(args.recording)
+    data.require_steps("export")
     try:
         rows = write_csv(data, args.output)
     except OSError as exc:
         raise RecordingError(f"{args.output}: cannot write the CSV ({exc.strerror})") from None
     print(f"{args.output}: {rows} rows x {sum(v.shape[1] for v in data.signals.values()) + 2} "
-          f"columns" + ("" if data.complete else " (the recording was cut short)"))
+          f"columns" + (f" (the run was {data.unfinished})" if data.unfinished else ""))
     return EXIT_OK
 
 
@@ -271,9 +296,9 @@ def cmd_compare(args) -> int:
 def cmd_plot(args) -> int:
     from .plot import plot_run
 
-    if args.output.suffix.lower() != ".png":
-        raise RecordingError(f"{args.output}: the figure must be a .png file")
+    check_output(args.output, ".png", "the figure", (args.recording,))
     data = read_recording(args.recording)
+    data.require_steps("plot")
     try:
         name = yaml.safe_load(data.properties["scenario"].get("yaml", "")).get("name")
         plot_run(data, args.output, title=f"{name} ({data.path})")
@@ -282,7 +307,8 @@ def cmd_plot(args) -> int:
     except (OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
         raise RecordingError(f"{args.output}: cannot write the figure ({reason})") from None
-    print(f"{args.output}: figures 1-3 of {data.path}")
+    print(f"{args.output}: figures 1-3 of {data.path}"
+          + (f" (the run was {data.unfinished})" if data.unfinished else ""))
     return EXIT_OK
 
 
@@ -418,8 +444,8 @@ def cmd_compare_controllers(args) -> int:
         scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))
     rows = []
     for kind, scenario in scenarios:
-        out = out_dir / f"{base.name}_{kind}.rrd"
-        result = run(scenario, recording=out)
+        out = default_output(out_dir, f"{base.name}_{kind}", overrides, ".rrd")
+        result = run(scenario, recording=out, overrides=overrides)
         m = metrics.summarize(result.time, result.signals, args.after)
         rows.append((kind, result, m, out))
     rows.sort(key=lambda r: max(r[2]["tracking_rms_rad"]) if r[1].outcome is Outcome.COMPLETED

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .outputs import write_replacing
 from .readback import RecordingData
 
 
 def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) -> None:
+    """Draw the figures into ``out`` (its suffix names the format), written beside it and
+    renamed onto it when whole (``outputs.write_replacing``)."""
     try:
         import matplotlib
     except ImportError:
@@ -51,5 +54,8 @@ def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) 
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     fig.suptitle(title or data.path.name)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    fmt = Path(out).suffix.lstrip(".").lower() or "png"
+    try:
+        write_replacing(out, "the figure", lambda path: fig.savefig(path, dpi=110, format=fmt))
+    finally:
+        plt.close(fig)

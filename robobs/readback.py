@@ -4,7 +4,9 @@
 step), the recording properties, and whether the file is complete. A file whose writer was
 killed has no footer and may end inside a message: it is read up to its last whole message and
 flagged ``complete = False``. Anything that is not a readable robobs recording raises
-``RecordingError`` with a one-line message.
+``RecordingError`` with a one-line message; for a missing ``OUT.rrd`` whose run left
+``OUT.rrd.partial`` (killed, interrupted or still running), the message names that file.
+Times are the recorded whole nanoseconds / 1e9: the float nearest each decimal time.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from .outputs import partial_path
 from .recording import SIGNALS, RecordingError
 
 #: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
@@ -31,7 +34,7 @@ class RecordingData:
 
     path: Path
     step: np.ndarray                 # control step index, (steps,)
-    time: np.ndarray                 # s, (steps,), stored as integer nanoseconds
+    time: np.ndarray                 # s, (steps,): the stored whole nanoseconds / 1e9
     signals: dict[str, np.ndarray]   # path -> (steps, width)
     properties: dict[str, dict]      # "scenario" -> {"yaml": ...}, "run" -> {...}
     complete: bool                   # the footer was written: the run ended normally
@@ -43,11 +46,39 @@ class RecordingData:
     def run_info(self) -> dict:
         return self.properties.get("run", {})
 
+    @property
+    def unfinished(self) -> str:
+        """Why the run did not finish (``"cut short"``: no footer, the writer was killed;
+        ``"interrupted"``: Ctrl-C), or ``""`` for a run that completed or diverged."""
+        if not self.complete:
+            return "cut short"
+        return "interrupted" if self.run_info.get("outcome") == "interrupted" else ""
+
+    def require_steps(self, what: str) -> None:
+        """``RecordingError`` (one line, with the reason) if no step was recorded."""
+        if len(self.step):
+            return
+        info = self.run_info
+        if info.get("outcome") == "diverged":
+            why = (f"the run diverged at t = {info.get('diverged_at', 0):.2f} s: "
+                   f"{info.get('reason')}")
+        elif self.unfinished:
+            why = f"the run was {self.unfinished} before its first step"
+        else:
+            why = "it holds no step"
+        raise RecordingError(f"{self.path}: no complete step to {what} ({why})")
+
 
 def read_recording(path: str | Path) -> RecordingData:
     """Read a robobs recording; raises ``RecordingError`` if it is not one."""
     path = Path(path)
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a directory, not a recording")
     if not path.is_file():
+        partial = partial_path(path)
+        if partial.is_file():
+            raise RecordingError(f"{path}: no such file; its run left {partial} (it was killed "
+                                 f"or interrupted, or is still running): read that file")
         raise RecordingError(f"{path}: no such file")
     complete, chunks = _read_chunks(path)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
@@ -69,7 +100,7 @@ def read_recording(path: str | Path) -> RecordingData:
         if "Scalars:scalars" not in names or "step" not in names or "time" not in names:
             continue
         step = batch.column("step").to_numpy()
-        time = batch.column("time").cast("int64").to_numpy() * 1e-9
+        time = batch.column("time").cast("int64").to_numpy() / 1e9   # not * 1e-9: inexact
         values = np.stack(batch.column("Scalars:scalars").to_numpy(zero_copy_only=False))
         parts.setdefault(entity, []).append((step, time, values))
     if "scenario" not in properties:

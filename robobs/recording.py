@@ -24,7 +24,13 @@ path                        signal                                              
 
 ``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
-timesteps, seed, outcome). The default layout (``blueprint``) is embedded in the file.
+timesteps, seed, the ``--set`` overrides as JSON, outcome; ``diverged_at`` only for a run that
+diverged). The default layout (``blueprint``) is embedded in the file. Times are whole
+nanoseconds (``step_times``).
+
+The file is written at ``OUT.rrd.partial`` (locked: one writer at a time, see ``outputs``) and
+renamed onto ``OUT.rrd`` when the run has completed or diverged; an interrupted run's file
+keeps the partial name (``OUT.rrd`` only ever holds a finished run).
 
 Data is sent in columns (``send_columns``) in chunks (see ``CHUNK_STEPS``, ``CHUNK_SECONDS``),
 each flushed to the file, so a run that is killed leaves a file readable up to its last chunk;
@@ -40,6 +46,7 @@ import numpy as np
 import rerun as rr
 
 from .blueprint import default_blueprint, series_style
+from .outputs import PartialFile, RecordingError  # noqa: F401  (its home until now)
 from .world import ArmScene
 
 #: (path, width) of every per-step signal; width None means one value per joint.
@@ -62,8 +69,16 @@ CHUNK_SECONDS = 0.25
 APPLICATION_ID = "robobs"
 
 
-class RecordingError(ValueError):
-    """A recording cannot be written or read. The message is one line."""
+def step_times(steps: int, dt: float) -> np.ndarray:
+    """s, t_i = i * dt for i < ``steps``, each the float nearest its decimal value (whole
+    nanoseconds / 1e9, as the ``time`` timeline stores it): ``t[35] == 0.35`` at dt = 10 ms,
+    where ``35 * 0.01 == 0.35000000000000003``."""
+    return np.rint(np.arange(steps) * dt * 1e9) / 1e9
+
+
+def _ns(time):
+    """s as whole nanoseconds, the ``time`` timeline's unit (Rerun would truncate floats)."""
+    return np.rint(np.asarray(time) * 1e9).astype(np.int64).astype("timedelta64[ns]")
 
 
 class Recorder:
@@ -74,15 +89,11 @@ class Recorder:
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path)
-        try:  # before any Rerun stream exists, so a bad path leaves nothing behind
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            open(self.path, "wb").close()
-        except OSError as exc:
-            reason = ("a parent is not a directory"
-                      if isinstance(exc, (FileExistsError, NotADirectoryError)) else exc.strerror)
-            raise RecordingError(f"{self.path}: cannot write the recording ({reason})") from None
+        # before any Rerun stream exists, so a bad path leaves nothing behind
+        self._file = PartialFile(self.path, "the recording", mkdir=True)
+        self.partial = self._file.path
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        self._rec.save(self.path, default_blueprint=default_blueprint(joints))
+        self._rec.save(self.partial, default_blueprint=default_blueprint(joints))
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
         self._run_info = dict(run_info)
@@ -104,7 +115,7 @@ class Recorder:
 
     def event(self, step: int, time: float, text: str, level: str = "INFO") -> None:
         self._rec.set_time("step", sequence=step)
-        self._rec.set_time("time", duration=time)
+        self._rec.set_time("time", duration=_ns(time))
         self._rec.log("events", rr.TextLog(text, level=level))
 
     def write(self, time: np.ndarray, signals: dict[str, np.ndarray], upto: int) -> None:
@@ -113,7 +124,7 @@ class Recorder:
         if upto <= lo:
             return
         index = [rr.TimeColumn("step", sequence=np.arange(lo, upto)),
-                 rr.TimeColumn("time", duration=time[lo:upto])]
+                 rr.TimeColumn("time", duration=_ns(time[lo:upto]))]
         for path_, _ in SIGNALS:
             self._rec.send_columns(path_, indexes=index,
                                    columns=rr.Scalars.columns(scalars=signals[path_][lo:upto]))
@@ -136,13 +147,20 @@ class Recorder:
         mass = signals["truth/payload_mass"][lo:upto, 0]
         for i in np.nonzero(np.r_[mass[0] != self._payload_mass, mass[1:] != mass[:-1]])[0]:
             rec.set_time("step", sequence=lo + int(i))
-            rec.set_time("time", duration=time[lo + i])
+            rec.set_time("time", duration=_ns(time[lo + i]))
             for entity, shape in scene.payload(float(mass[i])).items():
                 rec.log(entity, shape)
         self._payload_mass = mass[-1]
 
-    def close(self, outcome: dict) -> None:
-        """Record the outcome and write the footer."""
-        self._rec.send_property("run", rr.AnyValues(**self._run_info, **outcome))
+    def close(self, outcome: dict, finished: bool = True) -> None:
+        """Record the outcome (keys whose value is None are left out) and write the footer;
+        rename the file onto ``path`` if the run ``finished`` (completed or diverged), else
+        leave it at ``partial``."""
+        ending = {k: v for k, v in outcome.items() if v is not None}
+        self._rec.send_property("run", rr.AnyValues(**self._run_info, **ending))
         self._rec.flush()
         self._rec.disconnect()
+        if finished:
+            self._file.commit()
+        else:
+            self._file.release()

@@ -9,13 +9,18 @@ At control step i (t = i * Delta, from the integer index; i = 0..N, N = duration
 4. unless i = N, the plant holds tau(i) over [t, t + Delta) for ``physics_substeps`` steps.
 
 A run stops at the first non-finite or runaway value, or MuJoCo warning, and reports it.
+Ctrl-C (SIGINT) stops it between two control steps: the recording is closed (outcome
+``interrupted``) and ``RunInterrupted`` is raised.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
+import signal
+import threading
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +34,7 @@ from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
 from .plant import MujocoPlant, PlantError, captured_warnings
-from .recording import CHUNK_STEPS, SIGNALS, Recorder
+from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_times
 from .scenario import Scenario
 from .sensor import PositionSensor
 
@@ -47,6 +52,40 @@ _ROW = tuple(k for k, (path, _) in enumerate(SIGNALS)
 class Outcome(enum.Enum):
     COMPLETED = "completed"
     DIVERGED = "diverged"
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) stopped a run between two control steps; no ``Result`` is returned.
+
+    Raised after the recording, if any, was closed: footer written, outcome ``interrupted``,
+    left at ``recording`` = ``OUT.rrd.partial`` (the output path only ever holds finished
+    runs). A ``KeyboardInterrupt``, so Ctrl-C still stops a caller's loop over runs.
+    ``steps`` whole steps were run, the last at ``time`` s (``time`` is None for none).
+    """
+
+    def __init__(self, steps: int, time: float | None, recording: Path | None):
+        super().__init__(f"interrupted after {steps} steps")
+        self.steps, self.time, self.recording = steps, time, recording
+
+
+class _Interrupts:
+    """While entered (in the main thread, if SIGINT has Python's default handler), Ctrl-C sets
+    ``requested`` instead of raising, so the loop stops at a step boundary with its signals
+    and recording whole. A process that ignores SIGINT keeps ignoring it."""
+
+    def __enter__(self):
+        self.requested, self._old = False, None
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
 
 
 @dataclass(frozen=True)
@@ -89,8 +128,14 @@ class Result:
         return simulated / self.wall_time if self.wall_time > 0 else math.inf
 
 
-def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) -> Result:
+def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
+        overrides: dict | None = None) -> Result:
     """Run ``scenario`` and return its ``Result``; write an ``.rrd`` file if ``recording``.
+
+    The recording is written at ``recording + ".partial"`` and renamed onto ``recording`` when
+    the run completes or diverges (see ``recording``). ``overrides``: the ``--set`` fields the
+    scenario was made with, recorded as provenance (run property ``overrides``, JSON). Ctrl-C
+    raises ``RunInterrupted`` (a ``KeyboardInterrupt``) once the recording is closed.
 
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
     it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
@@ -98,14 +143,14 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None) 
     ``joint_names``.
 
     Raises ``ScenarioError`` if the model cannot be used and ``RecordingError`` if the
-    recording cannot be written; nothing is written then. MuJoCo's own warning printout is
-    captured for the run (the plant reports what it means).
+    recording cannot be written (or another process is writing it); nothing is written then.
+    MuJoCo's own warning printout is captured for the run (the plant reports what it means).
     """
-    with captured_warnings():
-        return _run(scenario, recording, plant)
+    with captured_warnings(), _Interrupts() as interrupts:
+        return _run(scenario, recording, plant, overrides or {}, interrupts)
 
 
-def _run(scenario: Scenario, recording, plant) -> Result:
+def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> Result:
     dt, n = scenario.control_period, scenario.steps
     plant = MujocoPlant(scenario) if plant is None else plant
     sensor = PositionSensor(scenario.sensor, scenario.seed)
@@ -116,7 +161,7 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
                             model_path=scenario.plant.model, joint_names=plant.joint_names,
-                            run_info=_run_info(scenario, plant))
+                            run_info=_run_info(scenario, plant, overrides))
     events: list[Event] = []
 
     def event(step: int, text: str, level: str = "INFO") -> None:
@@ -132,11 +177,14 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     saturated = [False] * len(plant.joint_names)
     oracle = bool(getattr(controller, "oracle", False))
     rows: list[tuple] = []        # per step, the signals the loop itself collects (_ROW order)
-    definite, done, failure = True, 0, None
+    definite, done, failure, stopped = True, 0, None, False
     q, qdot = plant.truth_state()                    # ground truth: to the log only ...
     start = wallclock.perf_counter()
     try:
         for i in range(n):
+            if interrupts.requested:                 # Ctrl-C: stop before step i
+                stopped = True
+                break
             while pending and pending[0].time <= i * dt + 1e-9 * dt:   # unknown to the controller
                 change = pending.pop(0)
                 event(i, payload_text(plant.payload_mass, change.payload_mass), "WARN")
@@ -183,12 +231,21 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     except Diverged as exc:
         failure = exc
     log.fill(rows, done)
+    if stopped:
+        last = float(log.time[done - 1]) if done else None
+        if recorder:
+            recorder.write(log.time, log.buf, done)
+            recorder.close({"outcome": "interrupted", "reason": "interrupted (SIGINT) after "
+                            + (f"t = {last:.2f} s" if done else "no step")}, finished=False)
+        raise RunInterrupted(done, last, recorder.partial if recorder else None)
     outcome, diverged_at, reason = ending(failure, dt, event)
     if recorder:
         recorder.write(log.time, log.buf, done)
-        recorder.close({"outcome": outcome.value, "diverged_at": diverged_at
-                        if diverged_at is not None else float("nan"), "reason": reason})
+        recorder.close({"outcome": outcome.value, "diverged_at": diverged_at,
+                        "reason": reason})
     wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
+    if interrupts.requested:                     # Ctrl-C after the last step: still honoured
+        raise KeyboardInterrupt
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
                   tuple(events), wall, Path(recording) if recording is not None else None)
 
@@ -203,7 +260,7 @@ class Table:
         n = scenario.steps
         widths = [width or 2 for _, width in SIGNALS]
         edges = np.cumsum([0] + widths)
-        self.time = np.arange(n) * scenario.control_period
+        self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
         self.table = np.full((n, sum(widths)), np.nan)
         self.buf = {path: self.table[:, a:b]
                     for (path, _), a, b in zip(SIGNALS, edges[:-1], edges[1:])}
@@ -293,7 +350,7 @@ def velocity_reason(qdot, max_v: float) -> str:
             f"divergence.max_velocity = {max_v:g}")
 
 
-def _run_info(scenario: Scenario, plant) -> dict:
+def _run_info(scenario: Scenario, plant, overrides: dict) -> dict:
     return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
             "rerun_version": rerun.__version__, "seed": scenario.seed,
             "integrator": getattr(plant, "integrator", type(plant).__name__),
@@ -301,7 +358,8 @@ def _run_info(scenario: Scenario, plant) -> dict:
             "physics_timestep": scenario.physics_timestep,
             "physics_substeps": scenario.physics_substeps,
             "controller": scenario.controller.type,
-            "oracle": scenario.controller.type in ORACLES}
+            "oracle": scenario.controller.type in ORACLES,
+            "overrides": json.dumps(overrides, default=str)}
 
 
 def _fmt(x: np.ndarray) -> str:

@@ -82,10 +82,11 @@ def test_compare_controllers_cli(tmp_path):
     assert lines[2].split()[0] == "computed_torque_true_velocity" and "(ORACLE)" in lines[2]
     assert "ORACLE: given the true velocity and payload" in p.stdout
     assert len(list(tmp_path.glob("paper_*.rrd"))) == 3
-    d = robobs.read_recording(tmp_path / "paper_computed_torque_true_velocity.rrd")
+    oracle_rrd = tmp_path / "paper_computed_torque_true_velocity@duration=4.0.rrd"  # --set
+    d = robobs.read_recording(oracle_rrd)
     assert d.run_info["oracle"] is True and d.run_info["controller"] == ORACLE["type"]
     inspect = subprocess.run([sys.executable, "-m", "robobs.cli", "inspect",
-                              str(tmp_path / "paper_computed_torque_true_velocity.rrd")],
+                              str(oracle_rrd)],
                              capture_output=True, text=True, timeout=120)
     assert "ORACLE baseline" in inspect.stdout
 

@@ -41,4 +41,5 @@ def test_theta_hat_dips_through_zero_and_the_run_survives(paper_run):
 
 def test_the_run_has_2001_samples_on_the_integer_time_grid(paper_run):
     assert paper_run.time.shape == (2001,)
-    np.testing.assert_array_equal(paper_run.time, np.arange(2001) * 0.01)
+    # i / 100 is one correctly rounded division: the float nearest i * 10 ms, not i * 0.01
+    np.testing.assert_array_equal(paper_run.time, np.arange(2001) / 100)

@@ -2,8 +2,11 @@
 inspect / export / compare / plot commands checked against independent computations."""
 
 import csv
+import importlib.util
 import json
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +21,9 @@ import robobs.cli
 from robobs.recording import SIGNALS
 
 from conftest import PAPER, ROOT
+
+
+RERUN = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
 
 
 def _cli(*args, cwd, timeout=300):
@@ -156,27 +162,94 @@ def test_plot_writes_a_png(paper_rrd, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 50_000
 
 
-def test_a_killed_run_leaves_a_readable_file_and_inspect_says_so(tmp_path):
-    out = tmp_path / "killed.rrd"
+def _start_long_run(out, cwd):
+    """A real ``robobs run`` of 1000 simulated s at 40 physics substeps per control step
+    (100001 steps, half a minute of work even alone, in little memory), returned once
+    its partial recording exists and has grown past its first chunks: demonstrably started,
+    with no timed guess. SIGINT is given its default action (a shell without job control
+    would have the child ignore it)."""
+    partial = out.with_name(out.name + ".partial")
     proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", "run", str(PAPER), "--set",
-                             "duration=2000", "-o", str(out)], cwd=tmp_path,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             "duration=1000", "--set", "physics_substeps=40", "-o", str(out)],
+                            cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and time.monotonic() < deadline and (
+            not partial.exists() or partial.stat().st_size < 2e6):
+        time.sleep(0.1)
+    if proc.poll() is not None or not partial.exists() or partial.stat().st_size < 2e6:
+        proc.kill()
+        raise AssertionError(f"the run did not start writing: {proc.communicate()}")
+    return proc, partial
+
+
+def test_a_killed_run_leaves_a_readable_partial_file_and_a_second_writer_is_refused(tmp_path):
+    out = tmp_path / "killed.rrd"
+    proc, partial = _start_long_run(out, tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 2e6):
-            time.sleep(0.1)
+        assert not out.exists()                   # the output path only holds finished runs
+        second = _cli("run", str(PAPER), "--set", "duration=0.1", "-o", str(out), cwd=tmp_path)
         assert proc.poll() is None, "the run ended before it could be killed"
     finally:
         proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    p = _cli("inspect", str(out), "--json", cwd=tmp_path)
+        proc.communicate()
+    assert second.returncode == 2, second.stderr
+    assert second.stderr.splitlines() == [
+        f"robobs: error: {out}: another robobs process is writing it now ({partial} is "
+        f"locked); wait for it to end or give another output"]
+    assert not out.exists()
+    p = _cli("inspect", str(partial), "--json", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
-    d = json.loads(p.stdout)
+    d = json.loads(p.stdout)                      # the first run's, untouched by the second
     assert d["complete"] is False and d["outcome"] == "unfinished"
-    assert 100 <= d["steps"] < 200001
+    assert d["duration_s"] == 1000 and 100 <= d["steps"] < 100001
     assert all(c["samples"] == d["steps"] for c in d["channels"].values())
-    text = _cli("inspect", str(out), cwd=tmp_path).stdout
+    text = _cli("inspect", str(partial), cwd=tmp_path).stdout
     assert "the file has no footer: the run was cut short" in text
+    missing = _cli("inspect", str(out), cwd=tmp_path)
+    assert missing.returncode == 2
+    assert missing.stderr.splitlines() == [
+        f"robobs: error: {out}: no such file; its run left {partial} (it was killed or "
+        f"interrupted, or is still running): read that file"]
+    csv_out = tmp_path / "k.csv"
+    e = _cli("export", str(partial), "-o", str(csv_out), cwd=tmp_path)
+    assert e.returncode == 0 and "(the run was cut short)" in e.stdout, e.stderr
+    with open(csv_out) as f:
+        assert sum(1 for _ in f) == d["steps"] + 1
+    if importlib.util.find_spec("matplotlib"):
+        f = _cli("plot", str(partial), "-o", str(tmp_path / "k.png"), cwd=tmp_path)
+        assert f.returncode == 0 and "(the run was cut short)" in f.stdout, f.stderr
+
+
+def test_ctrl_c_closes_the_recording_at_the_partial_path_and_exits_130(tmp_path):
+    out = tmp_path / "int.rrd"
+    proc, partial = _start_long_run(out, tmp_path)
+    proc.send_signal(signal.SIGINT)
+    try:
+        stdout, stderr = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert proc.returncode == 130, stderr
+    lines = stderr.splitlines()
+    assert len(lines) == 1, stderr
+    m = re.fullmatch(r"robobs: interrupted at t = (\d+\.\d\d) s; partial recording in (.+)",
+                     lines[0])
+    assert m and m.group(2) == str(partial), lines
+    assert stdout == "" and not out.exists()      # only finished runs at the output path
+    data = robobs.read_recording(partial)
+    assert data.complete                          # closed cleanly: footer written
+    assert data.run_info["outcome"] == "interrupted" and data.unfinished == "interrupted"
+    assert f"{data.time[-1]:.2f}" == m.group(1)
+    np.testing.assert_array_equal(data.step, np.arange(len(data.step)))
+    assert len(data.step) >= 100 and all(len(v) == len(data.step) for v in data.signals.values())
+    text = _cli("inspect", str(partial), cwd=tmp_path).stdout
+    assert "WARNING: the run was interrupted (Ctrl-C); read up to step" in text
+    assert "outcome: interrupted" in text
+    if RERUN:
+        assert subprocess.run([RERUN, "rrd", "verify", str(partial)],
+                              capture_output=True).returncode == 0
 
 
 @pytest.mark.parametrize("kind", ["missing", "not an rrd", "not robobs", "empty", "cut header"])
@@ -206,11 +279,22 @@ def test_a_run_that_diverged_at_step_0_can_be_inspected(tmp_path, capsys):
     out = tmp_path / "d0.rrd"
     r = robobs.run(robobs.load_scenario(PAPER, {"controller.theta_hat0": 0.0}), recording=out)
     assert r.outcome is robobs.Outcome.DIVERGED and len(r.time) == 0
-    for cmd in (["inspect", str(out)], ["inspect", str(out), "--json"],
-                ["export", str(out), "-o", str(tmp_path / "d0.csv")]):
+    for cmd in (["inspect", str(out)], ["inspect", str(out), "--json"]):
         assert robobs.cli.main(cmd) == 0, cmd
     assert "0 steps" in capsys.readouterr().out
     assert robobs.read_recording(out)["control/tau"].shape == (0, 2)
+
+
+def test_plot_and_export_refuse_a_recording_with_no_step(tmp_path, capsys):
+    out = tmp_path / "d0.rrd"
+    r = robobs.run(robobs.load_scenario(PAPER, {"controller.theta_hat0": 0.0}), recording=out)
+    for cmd, what in ((["export", str(out), "-o", str(tmp_path / "d0.csv")], "export"),
+                      (["plot", str(out), "-o", str(tmp_path / "d0.png")], "plot")):
+        assert robobs.cli.main(cmd) == 2, cmd
+        assert capsys.readouterr().err.splitlines() == [
+            f"robobs: error: {out}: no complete step to {what} (the run diverged at "
+            f"t = 0.00 s: {r.reason})"]
+    assert not (tmp_path / "d0.csv").exists() and not (tmp_path / "d0.png").exists()
 
 
 def test_a_file_cut_anywhere_is_read_or_refused_in_one_line(paper_rrd, tmp_path, capsys):
