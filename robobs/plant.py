@@ -89,9 +89,11 @@ class MujocoPlant:
         where = f"{scenario.source}: plant.model"
         try:
             self.model = copy.copy(_compiled(*_file_key(spec.model)))   # the plant's own copy
-        except ValueError as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid MJCF"
-            raise ScenarioError(f"{where}: MuJoCo cannot load {spec.model}: {first}") from None
+        except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
+            lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
+            text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
+            raise ScenarioError(f"{where}: MuJoCo cannot load {spec.model}: "
+                                f"{text[:300] + '...' if len(text) > 300 else text}") from None
         m = self.model
         if m.nq != 2 or m.nv != 2 or m.nu != 2:
             raise ScenarioError(f"{where}: expected a two-joint arm with two actuators, got "

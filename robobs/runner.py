@@ -238,11 +238,12 @@ class Diverged(Exception):
 
 
 def ending(failure: Diverged | None, dt: float, event) -> tuple[Outcome, float | None, str]:
-    """(outcome, diverged_at, reason); a divergence is logged as the last event."""
+    """(outcome, diverged_at, reason); a divergence is logged as the last event (an event has
+    its time already: the text does not repeat it)."""
     if failure is None:
         return Outcome.COMPLETED, None, ""
     diverged_at = failure.step * dt
-    event(failure.step, f"diverged at t = {diverged_at:.2f} s: {failure.reason}", "ERROR")
+    event(failure.step, f"diverged: {failure.reason}", "ERROR")
     return Outcome.DIVERGED, diverged_at, failure.reason
 
 
@@ -280,17 +281,27 @@ def singular_reason(exc: SingularMatrixError) -> str:
 
 
 def torque_reason(tau, max_tau: float) -> str:
-    return f"torque {_fmt(tau)} Nm is non-finite or beyond divergence.max_torque = {max_tau:g}"
+    return f"torque {_fmt(tau)} Nm {_which(tau, 'divergence.max_torque', max_tau)}"
 
 
 def theta_reason(theta_hat: float, max_theta: float) -> str:
-    return (f"theta_hat {theta_hat:.6g} kg is non-finite or beyond "
-            f"divergence.max_theta_hat = {max_theta:g}")
+    return (f"theta_hat {theta_hat:.6g} kg "
+            f"{_which([theta_hat], 'divergence.max_theta_hat', max_theta)}")
 
 
 def velocity_reason(qdot, max_v: float) -> str:
-    return (f"joint velocity {_fmt(qdot)} rad/s is non-finite or beyond "
-            f"divergence.max_velocity = {max_v:g}")
+    """Why the state stops the run: a velocity not finite or beyond the bound, else (the loop
+    checks q too) joint angles that are not finite."""
+    if all(math.isfinite(v) and abs(v) <= max_v for v in qdot):
+        return f"the joint angles are not finite (joint velocity {_fmt(qdot)} rad/s)"
+    return f"joint velocity {_fmt(qdot)} rad/s {_which(qdot, 'divergence.max_velocity', max_v)}"
+
+
+def _which(values, bound: str, limit: float) -> str:
+    """Which of the two stops happened: a value that is not finite, or one beyond its bound."""
+    if not all(math.isfinite(v) for v in values):
+        return "is not finite"
+    return f"is beyond {bound} = {limit:g}"
 
 
 def _run_info(scenario: Scenario, plant) -> dict:

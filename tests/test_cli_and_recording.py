@@ -75,7 +75,7 @@ def test_a_diverging_run_stops_cleanly_exits_1_and_leaves_a_readable_recording(t
     assert "Traceback" not in p.stderr
     last = p.stderr.strip().splitlines()[-1]
     m = re.fullmatch(r"robobs: run diverged at t = (\d+\.\d\d) s: joint velocity \[.*\] rad/s "
-                     r"is non-finite or beyond divergence.max_velocity = 1000", last)
+                     r"is beyond divergence.max_velocity = 1000", last)
     assert m, last
     t_div = float(m.group(1))
     assert 0.5 < t_div < 2.0
@@ -111,7 +111,7 @@ def test_set_overrides_reach_the_run(tmp_path):
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")),
                          ids=lambda p: p.name)
 def test_every_scenario_runs(path: Path):
-    s = robobs.load_scenario(path, {"duration": 1.0})
+    s = robobs.load_scenario(path, {"duration": 1.0, "events": []})   # none after the end
     r = robobs.run(s)
     assert r.outcome is robobs.Outcome.COMPLETED, r.reason
     assert r["truth/q"].shape == (101, 2)
