@@ -16,6 +16,7 @@ import dataclasses
 import functools
 import math
 import re
+import sys
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +24,8 @@ from typing import Any, Literal, Optional
 
 import yaml
 
-#: The arm of eq. (38) has two joints; every per-joint field has this many entries.
+#: The arm of eq. (38) has two joints; every per-joint field has this many entries (``d``:
+#: two per joint).
 JOINTS = 2
 
 Vector = tuple[float, ...]
@@ -33,6 +35,7 @@ Vector = tuple[float, ...]
 MAX_STEPS = 10_000_000          # control steps in one run (about 2 GB of signals)
 MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
 MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
+EXCERPT = 60                    # characters: no message quotes more of a value or a file
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
@@ -51,7 +54,8 @@ class YamlLoader(yaml.SafeLoader):
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f"the key {key!r} appears twice", key_node.start_mark)
+                    None, None, f"the key {excerpt(key, quoted=True)} appears twice",
+                    key_node.start_mark)
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
 
@@ -78,8 +82,16 @@ def _parse_yaml(text: str):
 
 
 def _field(unit: str, *, check: str | None = None, length: int | None = None,
-           default: Any = dataclasses.MISSING) -> Any:
-    return field(default=default, metadata={"unit": unit, "check": check, "length": length})
+           per_joint: bool | None = None, default: Any = dataclasses.MISSING) -> Any:
+    """A schema field: its ``unit`` (and meaning), the ``check`` of its value(s), ``length``
+    for a list of numbers. ``per_joint``: the list holds entries per joint (``length`` of them:
+    ``JOINTS``, or ``2 * JOINTS`` for ``d``), and one number stands for that number in every
+    entry (``K: 5`` is ``K: [5, 5]``). Unset, a list of ``JOINTS`` numbers is per joint; a pair
+    that is not (``theta_bounds``) says ``per_joint=False``."""
+    if per_joint is None:
+        per_joint = length == JOINTS
+    return field(default=default, metadata={"unit": unit, "check": check, "length": length,
+                                            "per_joint": per_joint})
 
 
 @dataclass(frozen=True)
@@ -112,9 +124,10 @@ class Sensor:
     """The measurement chain, applied at the control rate in this order:
     bias, gaussian noise, outliers, quantization, dropouts, delay."""
 
-    bias: Vector = _field("rad per joint, constant offset", length=JOINTS, default=(0.0, 0.0))
+    bias: Vector = _field("rad per joint, constant offset", length=JOINTS, per_joint=True,
+                          default=(0.0, 0.0))
     noise_std: Vector = _field("rad, per-joint standard deviation", check="nonnegative",
-                               length=JOINTS, default=(0.0, 0.0))
+                               length=JOINTS, per_joint=True, default=(0.0, 0.0))
     outlier_probability: float = _field("per sample and joint, chance of an outlier",
                                         check="probability", default=0.0)
     outlier_magnitude: float = _field("rad, an outlier adds +-this (random sign)",
@@ -144,7 +157,7 @@ class Adaptation:
 
     law: Literal["gradient"] = _field("the update (65)", default="gradient")
     theta_bounds: Optional[Vector] = _field("kg [lo, hi]: project theta_hat onto this interval",
-                                            length=2, default=None)
+                                            length=2, per_joint=False, default=None)
     sigma: float = _field("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
                           check="nonnegative", default=0.0)
     dead_zone: float = _field("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
@@ -177,14 +190,17 @@ class Controller:
     type: Literal["observer_backstepping"] = _field("controller kind")
     known: Known = _field("the parameters of eq. (38) the controller knows")
     K: Vector = _field("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
-                       length=JOINTS)
+                       length=JOINTS, per_joint=True)
     Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat",
                           check="nonnegative")
-    C1: Vector = _field("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS)
-    C2: Vector = _field("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS)
-    d: Vector = _field("damping gains d_1..d_2n of (18) and (24)", check="positive",
-                       length=2 * JOINTS)
-    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS)
+    C1: Vector = _field("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS,
+                        per_joint=True)
+    C2: Vector = _field("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS,
+                        per_joint=True)
+    d: Vector = _field("damping gains d_1..d_2n of (18) and (24); one number: all 2n",
+                       check="positive", length=2 * JOINTS, per_joint=True)
+    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS,
+                               per_joint=True)
     theta_hat0: float = _field("kg, initial payload estimate")
     adaptation: Adaptation = _field("the adaptation law and its robust options",
                                     default=Adaptation())
@@ -197,8 +213,10 @@ class PDGravity:
 
     type: Literal["pd_gravity"] = _field("controller kind")
     known: Known = _field("the parameters of eq. (38) the controller knows")
-    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS)
-    Kd: Vector = _field("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS)
+    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
+                        per_joint=True)
+    Kd: Vector = _field("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
+                        per_joint=True)
     velocity_filter: float = _field("1/s, cutoff of the first-order low-pass on the finite "
                                     "difference (y(i) - y(i-1)) / Delta", check="positive")
     gravity_payload: Optional[float] = _field("kg, the payload assumed in the gravity term G(q); "
@@ -212,12 +230,15 @@ class ErlicLuPD:
 
     type: Literal["erlic_lu_pd"] = _field("controller kind")
     known: Known = _field("the parameters of eq. (38) the controller knows")
-    K: Vector = _field("1/s, observer gain of (64)", check="positive", length=JOINTS)
+    K: Vector = _field("1/s, observer gain of (64)", check="positive", length=JOINTS,
+                       per_joint=True)
     Gamma: float = _field("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
-    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS)
+    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
+                        per_joint=True)
     Kd: Vector = _field("Nm s/rad, derivative gains on qdot_d - v_hat", check="nonnegative",
-                        length=JOINTS)
-    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS)
+                        length=JOINTS, per_joint=True)
+    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS,
+                               per_joint=True)
     theta_hat0: float = _field("kg, initial payload estimate")
     adaptation: Adaptation = _field("the adaptation law and its robust options",
                                     default=Adaptation())
@@ -231,9 +252,9 @@ class ComputedTorqueOracle:
     type: Literal["computed_torque_true_velocity"] = _field("controller kind")
     known: Known = _field("the parameters of eq. (38) besides the payload")
     Kp: Vector = _field("1/s^2, position gains of the error dynamics", check="nonnegative",
-                        length=JOINTS)
+                        length=JOINTS, per_joint=True)
     Kd: Vector = _field("1/s, velocity gains of the error dynamics", check="nonnegative",
-                        length=JOINTS)
+                        length=JOINTS, per_joint=True)
 
 
 ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOracle]
@@ -244,12 +265,13 @@ class Reference:
     """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
 
     type: Literal["step", "square", "sine"] = _field("command shape")
-    amplitude: Vector = _field("rad, per joint", length=JOINTS)
+    amplitude: Vector = _field("rad, per joint", length=JOINTS, per_joint=True)
     filter_pole: float = _field("1/s, the filter pole a of (44)", check="positive")
     period: Optional[float] = _field("s, for square and sine", check="positive", default=None)
-    offset: Vector = _field("rad, added to the command", length=JOINTS, default=(0.0, 0.0))
+    offset: Vector = _field("rad, added to the command", length=JOINTS, per_joint=True,
+                            default=(0.0, 0.0))
     start: Vector = _field("rad, filter state at t = 0 (at rest)", length=JOINTS,
-                           default=(0.0, 0.0))
+                           per_joint=True, default=(0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -320,8 +342,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     set_keys = set()
     for key, value in (overrides or {}).items():
         if not isinstance(key, str):
-            raise ScenarioError(f"{label}: override key {key!r}: expected a dotted field name "
-                                f"such as 'sensor.delay_steps'")
+            raise ScenarioError(f"{label}: override key {excerpt(key, quoted=True)}: expected a "
+                                f"dotted field name such as 'sensor.delay_steps'")
         _apply_override(raw, key, _plain_value(value), label)
         set_keys.add(key)
     parser = _Parser(label, path.parent, set_keys)
@@ -355,16 +377,23 @@ def read_yaml_mapping(path: Path, what: str) -> dict:
         raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
     try:
         raw = parse_yaml(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
-            "YAML syntax error"
-        raise ScenarioError(f"{label}: {kind}{where}: {problem}") from None
+    except (yaml.YAMLError, ValueError) as exc:    # ValueError: an int of > 4300 digits
+        raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{label}: {what}, got {_kind(raw)}")
     return raw
+
+
+def yaml_problem(exc: Exception) -> str:
+    """What is wrong with a YAML text, on one short line (never the text itself)."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    if not isinstance(exc, yaml.YAMLError):
+        return f"YAML error: {excerpt(exc, 2 * EXCERPT)}"
+    problem = excerpt(getattr(exc, "problem", None) or "invalid YAML", 2 * EXCERPT)
+    kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
+        "YAML syntax error"
+    return f"{kind}{where}: {problem}"
 
 
 def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
@@ -380,10 +409,16 @@ def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
                             f"got {_kind(base)}")
     base_path = (path.parent / base).resolve()
     if base_path in seen:
-        raise ScenarioError(f"{label}: base: {base} includes itself")
-    base_raw = _with_base(read_yaml_mapping(base_path, "the file must be a mapping of "
-                                                       "scenario fields"),
-                          base_path, str(base_path), seen + (base_path,))
+        raise ScenarioError(f"{label}: base: {excerpt(base)} includes itself")
+    if not base_path.is_file():
+        what = "must be a scenario file, got the directory" if base_path.is_dir() else \
+            "no such file:"
+        raise ScenarioError(f"{label}: base: {what} {base_path}")
+    try:
+        base_raw = read_yaml_mapping(base_path, "the file must be a mapping of scenario fields")
+    except ScenarioError as exc:           # say which file's base it is
+        raise ScenarioError(f"{label}: base: {exc}") from None
+    base_raw = _with_base(base_raw, base_path, str(base_path), seen + (base_path,))
     model = base_raw.get("plant", {}).get("model") if isinstance(base_raw.get("plant"), dict) \
         else None
     if isinstance(model, str):
@@ -410,14 +445,14 @@ def _merge(base: dict, top: dict, key: str = "") -> dict:
 def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
     parts = key.split(".")
     if not key or any(not p for p in parts):
-        raise ScenarioError(f"{label}: --set {key!r}: expected a dotted field like "
-                            f"sensor.delay_steps")
+        raise ScenarioError(f"{label}: --set {excerpt(key, quoted=True)}: expected a dotted "
+                            f"field like sensor.delay_steps")
     node = raw
     for i, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            raise ScenarioError(f"{label}: {'.'.join(parts[:i + 1])}: is not a section, "
-                                f"cannot --set {key}")
+            raise ScenarioError(f"{label}: {excerpt('.'.join(parts[:i + 1]))}: is not a "
+                                f"section, cannot --set {excerpt(key)}")
         node = child
     node[parts[-1]] = value
 
@@ -433,7 +468,7 @@ class _Parser:
         from_set = any(base == k or base.startswith(k + ".") or k.startswith(base + ".")
                        for k in self.set_keys)
         origin = " (from --set)" if from_set else ""
-        raise ScenarioError(f"{self.label}: {name}{origin}: {message}")
+        raise ScenarioError(f"{self.label}: {excerpt(name)}{origin}: {message}")
 
     def build(self, cls: type, raw: Any, prefix: str) -> Any:
         if not isinstance(raw, dict):
@@ -459,7 +494,10 @@ class _Parser:
             kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
             kind = raw.get("type") if isinstance(raw, dict) else None
             if kind not in kinds:
-                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got {kind!r}")
+                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got "
+                                          f"{excerpt(kind, quoted=True)}")
+            if f"{name}.type" in self.set_keys:
+                self.check_retyped(kinds[kind], raw, name)
             return self.build(kinds[kind], raw, name + ".")
         if origin is typing.Union:  # Optional[X]
             if raw is None:
@@ -469,7 +507,8 @@ class _Parser:
             return self.build(hint, raw, name + ".")
         if origin is Literal:
             if raw not in args:
-                self.fail(name, f"must be one of {', '.join(map(str, args))}, got {raw!r}")
+                self.fail(name, f"must be one of {', '.join(map(str, args))}, got "
+                                f"{excerpt(raw, quoted=True)}")
             return raw
         if hint is Path:
             if not isinstance(raw, str) or not raw:
@@ -495,14 +534,31 @@ class _Parser:
                 self.fail(name, f"must be a list of mappings, got {_kind(raw)}")
             return tuple(self.build(args[0], x, f"{name}[{i}].") for i, x in enumerate(raw))
         if origin is tuple:
-            length = meta["length"]
+            length, per_joint = meta["length"], meta["per_joint"]
+            if _every_entry(meta, raw):          # one number for every joint
+                return (self.checked(self.number(raw, name), name, meta, "a number"),) * length
+            every = "" if not per_joint else " (or one number for every joint)" \
+                if length == JOINTS else f" (or one number for all {length})"
             if not isinstance(raw, list):
-                self.fail(name, f"must be a list of {length} numbers, got {_kind(raw)}")
+                self.fail(name, f"must be a list of {length} numbers{every}, got {_kind(raw)}")
             if len(raw) != length:
-                self.fail(name, f"must be a list of {length} numbers, got {len(raw)}")
+                self.fail(name, f"must be a list of {length} numbers, got {len(raw)}{every}")
             return tuple(self.checked(self.number(x, f"{name}[{i}]"), f"{name}[{i}]", meta,
                                       "a number") for i, x in enumerate(raw))
         raise TypeError(f"unsupported schema type {hint!r} for {name}")  # a schema bug
+
+    def check_retyped(self, cls: type, raw: dict, name: str) -> None:
+        """A ``--set NAME.type`` onto a block of another type: the block's other fields are
+        the old type's; say so, and how to give the whole block."""
+        fields = [f for f in dataclasses.fields(cls) if f.name != "type"]
+        stray = [k for k in raw if k not in {f.name for f in fields} | {"type"}]
+        if stray:
+            needed = ", ".join(f"{f.name}: ..." for f in fields
+                               if f.default is dataclasses.MISSING)
+            self.fail(f"{name}.type", f"a {raw['type']} {name} has other fields than the block "
+                                      f"it replaces ({name}.{excerpt(stray[0])} is not one "
+                                      f"of them); set the whole block instead, e.g. --set "
+                                      f"'{name}={{type: {raw['type']}, {needed}}}'")
 
     def number(self, raw: Any, name: str) -> float:
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
@@ -523,7 +579,7 @@ class _Parser:
         if bad:
             allowed = {"positive": "> 0", "nonnegative": ">= 0", "at least 1": ">= 1",
                        "probability": "in [0, 1]"}[check]
-            self.fail(name, f"must be {what} {allowed}, got {x}")
+            self.fail(name, f"must be {what} {allowed}, got {excerpt(x)}")
         return x
 
 
@@ -531,7 +587,7 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     """Checks that involve more than one field."""
     if not _NAME.fullmatch(s.name):
         parser.fail("name", f"must be a file-name-safe word (letters, digits, _ . -, not "
-                            f"starting with . or -), got {s.name!r}")
+                            f"starting with . or -), got {excerpt(s.name, quoted=True)}")
     n = s.duration / s.control_period
     if not math.isfinite(n) or n > MAX_STEPS:
         parser.fail("duration", f"must be at most {MAX_STEPS} control periods, got "
@@ -541,12 +597,12 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
                                 f"({s.control_period} s), got {s.duration} s")
     if s.physics_substeps > MAX_SUBSTEPS:
         parser.fail("physics_substeps", f"must be at most {MAX_SUBSTEPS}, "
-                                        f"got {s.physics_substeps}")
+                                        f"got {excerpt(s.physics_substeps)}")
     if s.sensor.delay_steps >= s.steps:
         parser.fail("sensor.delay_steps", f"must be less than the run's {s.steps} steps, "
-                                          f"got {s.sensor.delay_steps}")
+                                          f"got {excerpt(s.sensor.delay_steps)}")
     if s.seed > MAX_SEED:
-        parser.fail("seed", f"must be at most 2**63 - 1, got {s.seed}")
+        parser.fail("seed", f"must be at most 2**63 - 1, got {excerpt(s.seed)}")
     if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
         parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
                                              "sensor.counts_per_rev, not both")
@@ -561,6 +617,17 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
                                              f"{s.controller.theta_hat0}")
     if s.reference.type in ("square", "sine") and s.reference.period is None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
+    dt = s.control_period
+    if s.reference.type in ("square", "sine") and s.reference.period < 2 * dt * (1 - 1e-9):
+        parser.fail("reference.period", f"must be at least two control periods ({2 * dt:g} "
+                                        f"s): sampled every {dt:g} s a shorter one aliases (to "
+                                        f"a constant or slower command), got "
+                                        f"{s.reference.period:g} s")
+    last = (s.steps - 1) * dt + 1e-9 * dt        # the loop applies an event at t >= time
+    for k, e in enumerate(s.events):
+        if e.time > last:
+            parser.fail(f"events[{k}].time", f"must be at most the duration ({s.duration:g} s): "
+                                             f"the run ends before it, got {e.time:g} s")
 
 
 def field_info(dotted: str) -> tuple[Any, Any]:
@@ -587,16 +654,32 @@ def field_info(dotted: str) -> tuple[Any, Any]:
 
 
 def broadcast(dotted: str, value: Any) -> Any:
-    """A single number for a per-joint field becomes one per joint (``noise_std: 0.01`` ->
-    ``[0.01, 0.01]``); anything else is returned as it is."""
+    """A single number for a per-joint field as the list it stands for (``noise_std: 0.01`` ->
+    ``[0.01, 0.01]``), by the rule the schema applies itself (``_every_entry``); anything else
+    is returned as it is."""
     try:
         _, meta = field_info(dotted)
     except KeyError:
         return value
-    length = meta.get("length")
-    if length and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return [value] * length
-    return value
+    return [value] * meta["length"] if _every_entry(meta, value) else value
+
+
+def _every_entry(meta: Any, value: Any) -> bool:
+    """Whether ``value`` is one number given for a per-joint field: it means every entry."""
+    return bool(meta.get("per_joint")) and isinstance(value, (int, float)) \
+        and not isinstance(value, bool)
+
+
+def excerpt(x: Any, limit: int = EXCERPT, *, quoted: bool = False) -> str:
+    """``str(x)`` (``repr`` if ``quoted``) on one line, cut to ``limit`` characters and its
+    length: no message quotes more of a value or a file."""
+    try:
+        text = (repr(x) if quoted else str(x)).replace("\n", " ")
+    except ValueError:                   # an int of more than 4300 digits
+        return f"an integer of more than {sys.get_int_max_str_digits()} digits"
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
 
 
 def _kind(x: Any) -> str:
@@ -604,9 +687,11 @@ def _kind(x: Any) -> str:
         return "nothing"
     if isinstance(x, bool):
         return f"a boolean ({x})"
-    if isinstance(x, (dict, list, str)):
-        return {dict: "a mapping", list: "a list", str: f"the string {x!r}"}[type(x)]
-    return f"{type(x).__name__} {x!r}"
+    if isinstance(x, (dict, list)):
+        return "a mapping" if isinstance(x, dict) else "a list"
+    if isinstance(x, str):
+        return f"the string {excerpt(x, quoted=True)}"
+    return f"{type(x).__name__} {excerpt(x, quoted=True)}"
 
 
 def _plain(x: Any) -> Any:

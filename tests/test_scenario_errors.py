@@ -49,7 +49,25 @@ CASES = {
     "boolean is not a number": (_with("duration", True),
                                 "duration: must be a number, got a boolean (True)"),
     "wrong length": (_with("plant.q0", [0, 0, 0]), "plant.q0: must be a list of 2 numbers, got 3"),
-    "not a list": (_with("controller.K", 5), "controller.K: must be a list of 2 numbers, got int 5"),
+    "a pair is not per joint": (_with("controller.adaptation", {"theta_bounds": 3}),
+                                "controller.adaptation.theta_bounds: must be a list of 2 numbers, "
+                                "got int 3"),
+    "per joint, not a number": (_with("controller.K", "fast"),
+                                "controller.K: must be a list of 2 numbers (or one number for "
+                                "every joint), got the string 'fast'"),
+    "per joint, scalar checked": (_with("sensor.noise_std", -0.001),
+                                  "sensor.noise_std: must be a number >= 0, got -0.001"),
+    "d, wrong length": (_with("controller.d", [1, 1]),
+                        "controller.d: must be a list of 4 numbers, got 2 (or one number for all "
+                        "4)"),
+    "event after the end": (_with("events", [{"time": 8.0, "payload_mass": 2.0},
+                                             {"time": 25.0, "payload_mass": 3.0}]),
+                            "events[1].time: must be at most the duration (20 s): the run ends "
+                            "before it, got 25 s"),
+    "reference period aliases": (_with("reference.period", 0.015),
+                                 "reference.period: must be at least two control periods (0.02 "
+                                 "s): sampled every 0.01 s a shorter one aliases (to a constant "
+                                 "or slower command), got 0.015 s"),
     "non-positive period": (_with("control_period", 0),
                             "control_period: must be a number > 0, got 0.0"),
     "non-positive reference period": (_with("reference.period", -10),
@@ -210,7 +228,8 @@ def test_cli_bad_set_syntax_and_value(tmp_path):
     assert p.returncode == 2 and "is not valid YAML" in p.stderr
     p = _cli("run", str(PAPER), "--set", "sensor.noise_std=[0.001]", cwd=tmp_path)
     assert p.returncode == 2 and p.stderr.strip().endswith(
-        "sensor.noise_std (from --set): must be a list of 2 numbers, got 1")
+        "sensor.noise_std (from --set): must be a list of 2 numbers, got 1 (or one number for "
+        "every joint)")
     assert not (tmp_path / "runs").exists()
     p = _cli("run", cwd=tmp_path)
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1
@@ -227,3 +246,194 @@ def test_cli_unwritable_recording_exits_2(out, reason, tmp_path):
     assert p.returncode == 2, p.stderr
     assert p.stderr.splitlines() == [p.stderr.strip()] and reason in p.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+# -- one number for a per-joint list --------------------------------------------------------
+
+def _per_joint_fields(cls, prefix=""):
+    """Every dotted field of ``cls`` (a schema dataclass) marked per joint, and its length;
+    for the controller, those of the paper's type."""
+    import dataclasses
+    import typing
+
+    from robobs.scenario import Controller, ControllerSpec
+
+    out = {}
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        hint = Controller if hints[f.name] == ControllerSpec else hints[f.name]
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        inner = options[0] if typing.get_origin(hint) is typing.Union else hint
+        if dataclasses.is_dataclass(inner):
+            out.update(_per_joint_fields(inner, f"{prefix}{f.name}."))
+        elif f.metadata.get("per_joint"):
+            out[prefix + f.name] = f.metadata["length"]
+    return out
+
+
+def test_the_schema_marks_exactly_the_per_joint_fields():
+    from robobs import scenario as sc
+
+    assert set(_per_joint_fields(sc.Scenario)) == {
+        "plant.q0", "plant.qdot0", "plant.torque_limit", "plant.joint_damping",
+        "plant.joint_friction", "plant.link_inertia", "sensor.bias", "sensor.noise_std",
+        "reference.amplitude", "reference.offset", "reference.start", "controller.K",
+        "controller.C1", "controller.C2", "controller.d", "controller.qdot_hat0"}
+    baselines = {cls.__name__: set(_per_joint_fields(cls))
+                 for cls in (sc.PDGravity, sc.ErlicLuPD, sc.ComputedTorqueOracle)}
+    assert baselines == {"PDGravity": {"Kp", "Kd"}, "ErlicLuPD": {"K", "Kp", "Kd", "qdot_hat0"},
+                         "ComputedTorqueOracle": {"Kp", "Kd"}}
+    _, meta = sc.field_info("controller.adaptation.theta_bounds")
+    assert meta["per_joint"] is False and meta["length"] == 2
+    assert sc.field_info("controller.d")[1]["length"] == 2 * sc.JOINTS
+
+
+@pytest.mark.parametrize("how", ["python", "set", "yaml"])
+def test_one_number_means_every_joint_for_every_per_joint_field(how, tmp_path):
+    """``run`` accepted ``noise_std: [a, b]`` only; sweeps broadcast a number. Now the schema
+    does, for every per-joint field, from a file, ``--set`` and Python overrides alike."""
+    from robobs.cli import parse_overrides
+    from robobs.scenario import Scenario
+
+    fields = _per_joint_fields(Scenario)
+    assert len(fields) == 16 and fields["controller.d"] == 4
+    value = 0.25
+    if how == "python":
+        s = robobs.load_scenario(PAPER, {k: value for k in fields})
+    elif how == "set":
+        s = robobs.load_scenario(PAPER, parse_overrides([f"{k}={value}" for k in fields], "x"))
+    else:
+        raw = _paper_dict()
+        for k in fields:
+            *parents, leaf = k.split(".")
+            node = raw
+            for p in parents:
+                node = node.setdefault(p, {})
+            node[leaf] = value
+        f = tmp_path / "s.yaml"
+        f.write_text(yaml.safe_dump(raw))
+        s = robobs.load_scenario(f)
+    for k, length in fields.items():
+        node = s
+        for part in k.split("."):
+            node = getattr(node, part)
+        assert node == (value,) * length, k
+    pd = robobs.load_scenario(PAPER, {"controller": {
+        "type": "pd_gravity", "known": {"m1": 1, "l1": 1, "l2": 1, "g": 9.81}, "Kp": 100,
+        "Kd": 20, "velocity_filter": 50}})
+    assert pd.controller.Kp == (100.0, 100.0) and pd.controller.Kd == (20.0, 20.0)
+
+
+def test_the_sweep_broadcast_is_the_schema_rule():
+    """``broadcast`` (sweeps) and the schema agree: a pair that is not per joint stays as it
+    is (the sweep used to turn ``theta_bounds: 3`` into [3, 3] and accept it)."""
+    from robobs.scenario import broadcast
+
+    assert broadcast("sensor.noise_std", 0.003) == [0.003, 0.003]
+    assert broadcast("controller.d", 2) == [2, 2, 2, 2]
+    assert broadcast("controller.adaptation.theta_bounds", 3) == 3
+    assert broadcast("sensor.delay_steps", 3) == 3
+    with pytest.raises(ScenarioError, match="theta_bounds \\(from --set\\): must be a list of 2 "
+                                            "numbers, got int 3$"):
+        robobs.load_scenario(PAPER, {"controller.adaptation.theta_bounds":
+                                     broadcast("controller.adaptation.theta_bounds", 3)})
+
+
+def test_boundary_values_of_the_new_checks_are_accepted():
+    s = robobs.load_scenario(PAPER, {"reference.period": 0.02, "events": [
+        {"time": 20.0, "payload_mass": 2.0}]})
+    assert s.reference.period == 0.02 and s.events[0].time == 20.0
+    r = robobs.run(robobs.load_scenario(PAPER, {"duration": 0.05, "events": [
+        {"time": 0.05, "payload_mass": 2.0}]}))
+    assert r["truth/payload_mass"][-1, 0] == 2.0          # applied at the last step
+    # a step command has no period to alias: its period is not checked
+    robobs.load_scenario(PAPER, {"reference.type": "step", "reference.period": 0.001})
+
+
+# -- messages: the including file, no file echoed, a changed controller type -----------------
+
+def test_a_missing_base_names_the_including_file_and_its_field(tmp_path):
+    f = tmp_path / "top.yaml"
+    f.write_text("base: nope.yaml\nname: x\n")
+    with pytest.raises(ScenarioError) as err:
+        robobs.load_scenario(f)
+    assert str(err.value) == f"{f}: base: no such file: {tmp_path / 'nope.yaml'}"
+    (tmp_path / "dir.yaml").mkdir()
+    f.write_text("base: dir.yaml\n")
+    with pytest.raises(ScenarioError, match=r"top.yaml: base: must be a scenario file, got the "
+                                            r"directory .*dir.yaml$"):
+        robobs.load_scenario(f)
+
+
+def _big_text():
+    return "".join(f"user{i}:x:{i}:{i}:User number {i}:/home/user{i}:/bin/bash\n"
+                   for i in range(300))
+
+
+@pytest.mark.parametrize("case", ["base is a big text file", "the file is a big string",
+                                  "a long YAML tag", "a long unknown key", "a long type",
+                                  "a long string for a number", "an int of 5000 digits",
+                                  "a long name", "a long duplicate key"])
+def test_no_message_echoes_more_than_an_excerpt(case, tmp_path):
+    """``base: /etc/passwd`` put the whole file into the error; so did other values."""
+    big = tmp_path / "passwd"
+    big.write_text(_big_text())
+    long = "x" * 5000
+    text = {
+        "base is a big text file": f"base: {big}\n",
+        "the file is a big string": _big_text(),
+        "a long YAML tag": f"name: !{long} a\n",
+        "a long unknown key": _with(long, 1),
+        "a long type": _with("reference.type", long),
+        "a long string for a number": _with("controller.Gamma", long),
+        "an int of 5000 digits": _with("duration", 1).replace("duration: 1",
+                                                              "duration: 1" + "0" * 5000),
+        "a long name": _with("name", "../" + long),
+        "a long duplicate key": f"{long[:1000]}: 1\n{long[:1000]}: 2\n",   # YAML: <= 1024
+    }[case]
+    f = tmp_path / "s.yaml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        robobs.load_scenario(f)
+    message = str(err.value)
+    assert "\n" not in message and len(message) < len(str(f)) + 300, message
+    if case == "base is a big text file":
+        assert message.startswith(f"{f}: base: {big}: the file must be a mapping")
+        assert "user0:x:0:0" in message and "user9:" not in message
+        assert message.endswith(" characters)")
+
+
+def test_setting_the_controller_type_alone_says_to_give_the_whole_block():
+    with pytest.raises(ScenarioError) as err:
+        robobs.load_scenario(PAPER, {"controller.type": "pd_gravity"})
+    assert str(err.value) == (
+        f"{PAPER}: controller.type (from --set): a pd_gravity controller has other fields than "
+        f"the block it replaces (controller.K is not one of them); set the whole block "
+        f"instead, e.g. --set 'controller={{type: pd_gravity, known: ..., Kp: ..., Kd: ..., "
+        f"velocity_filter: ...}}'")
+    # what it advises works
+    from robobs.cli import parse_overrides
+    s = robobs.load_scenario(PAPER, parse_overrides([
+        "controller={type: pd_gravity, known: {m1: 1, l1: 1, l2: 1, g: 9.81}, Kp: 100, Kd: 20, "
+        "velocity_filter: 50}"], "x"))
+    assert s.controller.type == "pd_gravity"
+    # a field of the new type set on its own is still an ordinary unknown-field error
+    with pytest.raises(ScenarioError, match=r"controller.Kp \(from --set\): unknown field"):
+        robobs.load_scenario(PAPER, {"controller.Kp": 1})
+
+
+def test_a_broken_xml_gives_the_whole_first_line_of_mujocos_message(tmp_path):
+    """MuJoCo says "XML parse error 14:" on one line and what the error is on the next; the
+    message used to stop after the first."""
+    bad = tmp_path / "arm.xml"
+    bad.write_text("<mujoco><worldbody><body></worldbody></mujoco>")
+    f = tmp_path / "s.yaml"
+    f.write_text(_with("plant.model", str(bad)))
+    with pytest.raises(ScenarioError) as err:
+        robobs.run(robobs.load_scenario(f))
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.endswith(f"plant.model: MuJoCo cannot load {bad}: XML parse error 14: "
+                            f"Error=XML_ERROR_MISMATCHED_ELEMENT ErrorID=14 (0xe) Line number=1: "
+                            f"XMLElement name=body"), message
+
