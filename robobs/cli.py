@@ -38,10 +38,19 @@ from .scenario import ScenarioError, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
+#: s, the default of --after (this very object: ``check_after`` tells it from a given value)
+AFTER = 2.0
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2 (argparse's own default, minus usage)
         self.exit(EXIT_BAD_INPUT, f"robobs: error: {message}\n")
+
+    def parse_args(self, args=None, namespace=None):
+        if not (sys.argv[1:] if args is None else args):   # a bare `robobs`: the usage
+            self.print_help(sys.stderr)
+            self.exit(EXIT_BAD_INPUT)
+        return super().parse_args(args, namespace)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -58,24 +67,26 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a field, value in YAML "
                    "(e.g. --set sensor.delay_steps=2 --set sensor.noise_std=[0.001,0.001])")
-    r.add_argument("--after", type=float, default=2.0, metavar="S",
+    r.add_argument("--after", type=float, default=AFTER, metavar="S",
                    help="settling time excluded from the RMS tracking error (default 2 s)")
     i = sub.add_parser("inspect", help="summary, channels and metrics of a recording")
-    i.add_argument("recording", type=Path)
+    i.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
     i.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    i.add_argument("--after", type=float, default=2.0, metavar="S",
+    i.add_argument("--after", type=float, default=AFTER, metavar="S",
                    help="settling time excluded from the error metrics (default 2 s)")
     e = sub.add_parser("export", help="a recording as CSV, one row per control step")
-    e.add_argument("recording", type=Path)
+    e.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
     e.add_argument("-o", "--output", type=Path, required=True, help="CSV file to write")
     c = sub.add_parser("compare", help="two recordings' metrics side by side, and their "
                                        "largest signal differences")
-    c.add_argument("a", type=Path)
-    c.add_argument("b", type=Path)
+    c.add_argument("a", type=Path, help="first recording (.rrd)")
+    c.add_argument("b", type=Path, help="second recording (.rrd), compared with A at the "
+                                        "times both hold")
     c.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    c.add_argument("--after", type=float, default=2.0, metavar="S")
+    c.add_argument("--after", type=float, default=AFTER, metavar="S",
+                   help="settling time excluded from the error metrics (default 2 s)")
     f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
-    f.add_argument("recording", type=Path)
+    f.add_argument("recording", type=Path, help="robobs recording (.rrd) to plot")
     f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
     w = sub.add_parser("sweep", help="many runs over axes of fields, in parallel; or a "
                                      "boundary search on one field")
@@ -100,40 +111,60 @@ def _parser() -> argparse.ArgumentParser:
                         "range/1000 otherwise)")
     cc = sub.add_parser("compare-controllers", help="the same plant, sensor, reference and "
                                                    "events under several controllers")
-    cc.add_argument("scenario", type=Path)
-    cc.add_argument("--controllers", required=True, help="comma-separated controller types")
+    cc.add_argument("scenario", type=Path, help="scenario YAML file: its plant, sensor, "
+                                                "reference and events")
+    cc.add_argument("--controllers", required=True, metavar="A,B,...",
+                    help="comma-separated controller types, among: "
+                         + ", ".join(controller_choices()))
     cc.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
                     help="directory for one recording per controller (default runs/)")
-    cc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    cc.add_argument("--after", type=float, default=2.0, metavar="S")
+    cc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a field of the scenario, value in YAML (as for run)")
+    cc.add_argument("--after", type=float, default=AFTER, metavar="S",
+                    help="settling time excluded from the error metrics (default 2 s)")
     ck = sub.add_parser("check", help="Theorem 1 and condition (37) for a scenario")
-    ck.add_argument("scenario", type=Path)
+    ck.add_argument("scenario", type=Path, help="scenario YAML file (observer_backstepping)")
     ck.add_argument("--omega-max", type=float, default=None, metavar="W",
                     help="rad/s, the velocity bound of (2) (default: from the reference)")
     ck.add_argument("--margin", type=float, default=0.2,
                     help="margin on the reference's largest speed (default 0.2)")
-    ck.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ck.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a field of the scenario, value in YAML (as for run)")
     return p
 
 
 def parse_overrides(items: list[str], label: str) -> dict:
     """``KEY=VALUE`` strings to a dict, each value parsed as YAML."""
+    from .scenario import excerpt
+
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise ScenarioError(f"{label}: --set {item!r}: expected KEY=VALUE, "
-                                f"e.g. sensor.delay_steps=2")
+            raise ScenarioError(f"{label}: --set {excerpt(item, quoted=True)}: expected "
+                                f"KEY=VALUE, e.g. sensor.delay_steps=2")
         try:
             out[key.strip()] = parse_yaml(text)
-        except yaml.YAMLError:
-            raise ScenarioError(f"{label}: --set {key.strip()}: the value {text!r} is not "
-                                f"valid YAML") from None
+        except (yaml.YAMLError, ValueError):      # ValueError: an int of > 4300 digits
+            raise ScenarioError(f"{label}: --set {excerpt(key.strip())}: the value "
+                                f"{excerpt(text, quoted=True)} is not valid YAML") from None
     return out
+
+
+def check_after(after: float, duration, label: str) -> None:
+    """A given ``--after`` must be a time in [0, duration) of the run: from there on every
+    windowed metric would have no sample (and print n/a). The default (``AFTER``, the same
+    object) is not refused for a run of at most 2 s."""
+    bounded = isinstance(duration, (int, float)) and not isinstance(duration, bool) \
+        and after is not AFTER
+    if not (math.isfinite(after) and after >= 0 and (not bounded or after < duration)):
+        end = f" and less than the run's duration ({duration:g} s)" if bounded else ""
+        raise ScenarioError(f"{label}: --after: must be a number >= 0{end}, got {after:g}")
 
 
 def cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides, str(args.scenario)))
+    check_after(args.after, scenario.duration, str(args.scenario))
     out = args.output or Path("runs") / f"{scenario.name}.rrd"
     if out.suffix != ".rrd" or out.is_dir():
         raise RecordingError(f"{out}: the recording must be a .rrd file")
@@ -196,6 +227,7 @@ def describe(data: RecordingData, after: float) -> dict:
 
 def cmd_inspect(args) -> int:
     d = describe(read_recording(args.recording), args.after)
+    check_after(args.after, d["duration_s"], d["file"])
     if args.json:
         print(json.dumps(d, indent=2))
         return EXIT_OK
@@ -250,10 +282,14 @@ def cmd_export(args) -> int:
 def cmd_compare(args) -> int:
     a, b = read_recording(args.a), read_recording(args.b)
     da, db = describe(a, args.after), describe(b, args.after)
-    diffs = metrics.largest_differences(a.step, a.signals, b.step, b.signals)
+    for d in (da, db):
+        check_after(args.after, d["duration_s"], d["file"])
+    diffs = metrics.largest_differences(a.time, a.signals, b.time, b.signals)
+    common = len(metrics.common_times(a.time, b.time)[0])
     if args.json:
         diffs_json = {k: (v if v is None or math.isfinite(v) else None) for k, v in diffs.items()}
-        print(json.dumps({"a": da, "b": db, "largest_differences": diffs_json}, indent=2))
+        print(json.dumps({"a": da, "b": db, "largest_differences": diffs_json,
+                          "common_times": common}, indent=2))
         return EXIT_OK
     print(f"A: {da['file']} ({da['name']}, {da['outcome']}, {da['steps']} steps)")
     print(f"B: {db['file']} ({db['name']}, {db['outcome']}, {db['steps']} steps)")
@@ -261,8 +297,10 @@ def cmd_compare(args) -> int:
     for la, lb in zip(lines_a, lines_b):
         key, _, va = la.partition(": ")
         print(f"  {key}:\n    A {va}\n    B {lb.partition(': ')[2]}")
-    common = len(np.intersect1d(a.step, b.step))
-    print(f"  largest |A - B| over {common} common steps:")
+    periods = (da["control_period_s"], db["control_period_s"])
+    print(f"  largest |A - B| over {common} common steps:" if periods[0] == periods[1] else
+          f"  largest |A - B| at the {common} times both hold (control periods {periods[0]} s "
+          f"and {periods[1]} s: compared by time, not by step):")
     for path, d in diffs.items():
         print(f"    {path:22s} {_num(d, '.3g')}")
     return EXIT_OK
@@ -380,19 +418,16 @@ def _boundary(args, spec) -> int:
 
 def cmd_compare_controllers(args) -> int:
     from .baselines import DEFAULTS
-    from .scenario import ControllerSpec
-    import typing
 
     label = str(args.scenario)
     overrides = parse_overrides(args.overrides, label)
     base = load_scenario(args.scenario, overrides)
+    check_after(args.after, base.duration, label)
     kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
-    known = [typing.get_args(typing.get_type_hints(c)["type"])[0]
-             for c in typing.get_args(ControllerSpec)]
+    choices = controller_choices()
     for k in kinds:
-        if k not in known + [NON_ADAPTIVE]:
-            raise ScenarioError(f"--controllers {k}: must be among "
-                                f"{', '.join(known + [NON_ADAPTIVE])}")
+        if k not in choices:
+            raise ScenarioError(f"--controllers {k}: must be among {', '.join(choices)}")
     if not kinds or len(set(kinds)) != len(kinds):
         raise ScenarioError(f"--controllers {args.controllers!r}: give each controller type "
                             f"once, separated by commas")
@@ -444,6 +479,17 @@ def cmd_compare_controllers(args) -> int:
 NON_ADAPTIVE = "observer_backstepping_nonadaptive"
 
 
+def controller_choices() -> list[str]:
+    """What ``--controllers`` accepts (its help lists the same): every controller type of the
+    schema, and NON_ADAPTIVE."""
+    import typing
+
+    from .scenario import ControllerSpec
+
+    return [typing.get_args(typing.get_type_hints(c)["type"])[0]
+            for c in typing.get_args(ControllerSpec)] + [NON_ADAPTIVE]
+
+
 def _baseline_block(kind: str, shared: dict, defaults: dict) -> dict:
     block = {"type": kind, "known": shared["known"], **defaults.get(kind, {})}
     if kind == "erlic_lu_pd":
@@ -472,6 +518,11 @@ def cmd_check(args) -> int:
     if failed:
         print(f"verdict: the sufficient conditions do NOT hold ({', '.join(failed)}); the "
               f"proof does not cover this scenario (it may still work: see a run)")
+        return EXIT_DIVERGED
+    unknown = [c.name for c in checks if not c.evaluated]
+    if unknown:
+        print(f"verdict: the conditions evaluated hold, but not every one could be "
+              f"evaluated ({', '.join(unknown)})")
         return EXIT_DIVERGED
     print("verdict: every condition holds")
     return EXIT_OK

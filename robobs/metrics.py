@@ -85,9 +85,19 @@ def _number(v) -> float | None:
     return float(v) if np.isfinite(v) else None
 
 
-def largest_differences(step_a, signals_a, step_b, signals_b) -> dict[str, float | None]:
-    """max |a - b| of every signal both recordings hold, over the steps both hold."""
-    common, ia, ib = np.intersect1d(step_a, step_b, return_indices=True)
+def common_times(time_a: np.ndarray, time_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(indices into a, indices into b) of the times both hold, matched to the nanosecond (the
+    recordings' resolution): runs of different control periods meet where their grids do."""
+    ns_a, ns_b = (np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+                  for t in (time_a, time_b))
+    _, ia, ib = np.intersect1d(ns_a, ns_b, return_indices=True)
+    return ia, ib
+
+
+def largest_differences(time_a, signals_a, time_b, signals_b) -> dict[str, float | None]:
+    """max |a - b| of every signal both recordings hold, at the times both hold (by time, not
+    by step index: step i of a run every 10 ms is not step i of one every 5 ms)."""
+    ia, ib = common_times(time_a, time_b)
     out = {}
     for path in signals_a:
         if path in signals_b and signals_a[path].shape[1] == signals_b[path].shape[1]:

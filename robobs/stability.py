@@ -21,7 +21,8 @@ the scenario's true payload m2 (the theorem is about the plant):
 
 Payload events are covered by taking the worst case over every payload of the run (sigma and
 p_l at the lightest, C_M and p_u at the heaviest). Assumption (2), ||qdot(t)|| <= omega_max,
-is checked on an actual run of the scenario.
+is checked on an actual run of the scenario; a run that diverges before breaking the bound
+leaves (2) not evaluated (never reported as holding).
 
 Plus discrete-time sanity checks the continuous proof does not cover: Delta K < 1 (the factor
 I - Delta K of (64)), the step gains Delta (C1 + D1) and Delta (C2 + D2) of the error dynamics
@@ -113,8 +114,9 @@ def inertia_bounds(arm: TwoLinkArm, m2: float) -> tuple[float, float]:
 class Check:
     name: str
     value: str
-    holds: bool | None       # None: information only
+    holds: bool | None       # None: information only, or not evaluated
     meaning: str
+    evaluated: bool = True   # False: a condition that could not be checked (see meaning)
 
 
 def evaluate(scenario: Scenario, omega_max: float | None = None,
@@ -166,7 +168,8 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     need37 = cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4
     delay = scenario.sensor.delay_steps
     result = run(scenario)
-    v_run = float(np.max(np.linalg.norm(result["truth/qdot"], axis=1)))
+    qdot_run = result["truth/qdot"]
+    v_run = float(np.max(np.linalg.norm(qdot_run, axis=1))) if len(qdot_run) else math.nan
     payload_note = (f"true payload {m2:g} kg" if len(payloads) == 1 else
                     f"worst over the payloads {', '.join(f'{m:g}' for m in payloads)} kg")
     theta_note = (f"theta_tilde(0) = {theta_tilde0:g} kg" if adaptive else
@@ -177,8 +180,7 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
         Check("C_M (Property 3)", f"{cm:.6g}", None, "||C(q, qdot)|| <= C_M ||qdot||, "
                                                      "Christoffel factorisation"),
         Check("omega_max (2)", f"{omega_max:.6g} rad/s", None, omega_note),
-        Check("(2) in a run", f"max ||qdot|| = {v_run:.4g} rad/s", v_run <= omega_max,
-              f"the velocity bound assumed, on a run of the scenario ({result.outcome.value})"),
+        _in_a_run(result, v_run, omega_max),
         Check("p (33)", f"{p:.6g}", None, "sum of 1/d_i over all 2n damping gains"),
         Check("p_l, p_u (10)", f"{p_l:.6g}, {p_u:.6g}", None,
               "extreme eigenvalues of diag(M(q), 1/Gamma)" if adaptive else
@@ -208,6 +210,19 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
               "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
               "checked)"),
     ]
+
+
+def _in_a_run(result, v_run: float, omega_max: float) -> Check:
+    """Assumption (2) on a run: holds or fails on a completed run; fails on a diverged one if
+    the bound broke before the divergence, is not evaluated otherwise (the run stopped)."""
+    name, value = "(2) in a run", f"max ||qdot|| = {v_run:.4g} rad/s"
+    if result.diverged_at is None or v_run > omega_max:
+        return Check(name, value, v_run <= omega_max, f"the velocity bound assumed, on a run "
+                                                      f"of the scenario ({result.outcome.value})")
+    before = f"up to then {value}" if math.isfinite(v_run) else "no step before it"
+    return Check(name, "not evaluated", None, f"the run diverged at t = "
+                                              f"{result.diverged_at:.2f} s ({result.reason}); "
+                                              f"{before}", evaluated=False)
 
 
 def _fmt(x) -> str:

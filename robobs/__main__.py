@@ -1,0 +1,7 @@
+"""``python -m robobs``: the ``robobs`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
