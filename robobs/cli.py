@@ -41,7 +41,7 @@ from .scenario import ScenarioError, load_scenario, parse_yaml
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130                    # 128 + SIGINT, as a shell reports Ctrl-C
 
-#: s, the default of --after (this very object: ``check_after`` tells it from a given value)
+#: s, the default of --after (used when none is given; see ``check_after``)
 AFTER = 2.0
 
 
@@ -71,12 +71,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a field, value in YAML "
                    "(e.g. --set sensor.delay_steps=2 --set sensor.noise_std=[0.001,0.001])")
-    r.add_argument("--after", type=float, default=AFTER, metavar="S",
+    r.add_argument("--after", type=float, default=None, metavar="S",
                    help="settling time excluded from the RMS tracking error (default 2 s)")
     i = sub.add_parser("inspect", help="summary, channels and metrics of a recording")
     i.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
     i.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    i.add_argument("--after", type=float, default=AFTER, metavar="S",
+    i.add_argument("--after", type=float, default=None, metavar="S",
                    help="settling time excluded from the error metrics (default 2 s)")
     e = sub.add_parser("export", help="a recording as CSV, one row per control step")
     e.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
@@ -87,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("b", type=Path, help="second recording (.rrd), compared with A at the "
                                         "times both hold")
     c.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    c.add_argument("--after", type=float, default=AFTER, metavar="S",
+    c.add_argument("--after", type=float, default=None, metavar="S",
                    help="settling time excluded from the error metrics (default 2 s)")
     f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
     f.add_argument("recording", type=Path, help="robobs recording (.rrd) to plot")
@@ -124,7 +124,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="directory for one recording per controller (default runs/)")
     cc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a field of the scenario, value in YAML (as for run)")
-    cc.add_argument("--after", type=float, default=AFTER, metavar="S",
+    cc.add_argument("--after", type=float, default=None, metavar="S",
                     help="settling time excluded from the error metrics (default 2 s)")
     ck = sub.add_parser("check", help="Theorem 1 and condition (37) for a scenario")
     ck.add_argument("scenario", type=Path, help="scenario YAML file (observer_backstepping)")
@@ -155,21 +155,23 @@ def parse_overrides(items: list[str], label: str) -> dict:
     return out
 
 
-def check_after(after: float, duration, label: str) -> None:
-    """A given ``--after`` must be a time in [0, duration) of the run: from there on every
-    windowed metric would have no sample (and print n/a). The default (``AFTER``, the same
-    object) is not refused for a run of at most 2 s."""
-    bounded = isinstance(duration, (int, float)) and not isinstance(duration, bool) \
-        and after is not AFTER
+def check_after(after: float | None, duration, label: str) -> float:
+    """The ``--after`` to use: ``AFTER`` when none was given; a given one must be a time in
+    [0, duration) of the run, since from there on every windowed metric would have no sample
+    (and print n/a). The default is not refused for a run of at most 2 s."""
+    if after is None:
+        return AFTER
+    bounded = isinstance(duration, (int, float)) and not isinstance(duration, bool)
     if not (math.isfinite(after) and after >= 0 and (not bounded or after < duration)):
         end = f" and less than the run's duration ({duration:g} s)" if bounded else ""
         raise ScenarioError(f"{label}: --after: must be a number >= 0{end}, got {after:g}")
+    return after
 
 
 def cmd_run(args) -> int:
     overrides = parse_overrides(args.overrides, str(args.scenario))
     scenario = load_scenario(args.scenario, overrides)
-    check_after(args.after, scenario.duration, str(args.scenario))
+    args.after = check_after(args.after, scenario.duration, str(args.scenario))
     out = args.output or default_output(Path("runs"), scenario.name, overrides, ".rrd")
     check_output(out, ".rrd", "the recording", (args.scenario, scenario.plant.model))
     try:
@@ -209,10 +211,20 @@ def cmd_run(args) -> int:
     return EXIT_OK
 
 
+def _scenario_of(data: RecordingData) -> dict:
+    """The resolved scenario a recording holds, as plain data."""
+    return yaml.safe_load(data.properties["scenario"].get("yaml", "")) or {}
+
+
+def _duration(data: RecordingData):
+    """s, the scenario duration a recording was made with (None if it does not say)."""
+    return _scenario_of(data).get("duration")
+
+
 def describe(data: RecordingData, after: float) -> dict:
     """What ``inspect --json`` prints: provenance, outcome, channels, recomputed metrics."""
     info = data.run_info
-    scenario = yaml.safe_load(data.properties["scenario"].get("yaml", "")) or {}
+    scenario = _scenario_of(data)
     outcome = info.get("outcome") or "unfinished"
     return {
         "file": str(data.path),
@@ -240,8 +252,8 @@ def describe(data: RecordingData, after: float) -> dict:
 
 
 def cmd_inspect(args) -> int:
-    d = describe(read_recording(args.recording), args.after)
-    check_after(args.after, d["duration_s"], d["file"])
+    data = read_recording(args.recording)
+    d = describe(data, check_after(args.after, _duration(data), str(data.path)))
     if args.json:
         print(json.dumps(d, indent=2))
         return EXIT_OK
@@ -306,9 +318,10 @@ def cmd_export(args) -> int:
 
 def cmd_compare(args) -> int:
     a, b = read_recording(args.a), read_recording(args.b)
+    for data in (a, b):
+        check_after(args.after, _duration(data), str(data.path))
+    args.after = check_after(args.after, None, "")
     da, db = describe(a, args.after), describe(b, args.after)
-    for d in (da, db):
-        check_after(args.after, d["duration_s"], d["file"])
     diffs = metrics.largest_differences(a.time, a.signals, b.time, b.signals)
     common = len(metrics.common_times(a.time, b.time)[0])
     if args.json:
@@ -338,7 +351,7 @@ def cmd_plot(args) -> int:
     data = read_recording(args.recording)
     data.require_steps("plot")
     try:
-        name = yaml.safe_load(data.properties["scenario"].get("yaml", "")).get("name")
+        name = _scenario_of(data).get("name")
         plot_run(data, args.output, title=f"{name} ({data.path})")
     except ImportError as exc:
         raise RecordingError(str(exc)) from None
@@ -448,7 +461,7 @@ def cmd_compare_controllers(args) -> int:
     label = str(args.scenario)
     overrides = parse_overrides(args.overrides, label)
     base = load_scenario(args.scenario, overrides)
-    check_after(args.after, base.duration, label)
+    args.after = check_after(args.after, base.duration, label)
     kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
     choices = controller_choices()
     for k in kinds:
