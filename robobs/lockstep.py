@@ -27,6 +27,7 @@ from .backstepping import BacksteppingGains, BacksteppingLaw
 from .controller import ObserverBackstepping, ReferenceSample
 from .observer import AdaptiveObserver
 from .plant import MujocoPlant, PlantError, captured_warnings
+from .recording import step_time
 from .runner import (Diverged, Event, Result, Table, definite_text, ending, payload_text,
                      saturation_text, step_failure, velocity_reason)
 from .scenario import Controller, Scenario
@@ -177,7 +178,7 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
     events: list[list[Event]] = [[] for _ in runs]
 
     def event(k: int, step: int, text: str, level: str = "INFO") -> None:
-        events[k].append(Event(step, step * dts[k], text, level))
+        events[k].append(Event(step, step_time(step, dts[k]), text, level))
 
     for k, s in enumerate(scenarios):
         event(k, 0, f"run started: {s.name}")

@@ -76,6 +76,11 @@ def step_times(steps: int, dt: float) -> np.ndarray:
     return np.rint(np.arange(steps) * dt * 1e9) / 1e9
 
 
+def step_time(step: int, dt: float) -> float:
+    """s, t_i of one step, as ``step_times`` gives it (event times, ``diverged_at``)."""
+    return round(step * dt * 1e9) / 1e9
+
+
 def _ns(time):
     """s as whole nanoseconds, the ``time`` timeline's unit (Rerun would truncate floats)."""
     return np.rint(np.asarray(time) * 1e9).astype(np.int64).astype("timedelta64[ns]")

@@ -34,7 +34,7 @@ from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
 from .plant import MujocoPlant, PlantError, captured_warnings
-from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_times
+from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_time, step_times
 from .scenario import Scenario
 from .sensor import PositionSensor
 
@@ -165,9 +165,9 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
     events: list[Event] = []
 
     def event(step: int, text: str, level: str = "INFO") -> None:
-        events.append(Event(step, step * dt, text, level))
+        events.append(Event(step, step_time(step, dt), text, level))
         if recorder:
-            recorder.event(step, step * dt, text, level)
+            recorder.event(step, step_time(step, dt), text, level)
 
     event(0, f"run started: {scenario.name}")
     refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in trajectory)))
@@ -299,7 +299,7 @@ def ending(failure: Diverged | None, dt: float, event) -> tuple[Outcome, float |
     its time already: the text does not repeat it)."""
     if failure is None:
         return Outcome.COMPLETED, None, ""
-    diverged_at = failure.step * dt
+    diverged_at = step_time(failure.step, dt)
     event(failure.step, f"diverged: {failure.reason}", "ERROR")
     return Outcome.DIVERGED, diverged_at, failure.reason
 

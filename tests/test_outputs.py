@@ -243,3 +243,18 @@ def test_ctrl_c_in_python_closes_the_recording_and_raises_run_interrupted(tmp_pa
     for path in data.signals:
         assert np.array_equal(data[path], full[path][:51]), path
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_event_times_and_diverged_at_are_the_floats_nearest_their_decimal_values():
+    """Events and ``diverged_at`` carry the step's time as ``Result.time`` does (35 * 0.01 is
+    0.35000000000000003): a payload event at step 35, and a run that diverges."""
+    s = robobs.load_scenario(PAPER, {"duration": 1.0, "events": [{"time": 0.35,
+                                                                  "payload_mass": 2.0}]})
+    result = robobs.run(s)
+    change = next(e for e in result.events if "payload" in e.text)
+    assert change.step == 35 and change.time == 0.35 == result.time[35]
+    diverged = robobs.run(robobs.load_scenario(PAPER, {"sensor.delay_steps": 7,
+                                                       "duration": 2.0}))
+    step = diverged.events[-1].step
+    assert diverged.outcome is robobs.Outcome.DIVERGED and step * 0.01 != step / 100   # 114
+    assert diverged.diverged_at == float(Decimal(step) / 100) == diverged.events[-1].time
