@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from .error_control import StepDoubling
 from .scenario import Scenario, ScenarioError
 
 #: MuJoCo warnings that mean the state is no longer trustworthy. On a bad qpos, qvel or qacc
@@ -122,7 +123,12 @@ class MujocoPlant:
         if spec.integrator is not None:
             m.opt.integrator = _INTEGRATORS[spec.integrator]
         self.integrator = {v: k for k, v in _INTEGRATORS.items()}[m.opt.integrator]
-        self.substeps = scenario.physics_substeps
+        auto = scenario.physics_substeps == "auto"
+        if auto and self.integrator != "RK4":
+            raise ScenarioError(f"{scenario.source}: physics_substeps: auto needs the RK4 "
+                                f"integrator, the model {spec.model} uses {self.integrator}; "
+                                f"set plant.integrator: RK4 or give a number of substeps")
+        self.substeps = scenario.physics_substeps     # for auto: the current choice (below)
         self._unmodelled(spec, m)
         self.data = d = mujoco.MjData(m)
         self._scratch = d               # mj_setConst may overwrite it: qpos is set below
@@ -135,6 +141,11 @@ class MujocoPlant:
         self._a1, self._a2 = (int(a) for a in self._sensor_qpos)
         self._warning_counts = d.warning.number                       # a view, kept current
         self._warnings = self._warning_counts.tolist()
+        #: the step-doubling error control of ``physics_substeps: auto`` (None for a number)
+        self.error_control = None if not auto else StepDoubling(
+            m, d, scenario.control_period, spec.tolerance, scenario.steps - 1)
+        if auto:
+            self.substeps = self.error_control.substeps
 
     def _unmodelled(self, spec, m: mujoco.MjModel) -> None:
         """Torque limits, joint damping and friction, link inertia: the plant's, not eq. (38)'s."""
@@ -190,11 +201,22 @@ class MujocoPlant:
         """(q, qdot) as floats: ground truth, for the logger and the divergence check only."""
         return self._qpos.tolist(), self._qvel.tolist()
 
+    def physics_properties(self) -> dict:
+        """What the run's recorded properties say of the physics at the end: for
+        ``physics_substeps: auto`` the substeps chosen, the largest error estimate and what
+        the estimates cost (``error_control.StepDoubling.properties``); nothing otherwise."""
+        return {} if self.error_control is None else self.error_control.properties()
+
     def step(self, tau) -> None:
-        """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps."""
+        """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps, or
+        as many as the error control chooses (``auto``)."""
         ctrl = self._ctrl
         ctrl[0], ctrl[1] = tau
-        mujoco.mj_step(self.model, self.data, self.substeps)
+        if self.error_control is None:
+            mujoco.mj_step(self.model, self.data, self.substeps)
+        else:
+            self.error_control.step(max(abs(tau[0]), abs(tau[1])))
+            self.substeps = self.error_control.substeps
         counts = self._warning_counts.tolist()
         if counts != self._warnings:
             fired = [w for w in _FATAL_WARNINGS if counts[int(w)] > self._warnings[int(w)]]

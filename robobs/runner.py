@@ -187,7 +187,8 @@ def _run(scenario: Scenario, recording, plant) -> Result:
     if recorder:
         recorder.write(log.time, log.buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at
-                        if diverged_at is not None else float("nan"), "reason": reason})
+                        if diverged_at is not None else float("nan"), "reason": reason,
+                        **getattr(plant, "physics_properties", dict)()})
     wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
                   tuple(events), wall, Path(recording) if recording is not None else None)
@@ -300,6 +301,8 @@ def _run_info(scenario: Scenario, plant) -> dict:
             "control_period": scenario.control_period,
             "physics_timestep": scenario.physics_timestep,
             "physics_substeps": scenario.physics_substeps,
+            **({"physics_tolerance": scenario.plant.tolerance}
+               if scenario.physics_substeps == "auto" else {}),
             "controller": scenario.controller.type,
             "oracle": scenario.controller.type in ORACLES}
 

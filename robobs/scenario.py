@@ -32,6 +32,7 @@ Vector = tuple[float, ...]
 #: Limits that keep a run inside what the machine and MuJoCo can represent.
 MAX_STEPS = 10_000_000          # control steps in one run (about 2 GB of signals)
 MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
+MIN_AUTO_SUBSTEPS = 2           # physics_substeps: auto never takes fewer
 MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
@@ -105,6 +106,10 @@ class Plant:
     link_inertia: Vector = _field("kg m^2 per link about its joint axis, beyond the point "
                                   "masses of eq. (38); the controller does not know it",
                                   check="nonnegative", length=JOINTS, default=(0.0, 0.0))
+    tolerance: float = _field("rad, for physics_substeps: auto: the bound on the estimated "
+                              "error one control period adds (the larger of the position error "
+                              "and the velocity error times the control period); see "
+                              "robobs.error_control", check="positive", default=1e-7)
 
 
 @dataclass(frozen=True)
@@ -269,7 +274,9 @@ class Scenario:
     duration: float = _field("s, a whole number of control periods", check="positive")
     control_period: float = _field("s, Delta: the controller's sampling period",
                                    check="positive")
-    physics_substeps: int = _field("MuJoCo steps per control period", check="at least 1")
+    physics_substeps: typing.Union[int, Literal["auto"]] = _field(
+        "MuJoCo steps per control period, or auto: the plant chooses them (at least 2) to keep "
+        "its estimated error within plant.tolerance (RK4 only)", check="at least 1")
     plant: Plant = _field("the true plant")
     controller: ControllerSpec = _field("the controller; its fields depend on its type")
     reference: Reference = _field("the reference generator")
@@ -286,7 +293,10 @@ class Scenario:
 
     @property
     def physics_timestep(self) -> float:
-        """s, the MuJoCo timestep: control_period / physics_substeps."""
+        """s, the MuJoCo timestep: control_period / physics_substeps; for ``auto``, the one it
+        starts from (and its largest), control_period / MIN_AUTO_SUBSTEPS."""
+        if self.physics_substeps == "auto":
+            return self.control_period / MIN_AUTO_SUBSTEPS
         return self.control_period / self.physics_substeps
 
     def to_dict(self) -> dict:
@@ -461,6 +471,13 @@ class _Parser:
             if kind not in kinds:
                 self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got {kind!r}")
             return self.build(kinds[kind], raw, name + ".")
+        if origin is typing.Union and int in args:   # an integer or a word (physics_substeps)
+            words = [w for a in args if typing.get_origin(a) is Literal
+                     for w in typing.get_args(a)]
+            if isinstance(raw, str) and raw not in words:
+                self.fail(name, f"must be an integer >= 1 or {' or '.join(words)}, "
+                                f"got {_kind(raw)}")
+            return raw if isinstance(raw, str) else self.value(int, raw, name, meta)
         if origin is typing.Union:  # Optional[X]
             if raw is None:
                 return None
@@ -539,7 +556,12 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         parser.fail("duration", f"must be a whole number of control periods "
                                 f"({s.control_period} s), got {s.duration} s")
-    if s.physics_substeps > MAX_SUBSTEPS:
+    if s.physics_substeps == "auto":
+        if s.plant.integrator not in (None, "RK4"):
+            parser.fail("physics_substeps", f"auto needs plant.integrator RK4 (its error "
+                                            f"estimate is RK4's), got {s.plant.integrator}; "
+                                            f"give a number of substeps instead")
+    elif s.physics_substeps > MAX_SUBSTEPS:
         parser.fail("physics_substeps", f"must be at most {MAX_SUBSTEPS}, "
                                         f"got {s.physics_substeps}")
     if s.sensor.delay_steps >= s.steps:

@@ -386,7 +386,7 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
     for one worker), until the bracket is one apart (integer fields) or below ``tol``.
     """
     hint, _ = field_info(field_name)
-    integer = hint is int
+    integer = hint is int or int in getattr(hint, "__args__", ())   # physics_substeps: or auto
     workers = max(1, workers or os.cpu_count() or 1)
     tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
     if not (math.isfinite(tol) and tol > 0) or not (math.isfinite(lo) and math.isfinite(hi)
