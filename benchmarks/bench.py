@@ -41,6 +41,9 @@ from robobs.plant import MujocoPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.yaml"
+#: the benchmarks keep the physics fixed (the shipped scenario chooses its substeps, auto), so
+#: their ratios stay comparable with earlier measurements
+FIXED = {"physics_substeps": 2}
 
 
 def _median_time(fn, repeat: int) -> float:
@@ -62,7 +65,7 @@ def reference_error(result) -> dict:
 
 
 def bench_loop(repeat: int) -> dict:
-    scenario = robobs.load_scenario(PAPER)
+    scenario = robobs.load_scenario(PAPER, FIXED)
     result = robobs.run(scenario)
     torques = [tuple(t) for t in result["control/tau"][:-1].tolist()]
 
@@ -91,7 +94,8 @@ def bench_loop(repeat: int) -> dict:
 
 def bench_cli(repeat: int) -> dict:
     bare_cmd = [sys.executable, "-c", "import mujoco, numpy, rerun, yaml"]
-    robobs_cmd = [sys.executable, "-m", "robobs.cli", "run", str(PAPER)]
+    robobs_cmd = [sys.executable, "-m", "robobs.cli", "run", str(PAPER),
+                  *(f"--set={k}={v}" for k, v in FIXED.items())]
     bare, full = [], []
     with tempfile.TemporaryDirectory() as tmp:
         cmd = robobs_cmd + ["-o", str(Path(tmp) / "paper.rrd")]
@@ -101,7 +105,7 @@ def bench_cli(repeat: int) -> dict:
                 subprocess.run(cmd_, check=True, capture_output=True, cwd=tmp)
                 times.append(time.perf_counter() - start)
         data = robobs.read_recording(Path(tmp) / "paper.rrd")
-    scenario = robobs.load_scenario(PAPER)
+    scenario = robobs.load_scenario(PAPER, FIXED)
     ref = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0))
     return {"benchmark": "cli", "repeat": repeat, "bare_import_s": statistics.median(bare),
             "robobs_run_s": statistics.median(full),
@@ -110,9 +114,9 @@ def bench_cli(repeat: int) -> dict:
 
 
 def bench_sweep(runs: int) -> dict:
-    spec = sw.Sweep(PAPER, PAPER, {}, "grid", {"seed": list(range(runs))}, name="bench")
+    spec = sw.Sweep(PAPER, PAPER, FIXED, "grid", {"seed": list(range(runs))}, name="bench")
     out: dict = {"benchmark": "sweep", "runs": runs}
-    single = sw.run_job(sw.Job(0, str(PAPER), {}, {"seed": 0}))   # runner.run, one run
+    single = sw.run_job(sw.Job(0, str(PAPER), FIXED, {"seed": 0}))   # runner.run, one run
     with tempfile.TemporaryDirectory() as tmp:
         for workers, lockstep in ((1, True), (2, True), (2, False)):
             label = f"{workers}_workers" + ("" if lockstep else "_one_by_one")
@@ -131,7 +135,7 @@ def bench_sweep(runs: int) -> dict:
             same = all(r.get(k) == single.get(k) for r in rows for k in single
                        if k not in ("run", "seed", "wall_s"))
             out[f"rows_equal_single_run_{label}"] = same
-    result = robobs.run(robobs.load_scenario(PAPER))
+    result = robobs.run(robobs.load_scenario(PAPER, FIXED))
     out.update(reference_error(result))
     return out
 

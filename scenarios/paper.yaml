@@ -3,7 +3,8 @@
 name: paper
 duration: 20.0            # s
 control_period: 0.01      # s (Delta)
-physics_substeps: 2       # MuJoCo steps per control period (RK4 at 5 ms, see README)
+physics_substeps: auto    # MuJoCo RK4 steps per control period: at least 2 (5 ms), more
+                          # where their estimated error would exceed plant.tolerance (README)
 seed: 0
 plant:
   model: ../mjcf/two_link_arm/two_link_arm.xml
