@@ -1,0 +1,279 @@
+"""Every scenario accurate: ``physics_substeps: auto`` (``robobs.error_control``) against the
+independent scipy integration of eq. (38) (``robobs.ode_plant``).
+
+A family of scenarios made from scenarios/paper.yaml by changing only gains, payload,
+estimates, events or the reference, several of which a fixed 2 substeps integrates to 1e-5 rad
+or worse, must agree with the reference to 1e-6 rad in q and 1e-6 kg in theta_hat at every
+step with the default settings. Durations are cut to the part with the strongest transients.
+"""
+
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+import robobs
+from robobs import lockstep
+from robobs import sweep as sw
+from robobs.error_control import BUDGET
+from robobs.ode_plant import ODEPlant
+from robobs.plant import MujocoPlant
+from robobs.runner import _run_info
+
+from conftest import PAPER, ROOT
+
+BAR = 1e-6   # rad in q and kg in theta_hat, at every step
+
+#: name: (overrides of paper.yaml, duration s). Measured with the default settings (auto,
+#: tolerance 1e-7): every member within 2.1e-7 of the reference; at a fixed 2 substeps 11 of
+#: them miss the bar, by up to 140x (the comments: the fixed-2 error, and the largest torque)
+FAMILY = {
+    "observer_gain_2x": ({"controller.K": [10.0, 10.0]}, 10.0),                 # 5.7e-5, 4679 Nm
+    "damping_gains_2x": ({"controller.d": [2.0, 2.0, 2.0, 2.0]}, 5.0),          # 3.8e-6
+    "position_gain_3x": ({"controller.C1": [6.0, 6.0]}, 5.0),                   # 2.0e-6
+    "velocity_gains_3x": ({"controller.C2": [6.0, 6.0],
+                           "controller.d": [2.0, 2.0, 2.0, 2.0]}, 5.0),         # 5.3e-6
+    "weak_gains": ({"controller.C1": [0.5, 0.5], "controller.C2": [0.5, 0.5],
+                    "controller.K": [1.0, 1.0]}, 10.0),
+    "per_joint_gains": ({"controller.C1": [6.0, 2.0], "controller.C2": [2.0, 6.0],
+                         "controller.K": [5.0, 10.0]}, 5.0),                    # 4.4e-6
+    "adaptation_gain_10x": ({"controller.Gamma": 1.0}, 5.0),                    # 9.1e-7
+    "estimate_high": ({"controller.theta_hat0": 8.0, "plant.payload_mass": 0.5}, 5.0),  # 1.9e-5
+    "estimate_far_high": ({"controller.theta_hat0": 20.0,
+                           "plant.payload_mass": 1.0}, 5.0),                    # 1.4e-4, 7463 Nm
+    "estimate_far_low": ({"controller.theta_hat0": 0.05, "plant.payload_mass": 20.0}, 5.0),
+    "payload_events": ({"controller.theta_hat0": 1.5,
+                        "events": [{"time": 5.0, "payload_mass": 15.0},
+                                   {"time": 7.0, "payload_mass": 0.5}]}, 8.0),  # 1.4e-4
+    "payload_event_strong_gains": ({"controller.K": [10.0, 10.0], "controller.theta_hat0": 1.5,
+                                    "events": [{"time": 2.0, "payload_mass": 15.0}]},
+                                   5.0),                                        # 2.5e-5
+    "sine": ({"reference.type": "sine", "reference.period": 2.0,
+              "controller.Gamma": 1.0}, 5.0),                                   # 1.1e-6
+    "sine_fast": ({"reference.type": "sine", "reference.period": 1.0,
+                   "reference.amplitude": [1.5, -1.5], "controller.C1": [4.0, 4.0]}, 5.0),
+    "moving_start": ({"plant.q0": [1.0, -1.0], "plant.qdot0": [2.0, -2.0]}, 5.0),
+    "fast_filter": ({"reference.filter_pole": 6.0, "reference.amplitude": [1.5, 1.5]}, 5.0),
+}
+
+
+def _scenario(name: str, **more):
+    overrides, duration = FAMILY[name]
+    return robobs.load_scenario(PAPER, {**overrides, "duration": duration, **more})
+
+
+def _reference(scenario, **tolerances):
+    return robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0, **tolerances))
+
+
+def _errors(a, b) -> tuple[float, float]:
+    """Max over every step of |q - q_ref| (rad) and |theta_hat - ref| (kg)."""
+    assert a.outcome is b.outcome is robobs.Outcome.COMPLETED
+    assert len(a.time) == len(b.time)
+    return (float(np.max(np.abs(a["truth/q"] - b["truth/q"]))),
+            float(np.max(np.abs(a["observer/theta_hat"] - b["observer/theta_hat"]))))
+
+
+_REFERENCES: dict = {}
+
+
+def _family_reference(name: str):
+    if name not in _REFERENCES:
+        _REFERENCES[name] = _reference(_scenario(name))
+    return _REFERENCES[name]
+
+
+@pytest.mark.parametrize("name", FAMILY)
+def test_the_family_meets_the_bar_with_the_default_settings(name):
+    scenario = _scenario(name)
+    assert scenario.physics_substeps == "auto" and scenario.plant.tolerance == 1e-7
+    plant = MujocoPlant(scenario)
+    q_err, theta_err = _errors(robobs.run(scenario, plant=plant), _family_reference(name))
+    assert q_err < BAR and theta_err < BAR
+    info = plant.physics_properties()
+    assert info["physics_error_estimate"] <= 1e-7
+    assert info["physics_check_cost"] < 0.25
+
+
+def test_the_family_fails_the_bar_at_a_fixed_two_substeps():
+    """The family has teeth: today's fixed setting misses the bar on many of its members."""
+    missed = {}
+    for name in FAMILY:
+        fixed = robobs.run(_scenario(name, physics_substeps=2))
+        worst = max(_errors(fixed, _family_reference(name)))
+        if worst >= BAR:
+            missed[name] = worst
+    assert len(missed) >= 8, missed
+    assert missed["observer_gain_2x"] > 10 * BAR and missed["estimate_far_high"] > 10 * BAR
+
+
+@pytest.mark.slow
+def test_the_reference_is_converged_on_the_strongest_member():
+    """Loosening the reference's tolerances 100x moves it far less than the bar, on the
+    member with the largest torques."""
+    loose = _reference(_scenario("estimate_far_high"), rtol=1e-10, atol=1e-11)
+    assert max(_errors(loose, _family_reference("estimate_far_high"))) < 1e-8
+
+
+def _one_period(scenario, q, qdot, tau) -> MujocoPlant:
+    plant = MujocoPlant(scenario)
+    plant.data.qpos[:], plant.data.qvel[:] = q, qdot
+    mujoco.mj_forward(plant.model, plant.data)
+    plant.step(tau)
+    return plant
+
+
+def test_the_estimate_is_the_local_error_of_the_period():
+    """From states of a violent start (7000 Nm), the step-doubling estimate of one period's
+    error at 2 substeps equals its true error (against scipy) within 20 %, and the step kept
+    is the 4-substep one, bit for bit."""
+    base = _scenario("estimate_far_high", duration=0.5)
+    ref = _reference(base)
+    dt = base.control_period
+    for k in (0, 2, 5, 10, 30):
+        q, qdot, tau = ref["truth/q"][k], ref["truth/qdot"][k], tuple(ref["control/tau"][k])
+        exact = ODEPlant(base, m1=1.0, l1=1.0, l2=1.0)
+        exact.x = np.concatenate([q, qdot])
+        exact.step(tau)
+
+        def error(plant):
+            q_, qdot_ = (np.array(x) for x in plant.truth_state())
+            return max(np.max(np.abs(q_ - exact.x[:2])), dt * np.max(np.abs(qdot_ - exact.x[2:])))
+
+        true = error(_one_period(robobs.load_scenario(PAPER, {**FAMILY["estimate_far_high"][0],
+                                                              "physics_substeps": 2}),
+                                 q, qdot, tau))
+        auto = _one_period(_scenario("estimate_far_high", **{"plant.tolerance": 1.0}),
+                           q, qdot, tau)               # a tolerance that never raises n
+        assert auto.substeps == 2
+        assert 0.8 < auto.error_control.error_estimate / true < 1.25, k
+        fine = _one_period(_scenario("estimate_far_high", physics_substeps=4), q, qdot, tau)
+        assert auto.truth_state() == fine.truth_state()
+        assert error(fine) < true / 8
+
+
+def test_the_tolerance_sets_the_error_of_q_and_theta_hat():
+    """Each 100x tighter tolerance: about 100^(1/4) times the substeps, and errors in q and
+    in theta_hat at least 20x smaller, below the tolerance (measured: 4.7e-7 / 5.3e-7,
+    8.3e-9 / 9.0e-9, 1.0e-10 / 1.1e-10 at 1e-5, 1e-7, 1e-9)."""
+    ref = _family_reference("estimate_far_high")
+    previous = None
+    for tol in (1e-5, 1e-7, 1e-9):
+        scenario = _scenario("estimate_far_high", **{"plant.tolerance": tol})
+        plant = MujocoPlant(scenario)
+        errs = _errors(robobs.run(scenario, plant=plant), ref)
+        assert max(errs) < tol
+        assert plant.physics_properties()["physics_error_estimate"] <= tol
+        if previous is not None:
+            assert 2 <= plant.substeps / previous[0] <= 4
+            assert errs[0] < previous[1][0] / 20 and errs[1] < previous[1][1] / 20
+        previous = plant.substeps, errs
+
+
+def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
+    scenario = _scenario("estimate_far_high", duration=1.0)
+    out = tmp_path / "strong.rrd"
+    robobs.run(scenario, recording=out)
+    plant = MujocoPlant(scenario)
+    robobs.run(scenario, plant=plant)
+    info = robobs.read_recording(out).run_info
+    assert info["physics_substeps"] == "auto" and info["physics_tolerance"] == 1e-7
+    assert info["physics_timestep"] == 0.005              # where auto starts
+    expected = plant.physics_properties()
+    for key, value in expected.items():
+        assert info[key] == value, key
+    assert info["physics_substeps_final"] == 11 and info["physics_error_estimate"] <= 1e-7
+    assert info["physics_substeps_checking"] / info["physics_substeps_taken"] == \
+        info["physics_check_cost"] < 0.25
+
+
+def test_a_number_of_substeps_works_as_before():
+    """An integer is the fixed substep count, bit for bit a plain mj_step of that many, with
+    no error control and nothing new in the run's properties."""
+    scenario = _scenario("estimate_far_high", physics_substeps=3)
+    plant = MujocoPlant(scenario)
+    assert plant.error_control is None and plant.physics_properties() == {}
+    assert "physics_tolerance" not in _run_info(scenario, plant)
+    m, d = plant.model, mujoco.MjData(plant.model)
+    mujoco.mj_copyData(d, m, plant.data)
+    for tau in ((700.0, -300.0), (-50.0, 20.0), (3.0, 1.0)):
+        plant.step(tau)
+        d.ctrl[:] = tau
+        mujoco.mj_step(m, d, 3)
+        assert plant.truth_state() == (d.qpos.tolist(), d.qvel.tolist())
+
+
+def test_the_choice_is_deterministic_and_lockstep_keeps_it():
+    """Same scenario, same substeps and numbers, whether run twice or in a lockstep batch
+    beside other runs (the choice lives in each run's own plant)."""
+    strong = _scenario("estimate_far_high", duration=2.0)
+    others = [_scenario("observer_gain_2x", duration=1.0), _scenario("weak_gains", duration=1.5)]
+    batch = lockstep.run_batch([others[0], strong, others[1]])
+    for scenario, b in zip([others[0], strong, others[1]], batch):
+        plants = [MujocoPlant(scenario), MujocoPlant(scenario)]
+        runs = [robobs.run(scenario, plant=p) for p in plants]
+        assert plants[0].physics_properties() == plants[1].physics_properties()
+        if scenario is strong:
+            assert plants[0].substeps == 11           # raised during the run, from 2
+        for a in (runs[1], b):
+            assert a.events == runs[0].events
+            for path in runs[0].keys():
+                np.testing.assert_array_equal(a[path], runs[0][path], err_msg=path)
+
+
+def test_checking_costs_under_a_quarter_on_every_shipped_scenario():
+    """Counted in substeps: those spent on estimates over those the run kept, on every
+    scenario in scenarios/ and on a tolerance so tight that every period wants a check."""
+    scenarios = [robobs.load_scenario(p) for p in sorted((ROOT / "scenarios").glob("*.yaml"))]
+    scenarios.append(_scenario("estimate_far_high", **{"plant.tolerance": 1e-12}))
+    for scenario in scenarios:
+        assert scenario.physics_substeps == "auto", scenario.name    # shipped: error control
+        plant = MujocoPlant(scenario)
+        assert robobs.run(scenario, plant=plant).outcome is robobs.Outcome.COMPLETED
+        info = plant.physics_properties()
+        assert info["physics_check_cost"] <= BUDGET < 0.25, scenario.name
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "robobs.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_auto_is_refused_for_any_integrator_but_rk4(tmp_path):
+    p = _cli("run", str(PAPER), "--set", "plant.integrator=Euler", "--set", "duration=0.1",
+             "-o", str(tmp_path / "x.rrd"), cwd=tmp_path)
+    assert p.returncode == 2 and not (tmp_path / "x.rrd").exists()
+    assert p.stderr.strip().splitlines() == [
+        f"robobs: error: {PAPER}: physics_substeps: auto needs plant.integrator RK4 (its error "
+        f"estimate is RK4's), got Euler; give a number of substeps instead"]
+    # the model's own default integrator counts too
+    xml = (ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml").read_text()
+    assert 'integrator="RK4"' in xml
+    model = tmp_path / "euler_arm.xml"
+    model.write_text(xml.replace('integrator="RK4"', 'integrator="Euler"'))
+    with pytest.raises(robobs.ScenarioError, match=r"physics_substeps: auto needs the RK4 "
+                                                   r"integrator, the model .* uses Euler"):
+        robobs.run(robobs.load_scenario(PAPER, {"plant.model": str(model), "duration": 0.1}))
+    fixed = robobs.load_scenario(PAPER, {"plant.model": str(model), "duration": 0.1,
+                                         "physics_substeps": 10})
+    assert robobs.run(fixed).outcome is robobs.Outcome.COMPLETED
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"physics_substeps": "fast"},
+     "physics_substeps (from --set): must be an integer >= 1 or auto, got the string 'fast'"),
+    ({"plant.tolerance": 0}, "plant.tolerance (from --set): must be a number > 0, got 0.0"),
+])
+def test_bad_settings_are_refused(overrides, message):
+    with pytest.raises(robobs.ScenarioError) as exc:
+        robobs.load_scenario(PAPER, overrides)
+    assert str(exc.value) == f"{PAPER}: {message}"
+
+
+def test_a_boundary_search_still_probes_physics_substeps_as_an_integer():
+    spec = sw.Sweep(PAPER, PAPER, {"duration": 0.2}, "grid", {}, name="substeps")
+    found = sw.find_boundary(spec, "physics_substeps", 1, 3, workers=1)
+    assert [p["value"] for p in found.probes] == [1, 3]
+    assert all(p["outcome"] == "completed" for p in found.probes)
