@@ -27,7 +27,7 @@ from conftest import PAPER, ROOT
 BAR = 1e-6   # rad in q and kg in theta_hat, at every step
 
 #: name: (overrides of paper.yaml, duration s). Measured with the default settings (auto,
-#: tolerance 1e-7): every member within 2.1e-7 of the reference; at a fixed 2 substeps 11 of
+#: tolerance 1e-7): every member within 2.1e-7 of the reference; at a fixed 2 substeps 10 of
 #: them miss the bar, by up to 140x (the comments: the fixed-2 error, and the largest torque)
 FAMILY = {
     "observer_gain_2x": ({"controller.K": [10.0, 10.0]}, 10.0),                 # 5.7e-5, 4679 Nm
