@@ -35,7 +35,7 @@ from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
 from .plant import MujocoPlant, PlantError, captured_warnings
 from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_time, step_times
-from .scenario import Scenario
+from .scenario import MIN_AUTO_SUBSTEPS, Scenario
 from .sensor import PositionSensor
 
 
@@ -242,7 +242,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
     if recorder:
         recorder.write(log.time, log.buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at,
-                        "reason": reason})
+                        "reason": reason, **getattr(plant, "physics_properties", dict)()})
     wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
     if interrupts.requested:                     # Ctrl-C after the last step: still honoured
         raise KeyboardInterrupt
@@ -361,16 +361,21 @@ def _which(values, bound: str, limit: float) -> str:
     return f"is beyond {bound} = {limit:g}"
 
 
-def _run_info(scenario: Scenario, plant, overrides: dict) -> dict:
+def _run_info(scenario: Scenario, plant, overrides: dict | None = None) -> dict:
+    auto = scenario.physics_substeps == "auto"
     return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
             "rerun_version": rerun.__version__, "seed": scenario.seed,
             "integrator": getattr(plant, "integrator", type(plant).__name__),
             "control_period": scenario.control_period,
             "physics_timestep": scenario.physics_timestep,
-            "physics_substeps": scenario.physics_substeps,
+            # one type per property whatever the run (Rerun drops a property whose type
+            # changes within a process): the substeps it starts with, and whether it chooses
+            "physics_substeps": auto and MIN_AUTO_SUBSTEPS or scenario.physics_substeps,
+            "physics_error_control": "auto" if auto else "off",
+            **({"physics_tolerance": scenario.plant.tolerance} if auto else {}),
             "controller": scenario.controller.type,
             "oracle": scenario.controller.type in ORACLES,
-            "overrides": json.dumps(overrides, default=str)}
+            "overrides": json.dumps(overrides or {}, default=str)}
 
 
 def _fmt(x: np.ndarray) -> str:

@@ -253,7 +253,7 @@ def test_event_times_and_diverged_at_are_the_floats_nearest_their_decimal_values
     result = robobs.run(s)
     change = next(e for e in result.events if "payload" in e.text)
     assert change.step == 35 and change.time == 0.35 == result.time[35]
-    diverged = robobs.run(robobs.load_scenario(PAPER, {"sensor.delay_steps": 7,
+    diverged = robobs.run(robobs.load_scenario(PAPER, {"sensor.delay_steps": 7, "physics_substeps": 2,
                                                        "duration": 2.0}))
     step = diverged.events[-1].step
     assert diverged.outcome is robobs.Outcome.DIVERGED and step * 0.01 != step / 100   # 114
