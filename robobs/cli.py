@@ -77,27 +77,40 @@ def _parser() -> argparse.ArgumentParser:
     f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
     f.add_argument("recording", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
+    from .sweep import BOUNDARY_METRICS, FILE_FORMAT
+
     w = sub.add_parser("sweep", help="many runs over axes of fields, in parallel; or a "
-                                     "boundary search on one field")
+                                     "boundary search on one field",
+                       description="Run a sweep file: one CSV row per run (its axis values,"
+                                   "\noutcome, reason and metrics); or search one field's "
+                                   "boundary.\n\n" + FILE_FORMAT + _SWEEP_EXIT,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     w.add_argument("sweep", type=Path, help="sweep YAML (or a scenario, for --find-boundary)")
     w.add_argument("-o", "--output", type=Path, default=None,
-                   help="CSV to write (default runs/<sweep name>.csv)")
-    w.add_argument("--workers", type=int, default=None, help="worker processes (default: all "
-                                                             "cores)")
+                   help="CSV to write (default runs/<sweep name>.csv); rows go to "
+                        "OUT.csv.partial until the sweep ends")
+    w.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all cores)")
     w.add_argument("--save-recordings", type=Path, default=None, metavar="DIR",
                    help="also write every run's recording into DIR")
     w.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a field of every run")
+                   help="override a field of every run (not one of the sweep's axes)")
     w.add_argument("--find-boundary", metavar="FIELD", default=None,
-                   help="bisect FIELD for where runs stop meeting --metric <= --threshold")
+                   help="bisect the numeric FIELD for where runs stop meeting --metric <= "
+                        "--threshold")
     w.add_argument("--metric", default="diverged",
-                   help="an inspect metric key (max over joints), or 'diverged' (default)")
-    w.add_argument("--threshold", type=float, default=None)
+                   help="with --find-boundary: an inspect metric (max over joints), or "
+                        "'diverged': the run completes (default); one of "
+                        + ", ".join(BOUNDARY_METRICS))
+    w.add_argument("--threshold", type=float, default=None, metavar="X",
+                   help="with --find-boundary: a run passes if its --metric is <= X "
+                        "(required unless --metric diverged)")
     w.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
-                   help="the bracket to search (default: the sweep's axis for FIELD)")
+                   help="with --find-boundary: the bracket to search, passing at LO and "
+                        "failing at HI (default: the sweep's axis for FIELD)")
     w.add_argument("--tol", type=float, default=None,
-                   help="stop when the bracket is this narrow (default 1 for integers, "
-                        "range/1000 otherwise)")
+                   help="with --find-boundary: stop when the bracket is this narrow (default "
+                        "1 for integers, range/1000 otherwise)")
     cc = sub.add_parser("compare-controllers", help="the same plant, sensor, reference and "
                                                    "events under several controllers")
     cc.add_argument("scenario", type=Path)
@@ -286,12 +299,19 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+_SWEEP_EXIT = """
+Exit status: 0 every run completed or diverged (a divergence is a result); 1 some run ended
+as `error` or `invalid` (every row is still written; see its reason), or no boundary lies in
+the range; 2 bad input (nothing run); 130 interrupted (the finished rows, sorted, are left in
+OUT.csv.partial).
+"""
+
+
 def cmd_sweep(args) -> int:
     from . import sweep as sw
 
     label = str(args.sweep)
     spec = sw.load_sweep(args.sweep, parse_overrides(args.overrides, label))
-    load_scenario(spec.base, {k: sw.broadcast(k, v) for k, v in spec.overrides.items()})
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
     if args.find_boundary:
@@ -300,6 +320,8 @@ def cmd_sweep(args) -> int:
         raise ScenarioError(f"{label}: axes: required for a sweep (a scenario file is only "
                             f"accepted with --find-boundary)")
     out = args.output or Path("runs") / f"{spec.name}.csv"
+    if out.suffix.lower() != ".csv":
+        raise RecordingError(f"{out}: the sweep writes a CSV: give a .csv file")
     runs = spec.runs()
     progress = sw.Progress(len(runs))
     workers = args.workers or os.cpu_count() or 1
@@ -313,14 +335,19 @@ def cmd_sweep(args) -> int:
                 from None
     if out.is_dir():
         raise RecordingError(f"{out}: is a directory; the sweep writes a CSV file")
-    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out}",
-          file=sys.stderr)
+    partial = sw.partial_path(out)
+    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out} "
+          f"(rows in {partial.name} until the end)", file=sys.stderr)
     try:
         rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress)
+    except BrokenPipeError:        # our reader left (`| head`): main ends quietly
+        raise
     except OSError as exc:
         raise RecordingError(f"{out}: cannot write the sweep ({exc.strerror})") from None
     except KeyboardInterrupt:
-        print(f"\nrobobs: interrupted: the runs finished so far are in {out}", file=sys.stderr)
+        print(f"\nrobobs: interrupted: the runs finished so far are in {partial} "
+              f"({progress.done} of {len(runs)} runs, sorted by run); {out} is unchanged",
+              file=sys.stderr)
         return 130
     outcomes: dict[str, int] = {}
     for row in rows:
@@ -328,6 +355,11 @@ def cmd_sweep(args) -> int:
     elapsed = time.monotonic() - progress.start
     print(f"{out}: {len(rows)} rows ({', '.join(f'{n} {k}' for k, n in outcomes.items())}) in "
           f"{elapsed:.1f} s, {len(rows) / elapsed:.1f} runs/s")
+    failed = outcomes.get("error", 0) + outcomes.get("invalid", 0)
+    if failed:
+        print(f"robobs: {failed} of {len(rows)} runs gave no result (outcome error or invalid; "
+              f"the reason column says why)", file=sys.stderr)
+        return EXIT_DIVERGED        # 1: not every run gave a result
     return EXIT_OK
 
 
@@ -335,22 +367,23 @@ def _boundary(args, spec) -> int:
     from . import sweep as sw
 
     name = args.find_boundary
-    try:
-        sw.field_info(name)
-    except KeyError:
-        raise ScenarioError(f"--find-boundary {name}: no such scenario field") from None
+    sw.boundary_field(name)
     if args.range is not None:
         lo, hi = args.range
     elif name in spec.axes:
         axis = spec.axes[name]
-        values = axis if isinstance(axis, list) else [axis.get("low"), axis.get("high")]
+        values = axis if isinstance(axis, list) else axis.get("choices") or \
+            [axis.get("low"), axis.get("high")]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise ScenarioError(f"--find-boundary {name}: the sweep's axis for it is not a "
+                                f"list of numbers; give --range LO HI")
         lo, hi = min(values), max(values)
     else:
         raise ScenarioError(f"--find-boundary {name}: give --range LO HI (the sweep has no "
                             f"axis for it)")
     if args.metric != "diverged" and args.threshold is None:
         raise ScenarioError(f"--metric {args.metric}: needs --threshold")
-    known = set(sw.METRIC_COLUMNS) | {"diverged"}
+    known = set(sw.BOUNDARY_METRICS)
     if args.metric not in known:
         raise ScenarioError(f"--metric {args.metric}: must be one of {', '.join(sorted(known))}")
     criterion = ("completes (does not diverge)" if args.metric == "diverged" else
@@ -362,9 +395,7 @@ def _boundary(args, spec) -> int:
         if show.header:                     # printed once the search has really started
             print(show.header, file=sys.stderr)
             show.header = None
-        print(f"  {name} = {p['value']:.6g}: {p['outcome']}"
-              + ("" if args.metric == "diverged" or not math.isfinite(p["metric"]) else
-                 f", {args.metric} = {p['metric']:.4g}")
+        print(f"  {name} = {p['value']:.6g}: {sw.probe_result(p, args.metric)}"
               + (" -> passes" if p["passes"] else " -> fails"), file=sys.stderr)
 
     show.header = header
@@ -486,8 +517,21 @@ def _num(v, fmt: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if hasattr(signal, "SIGPIPE"):       # `robobs inspect --json | head` ends quietly
-        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    try:
+        try:
+            return _command(argv)
+        finally:
+            sys.stdout.flush()     # a reader that left shows here, not at the exit
+    except BrokenPipeError:        # `robobs inspect --json | head`: end quietly, the Python
+        for stream in (sys.stdout, sys.stderr):   # docs' recipe (SIGPIPE stays ignored:
+            try:                                  # a dead pipe is an error, not a death)
+                os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
+            except (OSError, ValueError):
+                pass
+        return 128 + getattr(signal, "SIGPIPE", 13)   # as if killed by SIGPIPE
+
+
+def _command(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
                 "compare": cmd_compare, "plot": cmd_plot, "sweep": cmd_sweep,
@@ -497,6 +541,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, RecordingError) as exc:
         print(f"robobs: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:        # not a bug: main ends quietly
+        raise
     except Exception:  # a bug, not bad input and not a divergence: say so, with the traceback
         traceback.print_exc()
         print("robobs: internal error (please report it with the traceback above)",

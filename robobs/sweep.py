@@ -1,24 +1,14 @@
 """Sweeps: many runs of one base scenario over axes of dotted fields, in worker processes.
 
-A sweep file (YAML)::
-
-    base: paper.yaml                 # the scenario every run starts from (relative path)
-    set: {duration: 5.0}             # fields set in every run (optional)
-    mode: grid                       # grid: every combination | random: `samples` draws
-    samples: 200                     # random mode: number of runs
-    seed: 0                          # random mode: seed of the draws
-    axes:                            # dotted field -> values (grid) or a range (random)
-      sensor.delay_steps: [0, 1, 2, 3]
-      sensor.noise_std: [0.0, 0.001]                 # one number per run: every joint
-      seed: [0, 1, 2]                                 # seeds are an axis like any other
-      plant.payload_mass: {low: 0.5, high: 5.0}       # random mode: uniform
-      sensor.counts_per_rev: {low: 256, high: 4096, integer: true}
-      reference.type: {choices: [square, sine]}
+The sweep file is described in ``FILE_FORMAT`` (which ``robobs sweep --help`` prints).
 
 Every run is a scenario of its own, so its numbers depend on its scenario (and seed) alone:
 the same sweep gives the same rows with any number of workers. A run that is invalid,
-diverges or fails is a row with that outcome, never a crashed sweep. Rows are appended to the
-CSV as runs finish (an interrupted sweep keeps them) and sorted by run index at the end.
+diverges or fails is a row with that outcome, never a crashed sweep; so is a run lost with a
+worker process that died. Rows are appended to ``OUT.partial`` as runs finish; at the end they
+are sorted by run index and the file is moved to ``OUT`` in one step (``os.replace``), so
+``OUT`` holds either what it held before or a whole sweep. An interrupted sweep leaves its
+finished rows, sorted, in ``OUT.partial``.
 
 ``find_boundary`` bisects one field for where a run stops meeting a metric threshold.
 """
@@ -33,9 +23,12 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -50,6 +43,30 @@ from .scenario import JOINTS, Scenario, ScenarioError, broadcast, field_info, lo
 METRIC_COLUMNS = ("tracking_rms_rad", "tracking_max_rad", "theta_hat_final_kg",
                   "theta_hat_error_kg", "theta_hat_settle_s", "qdot_hat_rms_error_rad_s",
                   "tau_peak_nm", "tau_peak_time_s")
+
+#: what ``find_boundary`` can hold below a threshold (``diverged``: the run completes)
+BOUNDARY_METRICS = ("diverged", *METRIC_COLUMNS)
+
+FILE_FORMAT = """\
+A sweep file (YAML) runs one base scenario many times, each run with its own values of the
+fields named under `axes`:
+
+  base: ../scenarios/paper.yaml   # required: the scenario every run starts from, relative
+                                  # to the sweep file
+  set: {duration: 10.0}           # optional: dotted fields set in every run (not an axis)
+  mode: grid                      # grid (default): every combination of the axes' values;
+                                  # random: `samples` runs, each drawing every axis
+  samples: 200                    # random mode only: the number of runs (>= 1)
+  seed: 0                         # random mode only: the seed of the draws (default 0)
+  axes:                           # required: dotted field -> its values
+    sensor.delay_steps: [0, 1, 2, 3]   # grid: a list of values
+    sensor.noise_std: [0.0, 0.001]     # one number for a per-joint field: every joint
+    seed: [0, 1, 2]                    # the scenario's seed is an axis like any other
+
+In random mode an axis is {low: x, high: y} (uniform), {low: m, high: n, integer: true}
+or {choices: [a, b, ...]}. Every axis value is checked against its field before the sweep
+starts; a run whose combination of values is invalid is a row with outcome `invalid`.
+"""
 
 
 @dataclass(frozen=True)
@@ -88,7 +105,10 @@ class Sweep:
 
 def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
     """Read and check a sweep file; ``ScenarioError`` (one line) on anything wrong. A scenario
-    file (no ``axes``) is accepted as a sweep of one run, for ``find_boundary``."""
+    file (no ``axes``) is accepted as a sweep of one run, for ``find_boundary``. ``extra``: the
+    ``--set`` fields, over the file's ``set``; neither may also be an axis (the axis would
+    override it). The base with ``set`` and ``extra`` must be a valid scenario, and so must it
+    be with each value of each axis (``_check_axis``)."""
     path = Path(path)
     raw = read_yaml_mapping(path, "the file must be a mapping (a sweep or a scenario)")
     label = str(path)
@@ -97,6 +117,7 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
         raise ScenarioError(f"{label}: {key}: {message}")
 
     if "axes" not in raw:      # a plain scenario
+        _build(path, dict(extra or {}))
         return Sweep(path, path, dict(extra or {}), "grid", {}, name=path.stem)
     allowed = {"base", "set", "mode", "samples", "seed", "axes"}
     for key in raw:
@@ -133,8 +154,69 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
         fail("samples", f"must be an integer >= 1 in random mode, got {samples!r}")
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         fail("seed", f"must be an integer >= 0, got {seed!r}")
-    return Sweep(path, base, {**overrides, **(extra or {})}, mode, dict(axes), samples, seed,
-                 name=path.stem)
+    for where, fields in (("set.", overrides), ("--set ", extra or {})):
+        for key in fields:
+            axis = next((a for a in axes if _overlap(str(key), str(a))), None)
+            if axis is not None:
+                fail(f"{where}{key}", f"is also the axis {axis}, which would override it in "
+                                      f"every run; give it one way")
+    overrides = {**overrides, **(extra or {})}
+    _build(base, overrides)
+    for key, spec in axes.items():
+        _check_axis(label, base, overrides, key, spec)
+    return Sweep(path, base, overrides, mode, dict(axes), samples, seed, name=path.stem)
+
+
+def _check_axis(label: str, base: Path, overrides: dict, key: str, spec: Any) -> None:
+    """``ScenarioError`` if a value of the axis ``key`` (a grid list, or a random axis's bounds
+    and choices, as drawn) is invalid for its field: ``base`` with ``overrides`` and that value
+    fails the scenario's own validation (``load_scenario``). A value that fails only in
+    combination with other fields (``scenario._check_whole``, e.g. a delay longer than the run)
+    is left to the runs, as rows with outcome ``invalid``: another axis may change those
+    fields."""
+    if isinstance(spec, list):
+        values = spec
+    elif "choices" in spec:
+        values = spec["choices"]
+    else:
+        kind = int if spec.get("integer") else float
+        values = [kind(spec["low"]), kind(spec["high"])]
+    for value in values:
+        exc = _value_error(base, overrides, key, value)
+        if exc is not None and not _across_fields(exc):
+            raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid "
+                                f"({_why(exc, base, key)})")
+
+
+def _value_error(base: Path, overrides: dict, key: str, value: Any) -> ScenarioError | None:
+    """The error of the scenario ``base`` with ``overrides`` and ``key = value`` (the scenario's
+    own validation, through ``load_scenario``), or None if that scenario is valid."""
+    try:
+        _build(base, {**overrides, key: value})
+    except ScenarioError as exc:
+        return exc
+    return None
+
+
+def _why(exc: ScenarioError, base: Path, key: str) -> str:
+    """A scenario error without the file's name, and without the field if it is ``key`` (or
+    without its "(from --set)" if it is within ``key``: the value came from elsewhere)."""
+    text = str(exc).removeprefix(f"{base}: ")
+    name, _, rest = text.partition(": ")
+    name = name.removesuffix(" (from --set)")
+    if name == key:
+        return rest
+    return f"{name}: {rest}" if _overlap(name.split("[", 1)[0], key) else text
+
+
+def _across_fields(exc: ScenarioError) -> bool:
+    """Whether the check that failed is one of the scenario's checks across fields."""
+    return any(frame.name == "_check_whole" for frame in traceback.extract_tb(exc.__traceback__))
+
+
+def _overlap(a: str, b: str) -> bool:
+    """Whether the dotted fields ``a`` and ``b`` are the same field or one holds the other."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
 def _numbers(spec: dict) -> bool:
@@ -205,8 +287,13 @@ def run_batch_jobs(jobs: list[Job]) -> list[dict]:
 
 
 def _scenario(job: Job):
-    overrides = {k: broadcast(k, v) for k, v in {**job.overrides, **job.axis_values}.items()}
-    return load_scenario(job.base, overrides)
+    return _build(job.base, {**job.overrides, **job.axis_values})
+
+
+def _build(base: str | Path, overrides: dict) -> Scenario:
+    """The scenario ``base`` with ``overrides``, one number for a per-joint field meaning every
+    joint (``broadcast``)."""
+    return load_scenario(base, {k: broadcast(k, v) for k, v in overrides.items()})
 
 
 def _head(job: Job) -> dict[str, Any]:
@@ -243,28 +330,58 @@ def columns(sweep_axes: list[str]) -> list[str]:
 
 
 def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
-    """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes."""
+    """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes. A batch
+    that fails as a whole (a worker that dies, say) gives rows with outcome ``error``.
+
+    A worker that dies breaks the pool: the executor then stops the other workers while this
+    process may still be writing work to them. That write fails with EPIPE (``SIGPIPE`` is
+    ignored, as Python sets it; with ``SIG_DFL`` it would kill this process instead), which
+    the executor ignores: never set ``SIGPIPE`` to ``SIG_DFL`` in a process that runs this."""
     batches = _batches(jobs, workers)
     if workers <= 1 or len(batches) <= 1:
         for batch in batches:
-            for row in run_batch_jobs(batch):
+            try:
+                rows = run_batch_jobs(batch)
+            except Exception as exc:  # a failed batch is rows, never a crashed sweep
+                rows = _failed(batch, f"{type(exc).__name__}: {exc}")
+            for row in rows:
                 on_row(row)
         return
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx)
+    pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
+                               initializer=_worker_start, initargs=(os.getpid(),))
     futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
     try:
         for future in as_completed(futures):
             try:
                 rows = future.result()
             except BrokenProcessPool:      # a worker died hard (a crash in native code)
-                rows = [{**_head(job), "outcome": "error",
-                         "reason": "a worker process died during the run"}
-                        for job in futures[future]]
+                rows = _failed(futures[future], "a worker process died during the run")
+            except Exception as exc:       # e.g. rows that could not be sent back
+                rows = _failed(futures[future], f"{type(exc).__name__}: {exc}")
             for row in rows:
                 on_row(row)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _failed(batch: list[Job], reason: str) -> list[dict]:
+    return [{**_head(job), "outcome": "error", "reason": reason} for job in batch]
+
+
+def _worker_start(parent: int) -> None:
+    """In each worker process: ``SIGPIPE`` ignored, as Python sets it (whatever the parent
+    set), and an end to the worker once the sweep's process is gone (killed, say), which
+    would otherwise leave it waiting for work forever."""
+    if hasattr(signal, "SIGPIPE"):
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+    threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
+
+
+def _exit_without(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
 
 
 #: the most runs a worker advances in lockstep (beyond this the gain is below 2 %)
@@ -283,7 +400,10 @@ def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
               recordings: Path | None = None, progress: "Progress | None" = None) -> list[dict]:
-    """Run every run of ``sweep``; write the CSV ``out`` row by row, sorted at the end."""
+    """Run every run of ``sweep`` into the CSV ``out``: rows are appended to
+    ``partial_path(out)`` as they finish; at the end they are sorted by run and that file
+    replaces ``out`` in one step. On an exception (``KeyboardInterrupt`` included) the rows
+    finished so far are left sorted in ``partial_path(out)`` and ``out`` is untouched."""
     workers = workers or os.cpu_count() or 1
     runs = sweep.runs()
     if recordings is not None:
@@ -294,21 +414,37 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
     cols = columns(list(sweep.axes))
     rows: list[dict] = []
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
-        writer.writeheader()
+    partial = partial_path(out)
+    f = open(partial, "w", newline="")
+    try:
+        with f:
+            writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+            writer.writeheader()
 
-        def on_row(row: dict) -> None:
-            rows.append(row)
-            writer.writerow(row)
-            f.flush()
-            if progress:
-                progress.update(len(rows), row)
+            def on_row(row: dict) -> None:
+                rows.append(row)
+                writer.writerow(row)
+                f.flush()
+                if progress:
+                    progress.update(len(rows), row)
 
-        run_jobs(jobs, workers, on_row)
+            run_jobs(jobs, workers, on_row)
+    except BaseException:
+        rows.sort(key=lambda r: r["run"])
+        try:
+            _write_sorted(partial, cols, rows)
+        except OSError:            # the unsorted rows stay: the first error is the one to see
+            pass
+        raise
     rows.sort(key=lambda r: r["run"])
-    _write_sorted(out, cols, rows)
+    _write_sorted(partial, cols, rows)
+    os.replace(partial, out)
     return rows
+
+
+def partial_path(out: Path) -> Path:
+    """Where a sweep writes the CSV ``out`` until it has every row: ``OUT.partial``."""
+    return out.with_name(out.name + ".partial")
 
 
 def _write_sorted(out: Path, cols: list[str], rows: list[dict]) -> None:
@@ -325,10 +461,11 @@ class Progress:
 
     def __init__(self, total: int, stream=sys.stderr, width: int = 30):
         self.total, self.stream, self.width = total, stream, width
-        self.start, self.failed, self._last_decile = time.monotonic(), 0, -1
+        self.start, self.failed, self.done, self._last_decile = time.monotonic(), 0, 0, -1
         self.tty = hasattr(stream, "isatty") and stream.isatty()
 
     def update(self, done: int, row: dict) -> None:
+        self.done = done
         self.failed += row.get("outcome") != "completed"
         elapsed = time.monotonic() - self.start
         rate = done / elapsed if elapsed > 0 else 0.0
@@ -375,6 +512,34 @@ def metric_value(row: dict, metric: str) -> float:
     return max(values)
 
 
+def boundary_field(name: str) -> type:
+    """``int`` or ``float``: the numbers ``find_boundary`` probes for the field ``name`` (one
+    number for a per-joint field: every joint); ``ScenarioError`` for a field that does not
+    exist or does not hold a number."""
+    try:
+        hint, meta = field_info(name)
+    except KeyError:
+        raise ScenarioError(f"--find-boundary {name}: no such scenario field") from None
+    options = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) is typing.Union and len(options) == 1:      # Optional[X]
+        hint = options[0]
+    if hint == tuple[float, ...]:
+        hint = float
+    if hint not in (int, float):
+        raise ScenarioError(f"--find-boundary {name}: not a numeric field ({meta['unit']}); "
+                            f"the search needs a field that holds a number")
+    return hint
+
+
+def probe_result(probe: dict, metric: str) -> str:
+    """What a probe gave: its outcome and why for a run that did not complete, else the
+    metric's value."""
+    if probe["outcome"] != "completed":
+        return probe["outcome"] + (f": {probe['reason']}" if probe["reason"] else "")
+    return f"completed, {metric} = {probe['metric']:.4g}" if metric != "diverged" else \
+        "completed"
+
+
 def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: str = "diverged",
                   threshold: float | None = None, workers: int | None = None,
                   tol: float | None = None, on_probe: Callable[[dict], None] | None = None
@@ -383,10 +548,16 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
     for ``metric = diverged``), assuming it passes at ``lo`` and fails at ``hi``.
 
     Each round probes ``workers`` points spread over the current bracket in parallel (bisection
-    for one worker), until the bracket is one apart (integer fields) or below ``tol``.
+    for one worker), until the bracket is one apart (integer fields) or below ``tol``. The
+    field must hold a number (``boundary_field``; integer fields are probed at integers,
+    ``lo`` rounded down and ``hi`` up), must not be among the sweep's fields set in every run,
+    and both ends must make valid scenarios: ``ScenarioError`` otherwise, saying why.
     """
-    hint, _ = field_info(field_name)
-    integer = hint is int
+    integer = boundary_field(field_name) is int
+    for key in sweep.overrides:
+        if _overlap(str(key), field_name):
+            raise ScenarioError(f"--set {key}: is the field --find-boundary searches "
+                                f"({field_name}), which would override it; give it one way")
     workers = max(1, workers or os.cpu_count() or 1)
     tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
     if not (math.isfinite(tol) and tol > 0) or not (math.isfinite(lo) and math.isfinite(hi)
@@ -395,6 +566,12 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
                             f"a tolerance > 0, got [{lo}, {hi}] and {tol}")
     if integer:
         tol = max(tol, 1)
+        lo, hi = int(math.floor(lo)), int(math.ceil(hi))
+    for end in (lo, hi):
+        exc = _value_error(sweep.base, sweep.overrides, field_name, end)
+        if exc is not None:
+            raise ScenarioError(f"--find-boundary {field_name}: the range end {end:g} is invalid "
+                                f"({_why(exc, sweep.base, field_name)})")
     probes: list[dict] = []
 
     def evaluate(values: list) -> list[bool]:
@@ -415,12 +592,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
             out.append(ok)
         return out
 
-    if integer:
-        lo, hi = int(math.floor(lo)), int(math.ceil(hi))
     ok_lo, ok_hi = evaluate([lo, hi])
     if not ok_lo or ok_hi:
-        why = (f"it already fails at {field_name} = {lo}" if not ok_lo else
-               f"it still passes at {field_name} = {hi}")
+        why = (f"it already fails at {field_name} = {lo} ({probe_result(probes[0], metric)})"
+               if not ok_lo else f"it still passes at {field_name} = {hi}")
         return Boundary(field_name, metric, threshold, lo if ok_lo else None,
                         hi if not ok_hi else None, tuple(probes), False,
                         f"no boundary in [{lo}, {hi}]: {why}")

@@ -1,6 +1,7 @@
 """robobs sweep: end to end, deterministic across workers, interrupt-safe; the boundary search."""
 
 import csv
+import os
 import signal
 import subprocess
 import sys
@@ -41,7 +42,10 @@ def test_a_small_sweep_end_to_end(small_sweep, tmp_path):
     out = tmp_path / "out.csv"
     p = _cli("sweep", str(small_sweep), "-o", str(out), "--workers", "2",
              "--save-recordings", str(tmp_path / "rec"), cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
+    assert p.returncode == 1, p.stderr            # 1: the invalid runs gave no result
+    assert p.stdout.startswith(f"{out}: 12 rows (") and not (tmp_path / "out.csv.partial").exists()
+    assert p.stderr.strip().endswith("robobs: 4 of 12 runs gave no result (outcome error or "
+                                     "invalid; the reason column says why)")
     rows = _rows(out)
     assert [int(r["run"]) for r in rows] == list(range(12))
     assert {r["outcome"] for r in rows} == {"completed", "diverged", "invalid"}
@@ -88,14 +92,16 @@ def test_an_interrupted_sweep_keeps_the_finished_rows(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", "sweep", str(f), "-o", str(out),
                              "--workers", "2"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+    partial = tmp_path / "long.csv.partial"      # where the rows are until the sweep ends
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not out.exists() or len(_rows(out)) < 5):
+    while time.monotonic() < deadline and (not partial.exists() or len(_rows(partial)) < 5):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted: the runs finished so far are in" in err
-    rows = _rows(out)
+    assert not out.exists()
+    rows = _rows(partial)
     assert 5 <= len(rows) < 400 and all(r["outcome"] == "completed" for r in rows)
 
 
@@ -183,3 +189,276 @@ def _crashing_scenario(job):
     if job.index == 1:
         os._exit(1)        # like a segfault: no exception, no row
     return _REAL_SCENARIO(job)
+
+
+# -- a sweep's process against dying workers, kills and interrupts, through robobs.cli.main ---
+
+#: Runs ``robobs.cli.main`` (so the CLI's own signal setup is in force) with a hook in the
+#: workers at the job index HOOK_AT: "die" (a hard crash), "kill-parent" (SIGKILL the sweep's
+#: process) or "interrupt-parent" (Ctrl-C to the sweep's process). Each worker notes its pid in
+#: PIDS. With BALLAST, every job carries 256 KiB, so that while the workers are busy the parent
+#: is still writing the next job into their pipe (more than a pipe holds): when a worker dies
+#: and the pool stops the others, that write finds no reader, every time.
+_HOOKED = """
+import dataclasses, os, signal, sys
+from robobs import cli, sweep as sw
+
+hook, at, pids = os.environ["HOOK"], int(os.environ["HOOK_AT"]), os.environ["PIDS"]
+real = sw._scenario
+
+def hooked(job):
+    open(os.path.join(pids, str(os.getpid())), "w").close()
+    if job.index == at:
+        if hook == "die":
+            os.kill(os.getpid(), signal.SIGKILL)
+        elif hook == "kill-parent":
+            os.kill(os.getppid(), signal.SIGKILL)
+        elif hook == "interrupt-parent":
+            os.kill(os.getppid(), signal.SIGINT)
+    return real(job)
+
+@dataclasses.dataclass(frozen=True)
+class BigJob(sw.Job):
+    ballast: bytes = b"x" * (256 * 1024)
+
+sw._scenario = hooked
+if os.environ.get("BALLAST"):
+    sw.Job = BigJob
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def _hooked(tmp_path, hook, at, *args, ballast=False):
+    script, pids = tmp_path / "hooked.py", tmp_path / "pids"
+    script.write_text(_HOOKED)
+    pids.mkdir(exist_ok=True)
+    env = {**os.environ, "HOOK": hook, "HOOK_AT": str(at), "PIDS": str(pids),
+           **({"BALLAST": "1"} if ballast else {})}
+    p = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=600)
+    return p, [int(f.name) for f in pids.iterdir()]
+
+
+def _seeds(tmp_path, runs, duration=1.0):
+    f = tmp_path / "seeds.yaml"
+    f.write_text(f"base: {PAPER}\nset: {{duration: {duration}}}\naxes:\n  seed: {list(range(runs))}\n")
+    return f
+
+
+def test_a_worker_that_dies_while_the_sweep_sends_it_work_leaves_a_whole_sorted_csv(tmp_path):
+    """The cause of a sweep (or pytest) that died with exit 141: when a worker dies, the pool
+    stops the others while this process is still writing work into their pipe; with SIGPIPE
+    at SIG_DFL (as ``cli.main`` used to set it) that write killed the sweep, silently, with no
+    summary and an unsorted CSV. SIGPIPE left ignored, the write fails and the sweep goes on."""
+    out = tmp_path / "out.csv"
+    p, _ = _hooked(tmp_path, "die", 2, "sweep", str(_seeds(tmp_path, 8)), "-o", str(out),
+                   "--workers", "2", ballast=True)
+    assert p.returncode == 1, (p.returncode, p.stderr)           # 1: runs without a result
+    rows = _rows(out)
+    assert [int(r["run"]) for r in rows] == list(range(8))
+    died = [r for r in rows if r["outcome"] == "error"]
+    assert died and all(r["reason"] == "a worker process died during the run" for r in died)
+    assert all(r["outcome"] in ("completed", "error") for r in rows)
+    assert p.stdout.startswith(f"{out}: 8 rows (") and "runs/s" in p.stdout
+    assert "gave no result" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "out.csv.partial").exists()
+
+
+def _ended(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_sweep_leaves_the_old_csv_and_its_partial_rows_and_no_workers(tmp_path):
+    out = tmp_path / "out.csv"
+    out.write_text("the csv of an earlier sweep\n")
+    p, pids = _hooked(tmp_path, "kill-parent", 5, "sweep", str(_seeds(tmp_path, 12)), "-o",
+                      str(out), "--workers", "2")
+    try:
+        assert p.returncode == -signal.SIGKILL
+        assert out.read_text() == "the csv of an earlier sweep\n"        # untouched
+        rows = _rows(tmp_path / "out.csv.partial")       # a CSV of the rows delivered by then
+        assert len(rows) < 12 and all(r["outcome"] == "completed" for r in rows)
+        deadline = time.monotonic() + 60     # orphaned workers end instead of waiting forever
+        while pids and time.monotonic() < deadline and not all(map(_ended, pids)):
+            time.sleep(0.2)
+        assert pids and all(map(_ended, pids))
+    finally:
+        for pid in pids:                     # on failure: the workers this test started
+            if not _ended(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_an_interrupted_sweep_leaves_its_finished_rows_sorted_in_the_partial_csv(tmp_path):
+    out = tmp_path / "out.csv"
+    out.write_text("the csv of an earlier sweep\n")
+    p, _ = _hooked(tmp_path, "interrupt-parent", 5, "sweep", str(_seeds(tmp_path, 12)), "-o",
+                   str(out), "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    partial = tmp_path / "out.csv.partial"
+    assert out.read_text() == "the csv of an earlier sweep\n"
+    rows = _rows(partial)
+    runs = [int(r["run"]) for r in rows]
+    assert runs == sorted(runs) and len(runs) < 12 and all(r["outcome"] == "completed"
+                                                            for r in rows)
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {partial} ({len(rows)} of 12 "
+        f"runs, sorted by run); {out} is unchanged")
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_cli_main_leaves_the_sigpipe_disposition_alone():
+    """SIG_DFL set by one in-process call used to stay for the whole pytest session."""
+    from robobs import cli
+
+    before = signal.getsignal(signal.SIGPIPE)
+    try:
+        assert cli.main(["check", str(PAPER)]) in (0, 1)
+        assert signal.getsignal(signal.SIGPIPE) == before == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGPIPE, before)
+
+
+@pytest.mark.parametrize("what", ["inspect", "check"])
+def test_output_into_a_closed_pipe_ends_quietly(tmp_path, what):
+    """`robobs inspect --json | head`: the reader is gone before anything is written."""
+    import robobs
+
+    if what == "inspect":
+        rec = tmp_path / "r.rrd"
+        robobs.run(robobs.load_scenario(PAPER, {"duration": 0.1}), recording=rec)
+        args = ["inspect", str(rec), "--json"]
+    else:
+        args = ["check", str(PAPER)]
+    proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", *args], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141 and err == ""
+
+
+# -- sweep input that was accepted but should not be ----------------------------------------
+
+def test_a_field_both_set_and_an_axis_is_refused(tmp_path, small_sweep):
+    p = _cli("sweep", str(small_sweep), "--set", "sensor.delay_steps=2", cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"robobs: error: {small_sweep}: --set sensor.delay_steps: is also the axis "
+        f"sensor.delay_steps, which would override it in every run; give it one way")
+    p = _cli("sweep", str(small_sweep), "--set", "sensor={noise_std: 0.1}", cwd=tmp_path)
+    assert p.returncode == 2 and "--set sensor: is also the axis sensor.delay_steps" in p.stderr
+    f = tmp_path / "both.yaml"
+    f.write_text(f"base: {PAPER}\nset: {{seed: 3}}\naxes:\n  seed: [0, 1]\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"robobs: error: {f}: set.seed: is also the axis seed, which would override it in "
+        f"every run; give it one way")
+    assert not (tmp_path / "runs").exists()
+    p = _cli("sweep", str(PAPER), "--find-boundary", "sensor.delay_steps", "--range", "0", "9",
+             "--set", "sensor.delay_steps=3", cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        "robobs: error: --set sensor.delay_steps: is the field --find-boundary searches "
+        "(sensor.delay_steps), which would override it; give it one way")
+
+
+@pytest.mark.parametrize("axes, message", [
+    ("sensor.delay_steps: [0, -1]",
+     "axes.sensor.delay_steps: -1 is invalid (must be an integer >= 0, got -1)"),
+    ("sensor.noise_std: [0.0, [0.1, -0.1]]",
+     "axes.sensor.noise_std: [0.1, -0.1] is invalid (sensor.noise_std[1]: must be a number "
+     ">= 0, got -0.1)"),
+    ("reference.type: [square, ramp]",
+     "axes.reference.type: ramp is invalid (must be one of step, square, sine, got 'ramp')"),
+])
+def test_a_grid_axis_value_invalid_for_its_field_is_refused_before_the_sweep(tmp_path, axes,
+                                                                            message):
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"base: {PAPER}\naxes:\n  {axes}\n  seed: [0, 1]\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == f"robobs: error: {f}: {message}"
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("axis, message", [
+    ("plant.payload_mass: {low: -1.0, high: 2.0}",
+     "axes.plant.payload_mass: -1.0 is invalid (must be a number > 0, got -1.0)"),
+    ("sensor.delay_steps: {low: 0, high: 3}",          # drawn as floats without integer: true
+     "axes.sensor.delay_steps: 0.0 is invalid (must be an integer, got float 0.0)"),
+    ("reference.type: {choices: [sine, ramp]}",
+     "axes.reference.type: ramp is invalid (must be one of step, square, sine, got 'ramp')"),
+])
+def test_a_random_axis_bound_invalid_for_its_field_is_refused(tmp_path, axis, message):
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"base: {PAPER}\nmode: random\nsamples: 3\naxes:\n  {axis}\n")
+    with pytest.raises(robobs_error()) as exc:
+        sw.load_sweep(f)
+    assert str(exc.value) == f"{f}: {message}"
+
+
+def test_a_sweep_of_completed_and_diverged_runs_exits_0(tmp_path):
+    f = tmp_path / "ok.yaml"
+    f.write_text(f"base: {PAPER}\nset: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, 30]\n")
+    p = _cli("sweep", str(f), "-o", str(tmp_path / "ok.csv"), "--workers", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert [r["outcome"] for r in _rows(tmp_path / "ok.csv")] == ["completed", "diverged"]
+
+
+@pytest.mark.parametrize("name", ["out.rrd", "out", "out.csv.bak"])
+def test_the_sweep_output_must_be_a_csv(tmp_path, small_sweep, name):
+    p = _cli("sweep", str(small_sweep), "-o", name, cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"robobs: error: {name}: the sweep writes a CSV: give a .csv file")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["small.yaml"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--find-boundary", "reference.type", "--range", "0", "1"],
+     "--find-boundary reference.type: not a numeric field (command shape); the search needs "
+     "a field that holds a number"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "-1", "10"],
+     "--find-boundary sensor.delay_steps: the range end -1 is invalid (must be an integer >= "
+     "0, got -1)"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "5000"],
+     "--find-boundary sensor.delay_steps: the range end 5000 is invalid (must be less than the "
+     "run's 2001 steps, got 5000)"),
+    (["--find-boundary", "sensor.counts_per_rev", "--range", "0", "64"],   # Optional[int]
+     "--find-boundary sensor.counts_per_rev: the range end 0 is invalid (must be an integer "
+     ">= 1, got 0)"),
+    (["--find-boundary", "sensor.counts_per_rev", "--range", "16", "64", "--set",
+      "sensor.resolution=0.001"],
+     "--find-boundary sensor.counts_per_rev: the range end 16 is invalid (give either "
+     "sensor.resolution or sensor.counts_per_rev, not both)"),
+])
+def test_boundary_input_errors(tmp_path, args, message):
+    p = _cli("sweep", str(PAPER), *args, cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == f"robobs: error: {message}"
+
+
+def test_boundary_probes_that_fail_say_why(tmp_path):
+    """Durations between whole control periods are invalid runs: each probe line says so."""
+    p = _cli("sweep", str(PAPER), "--find-boundary", "control_period", "--range", "0.01",
+             "0.05", "--tol", "0.03", "--set", "duration=2.0", "--workers", "2", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert ("control_period = 0.0233333: invalid: duration (from --set): must be a whole number "
+            "of control periods (0.023333333333333334 s), got 2.0 s -> fails") in p.stderr
+    assert "control_period = 0.05: diverged: joint velocity" in p.stderr
+    p = _cli("sweep", str(PAPER), "--find-boundary", "control_period", "--range", "0.05",
+             "0.1", "--set", "duration=2.0", "--workers", "2", cwd=tmp_path)
+    assert p.returncode == 1 and p.stdout.startswith(
+        "control_period: no boundary in [0.05, 0.1]: it already fails at control_period = 0.05 "
+        "(diverged: joint velocity")
+
+
+def test_sweep_help_describes_the_file_and_every_option():
+    from robobs import cli
+
+    sub = next(a for a in cli._parser()._actions if a.dest == "command").choices["sweep"]
+    text = sub.format_help()
+    for key in ("base:", "set:", "mode:", "samples:", "seed:", "axes:", "{low: x, high: y}",
+                "{choices: [a, b, ...]}", "OUT.csv.partial"):
+        assert key in text, key
+    assert ", ".join(sw.BOUNDARY_METRICS) in " ".join(text.split())
+    assert all(a.help for a in sub._actions), [a.dest for a in sub._actions if not a.help]
