@@ -229,13 +229,19 @@ sys.exit(cli.main(sys.argv[1:]))
 
 
 def _hooked(tmp_path, hook, at, *args, ballast=False):
+    """(the finished process with its stdout and stderr, the pids of its workers). Its output
+    goes to files: workers left behind must not keep a pipe, and this wait, open."""
     script, pids = tmp_path / "hooked.py", tmp_path / "pids"
     script.write_text(_HOOKED)
     pids.mkdir(exist_ok=True)
     env = {**os.environ, "HOOK": hook, "HOOK_AT": str(at), "PIDS": str(pids),
            **({"BALLAST": "1"} if ballast else {})}
-    p = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env,
-                       capture_output=True, text=True, timeout=600)
+    with open(tmp_path / "stdout", "w+") as out, open(tmp_path / "stderr", "w+") as err:
+        p = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env,
+                           stdout=out, stderr=err, timeout=600)
+        out.seek(0)
+        err.seek(0)
+        p.stdout, p.stderr = out.read(), err.read()
     return p, [int(f.name) for f in pids.iterdir()]
 
 
