@@ -45,6 +45,11 @@ class ScenarioError(ValueError):
     """A scenario is invalid. The message is one line: file, field, what is allowed."""
 
 
+class CrossFieldError(ScenarioError):
+    """Fields valid each on its own are invalid together (e.g. a delay longer than the run):
+    the checks of ``_check_whole``."""
+
+
 class YamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats (``1e-3`` and ``1.0e6`` are numbers, not
     strings as in YAML 1.1) and an error on a key given twice in one mapping."""
@@ -359,7 +364,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     parser = _Parser(label, path.parent, set_keys)
     scenario = parser.build(Scenario, raw, "")
     scenario = dataclasses.replace(scenario, source=path)
-    _check_whole(scenario, parser)
+    try:
+        _check_whole(scenario, parser)
+    except ScenarioError as exc:
+        raise CrossFieldError(str(exc)) from None
     return scenario
 
 

@@ -36,8 +36,8 @@ from typing import Any, Callable
 import numpy as np
 
 from . import metrics
-from .scenario import JOINTS, Scenario, ScenarioError, broadcast, field_info, load_scenario, \
-    read_yaml_mapping
+from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, broadcast, field_info, \
+    load_scenario, read_yaml_mapping
 
 #: inspect metrics in the CSV, per joint where they have one value per joint
 METRIC_COLUMNS = ("tracking_rms_rad", "tracking_max_rad", "theta_hat_final_kg",
@@ -171,7 +171,7 @@ def _check_axis(label: str, base: Path, overrides: dict, key: str, spec: Any) ->
     """``ScenarioError`` if a value of the axis ``key`` (a grid list, or a random axis's bounds
     and choices, as drawn) is invalid for its field: ``base`` with ``overrides`` and that value
     fails the scenario's own validation (``load_scenario``). A value that fails only in
-    combination with other fields (``scenario._check_whole``, e.g. a delay longer than the run)
+    combination with other fields (``scenario.CrossFieldError``, e.g. a delay longer than the run)
     is left to the runs, as rows with outcome ``invalid``: another axis may change those
     fields."""
     if isinstance(spec, list):
@@ -183,7 +183,7 @@ def _check_axis(label: str, base: Path, overrides: dict, key: str, spec: Any) ->
         values = [kind(spec["low"]), kind(spec["high"])]
     for value in values:
         exc = _value_error(base, overrides, key, value)
-        if exc is not None and not _across_fields(exc):
+        if exc is not None and not isinstance(exc, CrossFieldError):
             raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid "
                                 f"({_why(exc, base, key)})")
 
@@ -207,11 +207,6 @@ def _why(exc: ScenarioError, base: Path, key: str) -> str:
     if name == key:
         return rest
     return f"{name}: {rest}" if _overlap(name.split("[", 1)[0], key) else text
-
-
-def _across_fields(exc: ScenarioError) -> bool:
-    """Whether the check that failed is one of the scenario's checks across fields."""
-    return any(frame.name == "_check_whole" for frame in traceback.extract_tb(exc.__traceback__))
 
 
 def _overlap(a: str, b: str) -> bool:
