@@ -397,8 +397,7 @@ def cmd_sweep(args) -> int:
         raise ScenarioError(f"{label}: axes: required for a sweep (a scenario file is only "
                             f"accepted with --find-boundary)")
     out = args.output or Path("runs") / f"{spec.name}.csv"
-    if out.suffix.lower() != ".csv":
-        raise RecordingError(f"{out}: the sweep writes a CSV: give a .csv file")
+    check_output(out, ".csv", "the sweep's CSV", (args.sweep, spec.base))
     runs = spec.runs()
     progress = sw.Progress(len(runs))
     workers = args.workers or os.cpu_count() or 1
@@ -410,9 +409,7 @@ def cmd_sweep(args) -> int:
         except OSError as exc:
             raise RecordingError(f"{target}: cannot write {what} there ({exc.strerror})") \
                 from None
-    if out.is_dir():
-        raise RecordingError(f"{out}: is a directory; the sweep writes a CSV file")
-    partial = sw.partial_path(out)
+    partial = partial_path(out)
     print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out} "
           f"(rows in {partial.name} until the end)", file=sys.stderr)
     try:

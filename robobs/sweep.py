@@ -36,6 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import metrics
+from .outputs import PartialFile
 from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, broadcast, field_info, \
     load_scenario, read_yaml_mapping
 
@@ -396,9 +397,10 @@ def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
               recordings: Path | None = None, progress: "Progress | None" = None) -> list[dict]:
     """Run every run of ``sweep`` into the CSV ``out``: rows are appended to
-    ``partial_path(out)`` as they finish; at the end they are sorted by run and that file
-    replaces ``out`` in one step. On an exception (``KeyboardInterrupt`` included) the rows
-    finished so far are left sorted in ``partial_path(out)`` and ``out`` is untouched."""
+    ``outputs.partial_path(out)`` as they finish (locked: a second sweep given the same
+    output is refused); at the end they are sorted by run and written onto ``out`` in one
+    step. On an exception (``KeyboardInterrupt`` included) the rows finished so far are left
+    sorted in the partial file and ``out`` is untouched."""
     workers = workers or os.cpu_count() or 1
     runs = sweep.runs()
     if recordings is not None:
@@ -408,11 +410,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
             for k, values in enumerate(runs)]
     cols = columns(list(sweep.axes))
     rows: list[dict] = []
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = partial_path(out)
-    f = open(partial, "w", newline="")
+    part = PartialFile(out, "the sweep's CSV", mkdir=True)   # locked: one writer of out
     try:
-        with f:
+        with open(part.path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
             writer.writeheader()
 
@@ -427,19 +427,15 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
     except BaseException:
         rows.sort(key=lambda r: r["run"])
         try:
-            _write_sorted(partial, cols, rows)
+            _write_sorted(part.path, cols, rows)
         except OSError:            # the unsorted rows stay: the first error is the one to see
             pass
+        part.release()
         raise
     rows.sort(key=lambda r: r["run"])
-    _write_sorted(partial, cols, rows)
-    os.replace(partial, out)
+    _write_sorted(out, cols, rows)
+    part.discard()
     return rows
-
-
-def partial_path(out: Path) -> Path:
-    """Where a sweep writes the CSV ``out`` until it has every row: ``OUT.partial``."""
-    return out.with_name(out.name + ".partial")
 
 
 def _write_sorted(out: Path, cols: list[str], rows: list[dict]) -> None:

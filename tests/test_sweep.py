@@ -416,8 +416,28 @@ def test_a_sweep_of_completed_and_diverged_runs_exits_0(tmp_path):
 def test_the_sweep_output_must_be_a_csv(tmp_path, small_sweep, name):
     p = _cli("sweep", str(small_sweep), "-o", name, cwd=tmp_path)
     assert p.returncode == 2 and p.stderr.strip() == (
-        f"robobs: error: {name}: the sweep writes a CSV: give a .csv file")
+        f"robobs: error: {name}: the sweep's CSV must be a .csv file")
     assert sorted(x.name for x in tmp_path.iterdir()) == ["small.yaml"]
+
+
+def test_the_sweep_output_is_not_its_input_and_has_one_writer(tmp_path, small_sweep):
+    """A CSV named like the sweep file (through a link) is refused; while a sweep writes its
+    OUT.csv.partial (locked), a second sweep given the same output is refused."""
+    from robobs.outputs import PartialFile
+
+    link = tmp_path / "small.csv"
+    link.symlink_to(small_sweep)
+    p = _cli("sweep", str(small_sweep), "-o", str(link), cwd=tmp_path)
+    assert p.returncode == 2 and "an input of this command" in p.stderr
+    assert small_sweep.read_text().lstrip().startswith("base:")
+    out = tmp_path / "busy.csv"
+    held = PartialFile(out, "the sweep's CSV")          # as a running sweep holds it
+    try:
+        p = _cli("sweep", str(small_sweep), "-o", str(out), cwd=tmp_path)
+        assert p.returncode == 2 and "another robobs process is writing it now" in p.stderr
+        assert not out.exists()
+    finally:
+        held.release()
 
 
 @pytest.mark.parametrize("args, message", [
