@@ -36,7 +36,7 @@ from .export import write_csv
 from .outputs import check_output, default_output, partial_path
 from .readback import RecordingData, RecordingError, read_recording
 from .runner import ORACLES, Outcome, RunInterrupted, run
-from .scenario import ScenarioError, load_scenario, parse_yaml
+from .scenario import ScenarioError, excerpt, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130                    # 128 + SIGINT, as a shell reports Ctrl-C
@@ -152,8 +152,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def parse_overrides(items: list[str], label: str) -> dict:
     """``KEY=VALUE`` strings to a dict, each value parsed as YAML."""
-    from .scenario import excerpt
-
     out = {}
     for item in items:
         key, sep, text = item.partition("=")
@@ -162,7 +160,8 @@ def parse_overrides(items: list[str], label: str) -> dict:
                                 f"KEY=VALUE, e.g. sensor.delay_steps=2")
         try:
             out[key.strip()] = parse_yaml(text)
-        except (yaml.YAMLError, ValueError):      # ValueError: an int of > 4300 digits
+        except (yaml.YAMLError, ValueError, RecursionError):   # an int of > 4300 digits, or
+                                                                # a value nested too deeply
             raise ScenarioError(f"{label}: --set {excerpt(key.strip())}: the value "
                                 f"{excerpt(text, quoted=True)} is not valid YAML") from None
     return out
@@ -187,16 +186,7 @@ def cmd_run(args) -> int:
     args.after = check_after(args.after, scenario.duration, str(args.scenario))
     out = args.output or default_output(Path("runs"), scenario.name, overrides, ".rrd")
     check_output(out, ".rrd", "the recording", (args.scenario, scenario.plant.model))
-    try:
-        result = run(scenario, recording=out, overrides=overrides)
-    except RunInterrupted as exc:
-        where = "before the first step" if exc.time is None else f"at t = {exc.time:.2f} s"
-        print(f"robobs: interrupted {where}; partial recording in {exc.recording}",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except KeyboardInterrupt:             # before the run started, or after it ended
-        print("robobs: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    result = run(scenario, recording=out, overrides=overrides)   # Ctrl-C: see _command
     t, s = result.time, result.signals
     if scenario.controller.type in ORACLES:
         print(f"ORACLE baseline: {scenario.controller.type} is given the true velocity and "
@@ -618,6 +608,15 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + getattr(signal, "SIGPIPE", 13)   # as if killed by SIGPIPE
 
 
+def _interrupted_text(exc: KeyboardInterrupt) -> str:
+    """What Ctrl-C stopped: a run (``RunInterrupted``: when, and where its recording is)."""
+    if not isinstance(exc, RunInterrupted):
+        return "interrupted"
+    where = "before the first step" if exc.time is None else f"at t = {exc.time:.2f} s"
+    return f"interrupted {where}" + (f"; partial recording in {exc.recording}"
+                                     if exc.recording else "")
+
+
 def _command(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
@@ -630,6 +629,13 @@ def _command(argv: list[str] | None) -> int:
         return EXIT_BAD_INPUT
     except BrokenPipeError:        # not a bug: main ends quietly
         raise
+    except KeyboardInterrupt as exc:   # Ctrl-C, in any command: one line, exit 130
+        print(f"robobs: {_interrupted_text(exc)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:         # the file system refused (a name too long, a full disk, no
+        name = f"{excerpt(exc.filename)}: " if exc.filename else ""      # permission): input
+        print(f"robobs: error: {name}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except Exception:  # a bug, not bad input and not a divergence: say so, with the traceback
         traceback.print_exc()
         print("robobs: internal error (please report it with the traceback above)",

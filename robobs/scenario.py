@@ -35,6 +35,7 @@ Vector = tuple[float, ...]
 MAX_STEPS = 10_000_000          # control steps in one run (about 2 GB of signals)
 MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
 MIN_AUTO_SUBSTEPS = 2           # physics_substeps: auto never takes fewer
+MAX_NAME = 100                  # characters in a run name (file names stay within the OS's)
 MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
 EXCERPT = 60                    # characters: no message quotes more of a value or a file
 
@@ -391,11 +392,14 @@ def read_yaml_mapping(path: Path, what: str) -> dict:
         text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError(f"{label}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{label}: is a directory, not a YAML file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
     try:
         raw = parse_yaml(text)
-    except (yaml.YAMLError, ValueError) as exc:    # ValueError: an int of > 4300 digits
+    except (yaml.YAMLError, ValueError, RecursionError) as exc:   # an int of > 4300 digits,
+        raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None   # nested too deep
         raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{label}: {what}, got {_kind(raw)}")
@@ -406,6 +410,8 @@ def yaml_problem(exc: Exception) -> str:
     """What is wrong with a YAML text, on one short line (never the text itself)."""
     mark = getattr(exc, "problem_mark", None)
     where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    if isinstance(exc, RecursionError):
+        return "YAML error: nested too deeply to read"
     if not isinstance(exc, yaml.YAMLError):
         return f"YAML error: {excerpt(exc, 2 * EXCERPT)}"
     problem = excerpt(getattr(exc, "problem", None) or "invalid YAML", 2 * EXCERPT)
@@ -613,6 +619,9 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if not _NAME.fullmatch(s.name):
         parser.fail("name", f"must be a file-name-safe word (letters, digits, _ . -, not "
                             f"starting with . or -), got {excerpt(s.name, quoted=True)}")
+    if len(s.name) > MAX_NAME:
+        parser.fail("name", f"must be at most {MAX_NAME} characters (it names the recording "
+                            f"file), got {len(s.name)}")
     n = s.duration / s.control_period
     if not math.isfinite(n) or n > MAX_STEPS:
         parser.fail("duration", f"must be at most {MAX_STEPS} control periods, got "
@@ -648,10 +657,17 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if s.reference.type in ("square", "sine") and s.reference.period is None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
     dt = s.control_period
-    if s.reference.type in ("square", "sine") and s.reference.period < 2 * dt * (1 - 1e-9):
+    # sampled every dt, a square needs at least two samples a period and a sine more than two
+    # (at exactly two it is sampled at its zeros: a constant command)
+    if s.reference.type == "square" and s.reference.period < 2 * dt * (1 - 1e-9):
         parser.fail("reference.period", f"must be at least two control periods ({2 * dt:g} "
                                         f"s): sampled every {dt:g} s a shorter one aliases (to "
                                         f"a constant or slower command), got "
+                                        f"{s.reference.period:g} s")
+    if s.reference.type == "sine" and s.reference.period <= 2 * dt * (1 + 1e-9):
+        parser.fail("reference.period", f"must be more than two control periods ({2 * dt:g} "
+                                        f"s) for a sine: sampled every {dt:g} s one of at most "
+                                        f"that aliases (to a constant or slower command), got "
                                         f"{s.reference.period:g} s")
     last = (s.steps - 1) * dt + 1e-9 * dt        # the loop applies an event at t >= time
     for k, e in enumerate(s.events):

@@ -218,3 +218,39 @@ def test_the_license_is_an_spdx_string():
     assert meta["project"]["license"] == "MIT"
     [setuptools] = [r for r in meta["build-system"]["requires"] if r.startswith("setuptools")]
     assert int(re.fullmatch(r"setuptools>=(\d+)", setuptools).group(1)) >= 77
+
+
+def test_file_system_refusals_and_deep_nesting_are_bad_input_not_bugs(tmp_path):
+    """A file name the OS refuses (too long) and a --set value nested a thousand deep: exit 2
+    with one line, never an internal error (exit 3) with a traceback."""
+    long_out = "x" * 300 + ".rrd"
+    for args in (["run", str(PAPER), "-o", long_out],
+                 ["run", str(PAPER), "--set", "sensor.delay_steps=" + "[" * 1000]):
+        p = subprocess.run([sys.executable, "-m", "robobs", *args], cwd=tmp_path,
+                           capture_output=True, text=True)
+        assert p.returncode == 2, (args[-1][:20], p.stderr)
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("robobs: error: ") and len(lines[0]) < 200
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys):
+    """Ctrl-C inside a run of compare-controllers or check (``RunInterrupted``), or anywhere
+    else (a plain ``KeyboardInterrupt``): one line and 130, as for ``run``."""
+    from robobs import cli
+    from robobs.runner import RunInterrupted
+
+    def interrupted_run(*args, **kwargs):
+        raise RunInterrupted(7, 0.06, None)
+
+    monkeypatch.setattr(cli, "run", interrupted_run)
+    assert cli.main(["compare-controllers", str(PAPER), "--controllers", "pd_gravity",
+                     "--set", "duration=0.1"]) == 130
+    assert capsys.readouterr().err == "robobs: interrupted at t = 0.06 s\n"
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "read_recording", interrupt)
+    assert cli.main(["inspect", "whatever.rrd"]) == 130
+    assert capsys.readouterr().err == "robobs: interrupted\n"

@@ -68,6 +68,15 @@ CASES = {
                                  "reference.period: must be at least two control periods (0.02 "
                                  "s): sampled every 0.01 s a shorter one aliases (to a constant "
                                  "or slower command), got 0.015 s"),
+    "sine at two samples a period": (_with("reference", {"type": "sine", "amplitude": [1, 1],
+                                                         "period": 0.02, "filter_pole": 2.0}),
+                                     "reference.period: must be more than two control periods "
+                                     "(0.02 s) for a sine: sampled every 0.01 s one of at most "
+                                     "that aliases (to a constant or slower command), got "
+                                     "0.02 s"),
+    "name too long": (_with("name", "n" * 101),
+                      "name: must be at most 100 characters (it names the recording file), "
+                      "got 101"),
     "non-positive period": (_with("control_period", 0),
                             "control_period: must be a number > 0, got 0.0"),
     "non-positive reference period": (_with("reference.period", -10),
@@ -348,6 +357,11 @@ def test_boundary_values_of_the_new_checks_are_accepted():
     assert r["truth/payload_mass"][-1, 0] == 2.0          # applied at the last step
     # a step command has no period to alias: its period is not checked
     robobs.load_scenario(PAPER, {"reference.type": "step", "reference.period": 0.001})
+    # a sine just over two samples a period is a (fast) command, not a constant one
+    r = robobs.run(robobs.load_scenario(PAPER, {"duration": 0.5, "reference.type": "sine",
+                                                "reference.period": 0.025}))
+    assert abs(r["reference/q"]).max() > 1e-3
+    assert robobs.load_scenario(PAPER, {"name": "n" * 100}).name == "n" * 100
 
 
 # -- messages: the including file, no file echoed, a changed controller type -----------------
