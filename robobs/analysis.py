@@ -17,26 +17,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from .nominal import NominalModel
 from .scenario import Controller
 
 
 def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:
-    """V of (30) for rows [lo, hi) of the recorded signals."""
+    """V of (30) for rows [lo, hi) of the recorded signals; ``known_arm``: the controller's
+    model with the true payload in it, the closed form of (38) (``arm.TwoLinkArm``) or a
+    ``nominal.NominalModel`` (n joints)."""
     if not isinstance(spec, Controller):
         return np.full(hi - lo, np.nan)
     q, qdot = signals["truth/q"][lo:hi], signals["truth/qdot"][lo:hi]
     m2 = signals["truth/payload_mass"][lo:hi, 0]
     qd, qdot_d = signals["reference/q"][lo:hi], signals["reference/qdot"][lo:hi]
     v_hat, theta_hat = signals["observer/qdot_hat"][lo:hi], signals["observer/theta_hat"][lo:hi, 0]
-    a = np.asarray(spec.C1) + np.asarray(spec.d[:2])          # C1 + D1
+    n = q.shape[1]
+    a = np.asarray(spec.C1) + np.asarray(spec.d[:n])          # C1 + D1
     z1 = q - qd
     z2 = v_hat - (-a * z1 + qdot_d)
     e = qdot - v_hat
     arm = known_arm
-    c2 = np.cos(q[:, 1])
-    m22 = m2 * arm.l2 ** 2
-    m12 = m22 + m2 * arm.l1 * arm.l2 * c2
-    m11 = m22 + 2 * m2 * arm.l1 * arm.l2 * c2 + (arm.m1 + m2) * arm.l1 ** 2   # eq. (38)
-    quad = m11 * e[:, 0] ** 2 + 2 * m12 * e[:, 0] * e[:, 1] + m22 * e[:, 1] ** 2
+    if isinstance(arm, NominalModel):                         # x1_tilde^T M(q) x1_tilde
+        quad = np.array([e[i] @ arm.dynamics(q[i], np.zeros(n)).inertia([m2[i]]) @ e[i]
+                         for i in range(len(q))]).reshape(len(q))
+    else:
+        c2 = np.cos(q[:, 1])
+        m22 = m2 * arm.l2 ** 2
+        m12 = m22 + m2 * arm.l1 * arm.l2 * c2
+        m11 = m22 + 2 * m2 * arm.l1 * arm.l2 * c2 + (arm.m1 + m2) * arm.l1 ** 2   # eq. (38)
+        quad = m11 * e[:, 0] ** 2 + 2 * m12 * e[:, 0] * e[:, 1] + m22 * e[:, 1] ** 2
     theta_term = (m2 - theta_hat) ** 2 / spec.Gamma if spec.Gamma > 0 else 0.0
     return 0.5 * ((z1 ** 2).sum(axis=1) + (z2 ** 2).sum(axis=1) + quad + theta_term)

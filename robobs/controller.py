@@ -91,9 +91,13 @@ class ObserverBackstepping:
 
 
 def make_controller(spec: ControllerSpec, dt: float) -> Controller:
-    """The controller named by ``spec.type``, from its spec and the control period only."""
+    """The controller named by ``spec.type``, from its spec and the control period only; the
+    observer-backstepping controller with a ``model`` is ``model_controller``'s n-joint one."""
     from . import baselines
 
+    if getattr(spec, "model", None) is not None:     # the controller's model from MuJoCo
+        from .model_controller import ModelObserverBackstepping
+        return ModelObserverBackstepping(spec, dt)
     kinds = {"observer_backstepping": ObserverBackstepping,
              "pd_gravity": baselines.PDGravityController,
              "erlic_lu_pd": baselines.ErlicLuPDController,

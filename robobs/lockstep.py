@@ -53,8 +53,10 @@ def batches(items: list, key) -> list[list]:
 
 
 def batchable(scenario: Scenario) -> bool:
-    """Whether ``run_batch`` can run ``scenario`` (the observer-backstepping controller)."""
-    return isinstance(scenario.controller, Controller)
+    """Whether ``run_batch`` can run ``scenario``: the observer-backstepping controller with
+    the closed form of (38) (``known``), on a two-joint arm."""
+    return (isinstance(scenario.controller, Controller) and scenario.controller.known is not None
+            and scenario.controller.model is None and len(scenario.plant.q0) == 2)
 
 
 def _column(values) -> np.ndarray:

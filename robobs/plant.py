@@ -69,6 +69,64 @@ def _compiled(path: str, mtime_ns: int, size: int) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(path)
 
 
+def arm_model(path, payload_body: str, where: str) -> mujoco.MjModel:
+    """The compiled MJCF at ``path`` (shared: copy it before changing it), checked to be an arm
+    the plant takes (``arm_misfit``); ``ScenarioError`` in one line, prefixed by ``where``,
+    if MuJoCo cannot load it or it does not fit."""
+    try:
+        m = _compiled(*_file_key(path))
+    except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
+        lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
+        text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
+        raise ScenarioError(f"{where}: MuJoCo cannot load {path}: "
+                            f"{text[:300] + '...' if len(text) > 300 else text}") from None
+    misfit = arm_misfit(m, payload_body)
+    if misfit is not None:
+        raise ScenarioError(f"{where}: {os.path.basename(path)}: {misfit}")
+    return m
+
+
+def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
+    """What keeps ``m`` from being a plant, in a few words, or None: every joint a hinge or
+    slide, driven by exactly one motor (gear 1, unit gain, no bias, no ctrl limits) and read by
+    exactly one ``jointpos`` sensor, and a body named ``payload_body``."""
+    name = lambda kind, i: mujoco.mj_id2name(m, kind, i) or str(i)          # noqa: E731
+    joint = lambda j: name(mujoco.mjtObj.mjOBJ_JOINT, j)                     # noqa: E731
+    if m.njnt == 0:
+        return "the model has no joints"
+    for j in range(m.njnt):
+        kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
+        if kind not in ("hinge", "slide"):
+            return f"joint '{joint(j)}' is a {kind} joint; the plant takes hinge and slide joints"
+    for j in range(m.njnt):
+        motors = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                  and m.actuator_trnid[a, 0] == j]
+        sensors = [k for k in range(m.nsensor)
+                   if m.sensor_type[k] == mujoco.mjtSensor.mjSENS_JOINTPOS
+                   and m.sensor_objid[k] == j]
+        if len(motors) != 1:
+            return f"joint '{joint(j)}' has {len(motors) or 'no'} motor{'s' * (len(motors) > 1)}"
+        if len(sensors) != 1:
+            return (f"joint '{joint(j)}' has {len(sensors) or 'no'} jointpos "
+                    f"sensor{'s' * (len(sensors) > 1)}")
+    for a in range(m.nu):
+        act = f"actuator '{name(mujoco.mjtObj.mjOBJ_ACTUATOR, a)}'"
+        if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            return f"{act} does not drive a joint"
+        if m.actuator_gear[a, 0] != 1 or m.actuator_gear[a, 1:].any():
+            return f"{act} has gear {m.actuator_gear[a, 0]:g}, the plant needs gear 1"
+        if (m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_NONE or m.actuator_gainprm[a, 0] != 1
+                or m.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED
+                or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE
+                or m.actuator_biasprm[a].any()):
+            return f"{act} is not a torque motor (unit gain, no bias, no dynamics)"
+        if m.actuator_ctrllimited[a]:
+            return f"{act} has ctrl limits; the plant needs unlimited motors"
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, payload_body) < 0:
+        return f"the model has no body named '{payload_body}' (plant.payload_body)"
+    return None
+
+
 class PlantError(RuntimeError):
     """The physics can no longer be trusted (a MuJoCo warning fired)."""
 
@@ -83,44 +141,31 @@ class Truth:
 
 
 class MujocoPlant:
-    """The two-link arm of ``scenario.plant.model`` in MuJoCo."""
+    """The arm of ``scenario.plant.model`` in MuJoCo: n joints (``arm_misfit``), tau and the
+    measurement in the model's joint order."""
 
     def __init__(self, scenario: Scenario):
         spec = scenario.plant
         where = f"{scenario.source}: plant.model"
-        try:
-            self.model = copy.copy(_compiled(*_file_key(spec.model)))   # the plant's own copy
-        except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
-            lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
-            text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
-            raise ScenarioError(f"{where}: MuJoCo cannot load {spec.model}: "
-                                f"{text[:300] + '...' if len(text) > 300 else text}") from None
-        m = self.model
-        if m.nq != 2 or m.nv != 2 or m.nu != 2:
-            raise ScenarioError(f"{where}: expected a two-joint arm with two actuators, got "
-                                f"nq={m.nq}, nu={m.nu}")
-        try:
-            self._payload = m.body("payload").id
-        except KeyError:
-            raise ScenarioError(f"{where}: the model has no body named 'payload'") from None
-        sensors = [i for i in range(m.nsensor)
-                   if m.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS]
-        if len(sensors) != 2:
-            raise ScenarioError(f"{where}: expected two jointpos sensors, got {len(sensors)}")
-        # tau[k] must be the torque on the joint that position sensor k reads
-        motors_ok = (list(m.actuator_trntype) == [mujoco.mjtTrn.mjTRN_JOINT] * 2
-                     and list(m.actuator_trnid[:, 0]) == list(m.sensor_objid[sensors])
-                     and np.all(m.actuator_gear[:, 0] == 1) and not m.actuator_gear[:, 1:].any()
-                     and np.all(m.actuator_gainprm[:, 0] == 1)
-                     and not m.actuator_biasprm.any() and not m.actuator_ctrllimited.any())
-        if not motors_ok:
-            raise ScenarioError(f"{where}: expected two unlimited motors with gear 1 on the "
-                                f"sensed joints, in sensor order")
+        self.model = m = copy.copy(arm_model(spec.model, spec.payload_body, where))  # its own
+        n = m.njnt
+        if len(spec.q0) != n:          # a scenario built for another model (load_scenario checks)
+            raise ScenarioError(f"{where}: the model {spec.model.name} has {n} joints, the "
+                                f"scenario's per-joint fields {len(spec.q0)}")
+        self._payload = m.body(spec.payload_body).id
+        inertia, mass = m.body_inertia[self._payload], m.body_mass[self._payload]
+        self._inertia_per_kg = inertia / mass if mass > 0 else np.zeros(3)   # scales with mass
+        # joint k (the model's order): its sensor, and the actuator tau[k] drives
+        self._sensors = [next(i for i in range(m.nsensor)
+                              if m.sensor_type[i] == mujoco.mjtSensor.mjSENS_JOINTPOS
+                              and m.sensor_objid[i] == j) for j in range(n)]
+        self._motors = [next(a for a in range(m.nu) if m.actuator_trnid[a, 0] == j)
+                        for j in range(n)]
+        self._in_order = self._motors == list(range(m.nu))
         # A jointpos sensor of a hinge reads qpos at its joint's address: read it there, exactly,
         # without paying for mj_forward (after mj_step sensordata lags one substep behind).
-        self._sensors = sensors
-        self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[sensors]].copy()
-        self.joint_names = tuple(m.joint(int(j)).name for j in m.sensor_objid[sensors])
+        self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[self._sensors]].copy()
+        self.joint_names = tuple(m.joint(j).name or f"joint{j}" for j in range(n))
         m.opt.timestep = scenario.physics_timestep
         if spec.integrator is not None:
             m.opt.integrator = _INTEGRATORS[spec.integrator]
@@ -140,7 +185,7 @@ class MujocoPlant:
         d.qvel[:] = spec.qdot0
         mujoco.mj_forward(m, d)
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
-        self._a1, self._a2 = (int(a) for a in self._sensor_qpos)
+        self._adr = [int(a) for a in self._sensor_qpos]
         self._warning_counts = d.warning.number                       # a view, kept current
         self._warnings = self._warning_counts.tolist()
         #: the step-doubling error control of ``physics_substeps: auto`` (None for a number)
@@ -155,8 +200,8 @@ class MujocoPlant:
         self.torque_limit = None
         if spec.torque_limit is not None:
             self.torque_limit = tuple(float(x) for x in spec.torque_limit)
-            m.actuator_forcelimited[:] = 1
-            m.actuator_forcerange[:] = [[-x, x] for x in self.torque_limit]
+            m.actuator_forcelimited[self._motors] = 1
+            m.actuator_forcerange[self._motors] = [[-x, x] for x in self.torque_limit]
         for k, j in enumerate(joints):
             dof = m.jnt_dofadr[j]
             m.dof_damping[dof] += spec.joint_damping[k]
@@ -165,7 +210,7 @@ class MujocoPlant:
                 body = m.jnt_bodyid[j]
                 m.body_inertia[body] = np.maximum(m.body_inertia[body], spec.link_inertia[k])
 
-    def applied(self, tau) -> tuple[float, float]:
+    def applied(self, tau) -> tuple[float, ...]:
         """The torque MuJoCo applies for the command ``tau``: clipped to the actuator force
         range (ground truth, for the logger)."""
         if self.torque_limit is None:
@@ -175,19 +220,19 @@ class MujocoPlant:
     def set_payload_mass(self, mass: float) -> None:
         """Change the true tip mass m2 (kg); takes effect at the next step.
 
-        The payload stays a point mass: its inertia about its centre is set to zero.
+        The payload's inertia scales with its mass (the MJCF's per kg): a point mass stays one.
         """
         m = self.model
         m.body_mass[self._payload] = self._payload_mass = float(mass)
-        m.body_inertia[self._payload] = 0.0
+        m.body_inertia[self._payload] = self._payload_mass * self._inertia_per_kg
         # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
         # overwrite the plant's qpos with qpos0.
         mujoco.mj_setConst(m, self._scratch if self._scratch is not None else mujoco.MjData(m))
 
-    def measure(self) -> tuple[float, float]:
+    def measure(self) -> tuple[float, ...]:
         """Joint positions, rad: what the position sensors see now."""
         qpos = self._qpos.tolist()
-        return qpos[self._a1], qpos[self._a2]
+        return tuple(qpos[a] for a in self._adr)
 
     @property
     def payload_mass(self) -> float:
@@ -212,12 +257,14 @@ class MujocoPlant:
     def step(self, tau) -> None:
         """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps, or
         as many as the error control chooses (``auto``)."""
-        ctrl = self._ctrl
-        ctrl[0], ctrl[1] = tau
+        if self._in_order:
+            self._ctrl[:] = tau
+        else:
+            self._ctrl[self._motors] = tau
         if self.error_control is None:
             mujoco.mj_step(self.model, self.data, self.substeps)
         else:
-            self.error_control.step(max(abs(tau[0]), abs(tau[1])))
+            self.error_control.step(max(abs(t) for t in tau))
             self.substeps = self.error_control.substeps
         counts = self._warning_counts.tolist()
         if counts != self._warnings:

@@ -116,7 +116,8 @@ def read_recording(path: str | Path) -> RecordingData:
     n = min(len(sorted_parts[p][0]) if p in sorted_parts else 0 for p, _ in SIGNALS)
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0), None)
     step_ref, time_ref, _ = next(iter(sorted_parts.values()), empty)
-    signals = {p: (sorted_parts[p][2][:n] if p in sorted_parts else np.zeros((0, w or 2)))
+    joints = sorted_parts["truth/q"][2].shape[1] if "truth/q" in sorted_parts else 2
+    signals = {p: (sorted_parts[p][2][:n] if p in sorted_parts else np.zeros((0, w or joints)))
                for p, w in SIGNALS}
     return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete)
 

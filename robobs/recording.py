@@ -90,10 +90,10 @@ class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 
     def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
-                 joint_names: tuple[str, ...], run_info: dict):
+                 joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload"):
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
-        self._scene = ArmScene(model_path)
+        self._scene = ArmScene(model_path, payload_body)
         # before any Rerun stream exists, so a bad path leaves nothing behind
         self._file = PartialFile(self.path, "the recording", mkdir=True)
         self.partial = self._file.path

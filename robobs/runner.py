@@ -33,6 +33,7 @@ from . import __version__, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
+from .nominal import NominalModel
 from .plant import MujocoPlant, PlantError, captured_warnings
 from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Scenario
@@ -161,7 +162,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
                             model_path=scenario.plant.model, joint_names=plant.joint_names,
-                            run_info=_run_info(scenario, plant, overrides))
+                            run_info=_run_info(scenario, plant, overrides),
+                            payload_body=scenario.plant.payload_body)
     events: list[Event] = []
 
     def event(step: int, text: str, level: str = "INFO") -> None:
@@ -200,7 +202,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                 raise Diverged(i, step_failure(exc, None, theta_hat, bounds)) from None
             sig = controller.signals()
             theta_hat = sig["observer/theta_hat"][0]
-            if not (abs(tau[0]) <= max_tau and abs(tau[1]) <= max_tau) or \
+            if not all(abs(t) <= max_tau for t in tau) or \
                     abs(theta_hat) > max_theta:   # a NaN theta_hat: a controller without one
                 raise Diverged(i, step_failure(None, tau, theta_hat, bounds))
             applied = plant.applied(tau)
@@ -225,8 +227,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
             except PlantError as exc:
                 raise Diverged(i + 1, str(exc)) from None
             q, qdot = plant.truth_state()
-            if not (abs(qdot[0]) <= max_v and abs(qdot[1]) <= max_v
-                    and math.isfinite(q[0]) and math.isfinite(q[1])):
+            if not (all(abs(v) <= max_v for v in qdot) and all(map(math.isfinite, q))):
                 raise Diverged(i + 1, velocity_reason(qdot, max_v))
     except Diverged as exc:
         failure = exc
@@ -257,8 +258,8 @@ class Table:
     ``buf[path]`` are its columns. Rows not filled yet hold NaN."""
 
     def __init__(self, scenario: Scenario, trajectory):
-        n = scenario.steps
-        widths = [width or 2 for _, width in SIGNALS]
+        n, joints = scenario.steps, len(scenario.plant.q0)
+        widths = [width or joints for _, width in SIGNALS]
         edges = np.cumsum([0] + widths)
         self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
         self.table = np.full((n, sum(widths)), np.nan)
@@ -267,8 +268,10 @@ class Table:
         self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in _ROW])
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
                                     trajectory))
-        self._spec = scenario.controller
-        self._arm = TwoLinkArm(**dataclasses.asdict(scenario.controller.known))
+        self._spec = spec = scenario.controller
+        model = getattr(spec, "model", None)       # the controller's MuJoCo model, or eq. (38)
+        self._arm = NominalModel(model, (spec.payload_body,)) if model is not None else \
+            TwoLinkArm(**dataclasses.asdict(spec.known))
         self.done = 0
 
     def fill(self, rows, upto: int) -> None:
@@ -327,8 +330,7 @@ def step_failure(singular: SingularMatrixError | None, tau, theta_hat: float,
     makes M_hat so), then the torque, then theta_hat (``bounds``: ``scenario.divergence``)."""
     if singular is not None and abs(theta_hat) <= bounds.max_theta_hat:
         return singular_reason(singular)
-    if singular is None and not (abs(tau[0]) <= bounds.max_torque
-                                 and abs(tau[1]) <= bounds.max_torque):
+    if singular is None and not all(abs(t) <= bounds.max_torque for t in tau):
         return torque_reason(tau, bounds.max_torque)
     return theta_reason(theta_hat, bounds.max_theta_hat)
 

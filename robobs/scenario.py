@@ -24,8 +24,9 @@ from typing import Any, Literal, Optional
 
 import yaml
 
-#: The arm of eq. (38) has two joints; every per-joint field has this many entries (``d``:
-#: two per joint).
+#: The arm of eq. (38) has two joints: the schema's per-joint fields are declared with this many
+#: entries (``d``: two per joint); a scenario's own lists take as many as its plant model has
+#: joints (``model_joints``), JOINTS being the unit the declared lengths are counted in.
 JOINTS = 2
 
 Vector = tuple[float, ...]
@@ -99,10 +100,12 @@ def _field(unit: str, *, check: str | None = None, length: int | None = None,
 class Plant:
     """The true plant: an MJCF model run by MuJoCo."""
 
-    model: Path = _field("path, relative to the scenario file")
+    model: Path = _field("path, relative to the scenario file: an MJCF arm of n hinge or slide "
+                         "joints, each with one gear-1 unlimited motor and one jointpos sensor")
     payload_mass: float = _field("kg, true tip mass m2 = theta (unknown to the controller)",
                                  check="positive")
-    q0: Vector = _field("rad, initial joint angles", length=JOINTS, default=(0.0, 0.0))
+    q0: Vector = _field("rad, initial joint angles; default: the model's home keyframe if it "
+                        "has one, else zeros", length=JOINTS, default=(0.0, 0.0))
     qdot0: Vector = _field("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
     integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = _field(
         "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
@@ -122,6 +125,8 @@ class Plant:
                               "error one control period adds (the larger of the position error "
                               "and the velocity error times the control period); see "
                               "robobs.error_control", check="positive", default=1e-7)
+    payload_body: str = _field("the model's body whose mass is payload_mass (its inertia "
+                               "scales with its mass)", default="payload")
 
 
 @dataclass(frozen=True)
@@ -188,12 +193,14 @@ class Known:
     g: float = _field("m/s^2, gravitational acceleration", check="positive")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Controller:
     """The discrete adaptive observer (64)-(65) with the backstepping law (21)."""
 
     type: Literal["observer_backstepping"] = _field("controller kind")
-    known: Known = _field("the parameters of eq. (38) the controller knows")
+    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+                                    "two-link closed form); none: the controller's model is "
+                                    "controller.model", default=None)
     K: Vector = _field("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
                        length=JOINTS, per_joint=True)
     Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat",
@@ -209,6 +216,12 @@ class Controller:
     theta_hat0: float = _field("kg, initial payload estimate")
     adaptation: Adaptation = _field("the adaptation law and its robust options",
                                     default=Adaptation())
+    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+                                   "believes the arm is (M_hat, C_hat, G_hat of (40)-(42) from "
+                                   "MuJoCo); wins over known; default when known is absent: "
+                                   "plant.model as written", default=None)
+    payload_body: str = _field("the body of controller.model whose mass is theta_hat",
+                               default="payload")
 
 
 @dataclass(frozen=True)
@@ -356,11 +369,57 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
                                 f"dotted field name such as 'sensor.delay_steps'")
         _apply_override(raw, key, _plain_value(value), label)
         set_keys.add(key)
-    parser = _Parser(label, path.parent, set_keys)
+    arm = _plant_arm(raw, path.parent, label)
+    parser = _Parser(label, path.parent, set_keys, arm[:2])
     scenario = parser.build(Scenario, raw, "")
     scenario = dataclasses.replace(scenario, source=path)
     _check_whole(scenario, parser)
-    return scenario
+    return _resolve_arm(scenario, parser, arm[2], "q0" in raw.get("plant", {}))
+
+
+def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
+    """(n, file name, home keyframe qpos or None) of the plant model named in ``raw``, a model
+    the plant takes (else ``ScenarioError``: MuJoCo cannot load it, or ``plant.arm_misfit``);
+    for a field that names no file (its own check reports it): (JOINTS, "", None)."""
+    plant = raw.get("plant")
+    model = plant.get("model") if isinstance(plant, dict) else None
+    if not isinstance(model, str) or not model or not (base_dir / model).is_file():
+        return JOINTS, "", None
+    from .plant import arm_model             # the plant's compiled copy (plant imports us)
+    body = plant.get("payload_body", "payload")
+    path = (base_dir / model).resolve()
+    m = arm_model(path, body if isinstance(body, str) else "payload", f"{label}: plant.model")
+    home = None
+    for k in range(m.nkey):
+        if m.key(k).name == "home" and m.nq == m.njnt:      # hinges and slides only
+            home = tuple(float(x) for x in m.key_qpos[k])
+    return int(m.njnt), path.name, home
+
+
+def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario:
+    """The defaults that depend on the plant model, and what its joint count n rules out:
+    q0 the model's home keyframe unless given; the observer-backstepping controller's model
+    (``controller.model`` wins over ``known``; without either, the plant's MJCF file as
+    written); the two-link closed form and the baselines (eq. (38) only) on n != 2."""
+    n, name = parser.joints, parser.model_name
+    if home is not None and not q0_given:
+        s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, q0=home))
+    c = s.controller
+    if isinstance(c, Controller):
+        if c.model is not None and c.known is not None:
+            c = dataclasses.replace(c, known=None)
+        elif c.model is None and c.known is None:
+            c = dataclasses.replace(c, model=s.plant.model)
+        s = dataclasses.replace(s, controller=c)
+        if c.known is not None and n != JOINTS:
+            parser.fail("controller.known", f"is the two-link arm of eq. (38), the model {name} "
+                                            f"has {n} joints: give controller.model (or known: "
+                                            f"null for the plant's own MJCF)")
+    elif n != JOINTS:
+        parser.fail("controller.type", f"{c.type} is written for the two-link arm of eq. (38), "
+                                       f"the model {name} has {n} joints: use "
+                                       f"observer_backstepping")
+    return s
 
 
 def _plain_value(value: Any) -> Any:
@@ -429,10 +488,11 @@ def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
     except ScenarioError as exc:           # say which file's base it is
         raise ScenarioError(f"{label}: base: {exc}") from None
     base_raw = _with_base(base_raw, base_path, str(base_path), seen + (base_path,))
-    model = base_raw.get("plant", {}).get("model") if isinstance(base_raw.get("plant"), dict) \
-        else None
-    if isinstance(model, str):
-        base_raw["plant"]["model"] = str((base_path.parent / model).resolve())
+    for section in ("plant", "controller"):           # plant.model, controller.model
+        block = base_raw.get(section)
+        model = block.get("model") if isinstance(block, dict) else None
+        if isinstance(model, str):
+            block["model"] = str((base_path.parent / model).resolve())
     return _merge(base_raw, raw)
 
 
@@ -470,8 +530,11 @@ def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
 class _Parser:
     """Builds the frozen dataclasses from plain YAML data, checking every field."""
 
-    def __init__(self, label: str, base_dir: Path, set_keys: set[str]):
+    def __init__(self, label: str, base_dir: Path, set_keys: set[str],
+                 arm: tuple[int, str] = (JOINTS, "")):
         self.label, self.base_dir, self.set_keys = label, base_dir, set_keys
+        #: the plant model's joint count n (per-joint lists take n entries) and its file name
+        self.joints, self.model_name = arm
 
     def fail(self, name: str, message: str) -> typing.NoReturn:
         base = name.split("[", 1)[0]
@@ -496,7 +559,18 @@ class _Parser:
             elif (f.default is dataclasses.MISSING
                   and f.default_factory is dataclasses.MISSING):
                 self.fail(dotted, f"required field is missing ({f.metadata['unit']})")
+            elif self.joints != JOINTS and dataclasses.is_dataclass(f.default):
+                values[name] = self.build(type(f.default), {}, dotted + ".")  # n-joint defaults
+            elif self.joints != JOINTS and f.metadata.get("per_joint") and f.default:
+                values[name] = (f.default[0],) * self.length(f.metadata)       # all equal
         return cls(**values)
+
+    def length(self, meta: Any) -> int:
+        """The entries of a list field: per joint, as many per joint of the plant model as
+        the schema declares per joint of JOINTS (``d``: 2 n); else the declared length."""
+        if meta["per_joint"]:
+            return meta["length"] // JOINTS * self.joints
+        return meta["length"]
 
     def value(self, hint: Any, raw: Any, name: str, meta: Any) -> Any:
         origin, args = typing.get_origin(hint), typing.get_args(hint)
@@ -551,15 +625,18 @@ class _Parser:
                 self.fail(name, f"must be a list of mappings, got {_kind(raw)}")
             return tuple(self.build(args[0], x, f"{name}[{i}].") for i, x in enumerate(raw))
         if origin is tuple:
-            length, per_joint = meta["length"], meta["per_joint"]
+            length, per_joint = self.length(meta), meta["per_joint"]
             if _every_entry(meta, raw):          # one number for every joint
                 return (self.checked(self.number(raw, name), name, meta, "a number"),) * length
             every = "" if not per_joint else " (or one number for every joint)" \
-                if length == JOINTS else f" (or one number for all {length})"
+                if length == self.joints else f" (or one number for all {length})"
             if not isinstance(raw, list):
                 self.fail(name, f"must be a list of {length} numbers{every}, got {_kind(raw)}")
             if len(raw) != length:
-                self.fail(name, f"must be a list of {length} numbers, got {len(raw)}{every}")
+                model = (f" for the {self.joints} joints of the model {self.model_name}"
+                         if per_joint and self.model_name else "")
+                self.fail(name, f"must be a list of {length} numbers{model}, got "
+                                f"{len(raw)}{every}")
             return tuple(self.checked(self.number(x, f"{name}[{i}]"), f"{name}[{i}]", meta,
                                       "a number") for i, x in enumerate(raw))
         raise TypeError(f"unsupported schema type {hint!r} for {name}")  # a schema bug

@@ -129,6 +129,10 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     if not isinstance(spec, Controller):
         raise ScenarioError(f"{label}: controller.type: robobs check applies to "
                             f"observer_backstepping, got {spec.type}")
+    if spec.known is None:
+        raise ScenarioError(f"{label}: controller.known: robobs check evaluates the two-link "
+                            f"closed form of eq. (38); this controller's model is "
+                            f"{spec.model} (n-joint checks are not written yet)")
     if omega_max is not None and not (math.isfinite(omega_max) and omega_max > 0):
         raise ScenarioError(f"--omega-max: must be a finite number > 0, got {omega_max}")
     if not (math.isfinite(margin) and margin >= 0):

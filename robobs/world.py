@@ -28,10 +28,10 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 class ArmScene:
     """Static geometry of a MuJoCo model and its body poses for a sequence of joint angles."""
 
-    def __init__(self, model_path):
+    def __init__(self, model_path, payload_body: str = "payload"):
         self.model = model = mujoco.MjModel.from_xml_path(str(model_path))  # its own copy
         self._data = mujoco.MjData(model)
-        self.payload_body = payload_body = model.body("payload").id
+        self.payload_body = payload_body = model.body(payload_body).id
         self._ref_mass = float(model.body_mass[payload_body])   # the MJCF's: drawn at its size
         self._payload_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == payload_body]
         self._payload_radius = {g: float(model.geom_size[g, 0]) for g in self._payload_geoms}

@@ -114,5 +114,5 @@ def test_every_scenario_runs(path: Path):
     s = robobs.load_scenario(path, {"duration": 1.0, "events": []})   # none after the end
     r = robobs.run(s)
     assert r.outcome is robobs.Outcome.COMPLETED, r.reason
-    assert r["truth/q"].shape == (101, 2)
+    assert r["truth/q"].shape == (101, len(s.plant.q0))
     assert s.name == path.stem

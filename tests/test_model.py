@@ -128,7 +128,7 @@ def test_the_plant_rejects_motors_it_cannot_trust(paper_scenario, tmp_path):
     bad.write_text(xml)
     spec = dataclasses.replace(paper_scenario,
                                plant=dataclasses.replace(paper_scenario.plant, model=bad))
-    with pytest.raises(ScenarioError, match="two unlimited motors with gear 1"):
+    with pytest.raises(ScenarioError, match="actuator .elbow. has gear 2, the plant needs gear 1"):
         MujocoPlant(spec)
 
 

@@ -48,7 +48,7 @@ CASES = {
                    "controller.Gamma: must be a number, got the string 'fast'"),
     "boolean is not a number": (_with("duration", True),
                                 "duration: must be a number, got a boolean (True)"),
-    "wrong length": (_with("plant.q0", [0, 0, 0]), "plant.q0: must be a list of 2 numbers, got 3"),
+    "wrong length": (_with("plant.q0", [0, 0, 0]), "plant.q0: must be a list of 2 numbers for the 2 joints of the model two_link_arm.xml, got 3"),
     "a pair is not per joint": (_with("controller.adaptation", {"theta_bounds": 3}),
                                 "controller.adaptation.theta_bounds: must be a list of 2 numbers, "
                                 "got int 3"),
@@ -58,7 +58,8 @@ CASES = {
     "per joint, scalar checked": (_with("sensor.noise_std", -0.001),
                                   "sensor.noise_std: must be a number >= 0, got -0.001"),
     "d, wrong length": (_with("controller.d", [1, 1]),
-                        "controller.d: must be a list of 4 numbers, got 2 (or one number for all "
+                        "controller.d: must be a list of 4 numbers for the 2 joints of the model "
+                        "two_link_arm.xml, got 2 (or one number for all "
                         "4)"),
     "event after the end": (_with("events", [{"time": 8.0, "payload_mass": 2.0},
                                              {"time": 25.0, "payload_mass": 3.0}]),
@@ -228,7 +229,8 @@ def test_cli_bad_set_syntax_and_value(tmp_path):
     assert p.returncode == 2 and "is not valid YAML" in p.stderr
     p = _cli("run", str(PAPER), "--set", "sensor.noise_std=[0.001]", cwd=tmp_path)
     assert p.returncode == 2 and p.stderr.strip().endswith(
-        "sensor.noise_std (from --set): must be a list of 2 numbers, got 1 (or one number for "
+        "sensor.noise_std (from --set): must be a list of 2 numbers for the 2 joints of the "
+        "model two_link_arm.xml, got 1 (or one number for "
         "every joint)")
     assert not (tmp_path / "runs").exists()
     p = _cli("run", cwd=tmp_path)

@@ -1,0 +1,124 @@
+"""The observer (64)-(65) and the law (21)-(24) in n-joint vector form, on a MuJoCo model.
+
+Calugi, Robertsson, Johansson, IROS 2002, sections 5 and Appendix B, for any n joints: the
+controller's model is ``controller.model`` (an MJCF file, ``nominal.NominalModel``) with the
+mass of ``controller.payload_body`` as theta (one unknown parameter, p = 1). Per step i:
+
+.. math::
+
+    \\hat x_1(i) = (I - \\Delta K)\\hat x_1(i-1) + \\Delta\\psi(i-1) + K[y(i) - y(i-1)]  \\quad (64)
+
+    \\hat\\theta(i) = \\hat\\theta(i-1)
+        + \\Gamma\\varphi^T(i-1)[\\Delta\\hat x_1(i-1) - y(i) + y(i-1)]               \\quad (65)
+
+    z_1 = y - q_d \\ (14), \\quad \\alpha_1 = -(C_1 + D_1) z_1 + \\dot q_d \\ (17), \\quad
+    z_2 = \\hat x_1 - \\alpha_1 \\ (15)
+
+    \\tau = \\hat M(y) w + \\hat C(y, \\hat x_1)\\hat x_1 + \\hat G(y), \\quad
+    w = -[-(C_1 + D_1)^2 z_1 + (C_1 + D_1) z_2 - \\ddot q_d + (C_2 + D_2) z_2 + z_1]  \\quad (21)
+
+with D1 of (18) and D2 of (24) (``backstepping.BacksteppingGains``), psi(i) = M_hat^-1 (tau -
+C_hat v_hat - G_hat) and phi(i) = M_1 psi + b_1 (the regressor column of Property 5), both at
+step i. The gains are diagonal, so every product with K, C1, C2, D1, D2 is element-wise: the
+arithmetic is written on arrays whose last axis is the joint (shape (..., n)), so the same code
+serves a batch of runs, (runs, n). The robust options of (65) are ``observer``'s (projection,
+sigma-modification, dead zone), with the same semantics.
+
+``controller.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
+path and this class's independent check (tests/test_model_controller.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .backstepping import BacksteppingGains
+from .nominal import NominalModel, solve
+from .scenario import ControllerSpec
+
+
+def errors(a, y, v_hat, qd, qdot_d):
+    """(z1, z2): z1 = y - q_d (14), z2 = v_hat - alpha1 (15), alpha1 = -a z1 + qdot_d (17);
+    ``a`` = diag(C1 + D1)."""
+    z1 = y - qd
+    return z1, v_hat - (-a * z1 + qdot_d)
+
+
+def desired_acceleration(a, b, z1, z2, qddot_d):
+    """w, minus the bracket of (21): what M_hat^-1 (tau - C_hat v_hat - G_hat) must equal;
+    ``a`` = diag(C1 + D1), ``b`` = diag(C2 + D2)."""
+    return -(-a * a * z1 + a * z2 - qddot_d + b * z2 + z1)
+
+
+def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
+    """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
+    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p)."""
+    step = Gamma * np.einsum("...jk,...j->...k", phi, e)                          # (65)
+    moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)              # dead zone
+    out = theta + np.where(moving, step, 0.0)
+    if sigma:
+        out = out - dt * sigma * (theta - theta0)                                # sigma-mod.
+    if bounds is not None:                                                       # projection
+        out = np.where(bounds[0] > out, bounds[0], out)
+        out = np.where(bounds[1] < out, bounds[1], out)
+    return out
+
+
+class ModelObserverBackstepping:
+    """The observer (64)-(65) feeding the law (21), the controller's model from MuJoCo.
+
+    Built from the scenario's ``controller`` block and the control period only, like
+    ``controller.ObserverBackstepping``; its ``NominalModel`` is compiled from
+    ``spec.model`` here, its own copy.
+    """
+
+    oracle = False
+
+    def __init__(self, spec: ControllerSpec, dt: float):
+        self.model = NominalModel(spec.model, (spec.payload_body,),
+                                  where=f"controller.model {spec.model}")
+        n = self.model.n
+        g = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
+        self._a, self._b = g.C1 + g.D1, g.C2 + g.D2
+        self.K, self.Gamma, self.dt = np.asarray(spec.K, dtype=float), spec.Gamma, float(dt)
+        ad = spec.adaptation
+        self.sigma, self.dead_zone = ad.sigma, ad.dead_zone
+        self.bounds = None if ad.theta_bounds is None else tuple(ad.theta_bounds)
+        self.v = np.array(spec.qdot_hat0, dtype=float)                     # v_hat = x1_hat
+        self.theta = self.theta0 = np.array([spec.theta_hat0], dtype=float)
+        self._y = None                                                     # y(i-1)
+        self._psi, self._phi = np.zeros(n), np.zeros((n, 1))               # psi, phi (i-1)
+        self.z1 = self.z2 = np.zeros(n)
+        self._mass = np.eye(n)
+
+    def step(self, t: float, y, ref) -> tuple[float, ...]:
+        y = np.asarray(y, dtype=float)
+        if self._y is not None:
+            dy = y - self._y
+            e = self.dt * self.v - dy                                      # innovation of (65)
+            self.theta = adapted(self.theta, self.theta0, self._phi, e, self.Gamma, self.dt,
+                                 self.sigma, self.dead_zone, self.bounds)              # (65)
+            self.v = (1.0 - self.dt * self.K) * self.v + self.dt * self._psi + self.K * dy  # (64)
+        self._y = y
+        qd, qdot_d, qddot_d = (np.asarray(x, dtype=float) for x in ref)
+        self.z1, self.z2 = errors(self._a, y, self.v, qd, qdot_d)
+        w = desired_acceleration(self._a, self._b, self.z1, self.z2, qddot_d)
+        dyn = self.model.dynamics(y, self.v)
+        self._mass, bias = dyn.at(self.theta)                              # (40)-(42)
+        tau = self._mass @ w + bias                                        # (21)
+        self._psi = solve(self._mass, tau - bias)                          # psi(i), (64)
+        self._phi = dyn.regressor(self._psi)                               # phi(i), (65)
+        return tuple(tau.tolist())
+
+    def signals(self) -> dict[str, tuple[float, ...]]:
+        return {"observer/qdot_hat": tuple(self.v.tolist()),
+                "observer/theta_hat": tuple(self.theta.tolist()),
+                "control/z1": tuple(self.z1.tolist()), "control/z2": tuple(self.z2.tolist())}
+
+    def inertia_definite(self) -> bool:
+        """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
+        try:
+            np.linalg.cholesky(self._mass)
+        except np.linalg.LinAlgError:
+            return False
+        return True

@@ -1,0 +1,252 @@
+"""Any MJCF arm (issue 11): the plant takes n joints and refuses misfits in one line, per-joint
+fields take the model's n entries, and the observer-backstepping controller runs on its own
+MuJoCo model (``model_controller``), checked against the closed form of eq. (38)."""
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+import robobs
+from robobs import lockstep
+from robobs.plant import MujocoPlant
+from robobs.scenario import ScenarioError
+
+from conftest import PAPER, ROOT
+
+SCENARIOS = ROOT / "scenarios"
+THREE = ROOT / "mjcf" / "planar_3link" / "planar_3link.xml"
+PANDA = ROOT / "mjcf" / "panda" / "panda.xml"
+PLANAR = SCENARIOS / "planar_3link.yaml"
+
+
+def _scenario(tmp_path, raw: dict, name="s.yaml"):
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def _planar_raw(model=THREE) -> dict:
+    raw = yaml.safe_load(PLANAR.read_text())
+    raw["plant"]["model"] = str(model)
+    return raw
+
+
+# -- the plant ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("old, new, problem", [
+    ('<worldbody>', '<worldbody><body name="ball"><joint name="ball" type="ball"/><inertial '
+     'pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>', "joint 'ball' is a ball joint; the "
+     "plant takes hinge and slide joints"),
+    ('<worldbody>', '<worldbody><body name="float"><freejoint name="float"/><inertial '
+     'pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>', "joint 'float' is a free joint"),
+    ('<jointpos name="wrist_pos" joint="wrist_joint"/>', '',
+     "joint 'wrist_joint' has no jointpos sensor"),
+    ('<motor name="wrist" joint="wrist_joint" class="arm"/>', '',
+     "joint 'wrist_joint' has no motor"),
+    ('<motor name="wrist" joint="wrist_joint" class="arm"/>',
+     '<motor name="wrist" joint="wrist_joint" class="arm" gear="2"/>',
+     "actuator 'wrist' has gear 2, the plant needs gear 1"),
+    ('<motor name="wrist" joint="wrist_joint" class="arm"/>',
+     '<motor name="wrist" joint="wrist_joint" class="arm" ctrllimited="true" ctrlrange="-1 1"/>',
+     "actuator 'wrist' has ctrl limits"),
+    ('<motor name="wrist" joint="wrist_joint" class="arm"/>',
+     '<position name="wrist" joint="wrist_joint" class="arm" kp="10"/>',
+     "actuator 'wrist' is not a torque motor"),
+    ('<body name="payload"', '<body name="load"',
+     "the model has no body named 'payload' (plant.payload_body)"),
+])
+def test_the_plant_refuses_an_arm_that_does_not_fit_in_one_line(tmp_path, old, new, problem):
+    text = THREE.read_text()
+    assert old in text
+    model = tmp_path / "arm.xml"
+    # without the keyframe, whose qpos would not fit a ball or free joint
+    model.write_text(text.replace(old, new).replace('<key name="home" qpos="0 0 0"/>', ''))
+    path = _scenario(tmp_path, _planar_raw(model))
+    p = subprocess.run([sys.executable, "-m", "robobs", "run", str(path), "-o",
+                        str(tmp_path / "r.rrd")], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "plant.model: arm.xml: " in lines[0] and problem in lines[0]
+    assert not (tmp_path / "r.rrd").exists()
+
+
+def test_payload_body_names_the_payload_and_its_inertia_scales_with_its_mass(tmp_path):
+    model = tmp_path / "arm.xml"
+    model.write_text(THREE.read_text().replace('<body name="payload"', '<body name="load"')
+                     .replace('mass="1.5" diaginertia="0 0 0"',
+                              'mass="1.5" diaginertia="0.03 0.06 0.09"'))
+    raw = _planar_raw(model)
+    raw["plant"]["payload_body"] = raw["controller"]["payload_body"] = "load"
+    raw["plant"]["payload_mass"] = 3.0
+    s = robobs.load_scenario(_scenario(tmp_path, raw))
+    plant = MujocoPlant(s)
+    body = plant.model.body("load").id
+    assert plant.payload_mass == 3.0
+    np.testing.assert_allclose(plant.model.body_inertia[body], [0.06, 0.12, 0.18], rtol=1e-15)
+    plant.set_payload_mass(0.75)
+    np.testing.assert_allclose(plant.model.body_inertia[body], [0.015, 0.03, 0.045], rtol=1e-15)
+
+
+def test_the_plant_measures_and_drives_joints_in_the_model_order_whatever_the_mjcf_order(
+        tmp_path):
+    """Actuators and sensors listed in another order than the joints: tau[k] still drives
+    joint k and y[k] reads it."""
+    text = THREE.read_text()
+    for block, a, b in (("actuator", '<motor name="shoulder" joint="shoulder_joint" class="arm"/>',
+                         '<motor name="wrist" joint="wrist_joint" class="arm"/>'),
+                        ("sensor", '<jointpos name="shoulder_pos" joint="shoulder_joint"/>',
+                         '<jointpos name="wrist_pos" joint="wrist_joint"/>')):
+        text = text.replace(a, "@").replace(b, a).replace("@", b)
+    model = tmp_path / "arm.xml"
+    model.write_text(text)
+    runs = []
+    for path in (THREE, model):
+        raw = _planar_raw(path)
+        raw["duration"] = 1.0
+        runs.append(robobs.run(robobs.load_scenario(_scenario(tmp_path, raw, path.name + ".yaml"))))
+    for key in ("truth/q", "sensor/q", "control/tau", "observer/theta_hat"):
+        np.testing.assert_array_equal(runs[0][key], runs[1][key])
+
+
+# -- the schema --------------------------------------------------------------------------
+
+def test_per_joint_fields_take_the_models_joint_count(tmp_path):
+    s = robobs.load_scenario(PLANAR)
+    c = s.controller
+    assert c.K == (5.0,) * 3 and c.d == (1.0,) * 6 and c.qdot_hat0 == (1.0,) * 3
+    assert s.sensor.noise_std == (0.0,) * 3 and s.plant.joint_damping == (0.0,) * 3
+    assert s.reference.offset == (0.0,) * 3 and s.plant.q0 == (0.0,) * 3
+    for field, value, n in (("plant.q0", [0, 0], 3), ("controller.d", [1, 1, 1, 1], 6),
+                            ("sensor.noise_std", [0.01, 0.01], 3)):
+        with pytest.raises(ScenarioError) as e:
+            robobs.load_scenario(PLANAR, {field: value})
+        assert str(e.value) == (f"{PLANAR}: {field} (from --set): must be a list of {n} numbers "
+                                f"for the 3 joints of the model planar_3link.xml, got "
+                                f"{len(value)}" + (" (or one number for every joint)" if n == 3
+                                                   else " (or one number for all 6)"))
+
+
+def test_default_q0_is_the_models_home_keyframe(tmp_path):
+    raw = _planar_raw(PANDA)
+    raw["plant"]["payload_mass"] = 2.0
+    raw["reference"]["amplitude"] = 0.1
+    s = robobs.load_scenario(_scenario(tmp_path, raw))
+    assert s.plant.q0 == (0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853)
+    raw["plant"]["q0"] = 0.2
+    assert robobs.load_scenario(_scenario(tmp_path, raw)).plant.q0 == (0.2,) * 7
+
+
+def test_the_closed_form_and_the_baselines_are_refused_on_another_arm(tmp_path):
+    raw = _planar_raw()
+    raw["controller"]["known"] = {"m1": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81}
+    with pytest.raises(ScenarioError, match=r"controller.known: is the two-link arm of eq. "
+                                            r"\(38\), the model planar_3link.xml has 3 joints"):
+        robobs.load_scenario(_scenario(tmp_path, raw))
+    raw = _planar_raw()
+    raw["controller"] = {"type": "pd_gravity", "known": {"m1": 1.0, "l1": 1.0, "l2": 1.0,
+                                                         "g": 9.81},
+                         "Kp": 10, "Kd": 1, "velocity_filter": 50}
+    with pytest.raises(ScenarioError, match="controller.type: pd_gravity is written for the "
+                                            "two-link arm"):
+        robobs.load_scenario(_scenario(tmp_path, raw))
+
+
+def test_an_explicit_model_wins_over_an_inherited_known_and_known_null_removes_it(tmp_path):
+    two_link = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
+    paper = robobs.load_scenario(PAPER)
+    assert paper.controller.model is None and paper.controller.known is not None
+    for top, model in (({"model": str(two_link)}, two_link),
+                       ({"known": None}, paper.plant.model)):
+        path = _scenario(tmp_path, {"base": str(PAPER), "controller": top})
+        c = robobs.load_scenario(path).controller
+        assert c.known is None and c.model == model
+        assert not lockstep.batchable(robobs.load_scenario(path))
+    # a base's relative controller.model stays relative to the base
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "arm.xml").write_text(two_link.read_text())
+    base = _scenario(tmp_path / "sub", {"base": str(PAPER), "controller": {
+        "model": "../arm.xml"}}, "base.yaml")
+    top = _scenario(tmp_path, {"base": "sub/base.yaml"}, "top.yaml")
+    assert robobs.load_scenario(top).controller.model == (tmp_path / "arm.xml").resolve()
+
+
+def test_lockstep_batches_only_the_two_link_closed_form():
+    assert lockstep.batchable(robobs.load_scenario(PAPER))
+    assert not lockstep.batchable(robobs.load_scenario(PLANAR))
+
+
+# -- the controller on its MuJoCo model ----------------------------------------------------
+
+@pytest.mark.parametrize("scenario, overrides", [
+    ("paper.yaml", {}),
+    ("noise_high_projection.yaml", {"duration": 8.0}),          # theta_bounds, noise
+    ("payload_step.yaml", {}),                                  # a payload event
+    ("paper.yaml", {"duration": 8.0, "controller.adaptation.sigma": 0.5,
+                    "controller.adaptation.dead_zone": 1e-4, "controller.K": [8.0, 3.0],
+                    "sensor.noise_std": [1e-3, 2e-3]}),
+])
+def test_the_mujoco_model_controller_equals_the_closed_form(scenario, overrides):
+    """The n-joint vector controller on the two-link MJCF against eq. (38)'s closed form: tau,
+    v_hat and theta_hat agree to 1e-9 of each signal's peak at every step (and V of (30))."""
+    closed = robobs.load_scenario(SCENARIOS / scenario, overrides)
+    model = robobs.load_scenario(SCENARIOS / scenario, {**overrides, "controller.known": None})
+    assert closed.controller.model is None and model.controller.model == closed.plant.model
+    a, b = robobs.run(closed), robobs.run(model)
+    assert a.outcome == b.outcome and len(a.time) == len(b.time) == closed.steps
+    for key in ("control/tau", "observer/qdot_hat", "observer/theta_hat", "truth/q",
+                "analysis/lyapunov"):
+        peak = np.abs(a[key]).max(axis=0)
+        assert np.all(np.abs(a[key] - b[key]) <= 1e-9 * peak), key
+    assert [e.text for e in a.events] == [e.text for e in b.events]
+
+
+def test_the_model_controller_holds_its_own_model(tmp_path):
+    """Its NominalModel is compiled from controller.model: the plant's payload and options
+    never reach it."""
+    from robobs.controller import make_controller
+
+    s = robobs.load_scenario(PLANAR, {"plant.joint_damping": 0.5})
+    controller = make_controller(s.controller, s.control_period)
+    plant = MujocoPlant(s)
+    plant.set_payload_mass(9.0)
+    for m, *_ in controller.model._sims:
+        assert m is not plant.model and not m.dof_damping.any()
+        assert m.body_mass[m.body("payload").id] in (1.0, 2.0)      # BASE_MASS points
+
+
+def test_planar_3link_converges():
+    """scenarios/planar_3link.yaml: theta_hat within 2 % of the 1.5 kg payload over the last
+    4 s (it is from 15.2 s on), and the arm tracks its square command."""
+    r = robobs.run(robobs.load_scenario(PLANAR))
+    assert r.outcome.value == "completed"
+    assert r["truth/q"].shape == (2001, 3)
+    late = r.time >= 16.0
+    theta = r["observer/theta_hat"][late, 0]
+    assert np.all(np.abs(theta - 1.5) <= 0.02 * 1.5), theta
+    assert abs(theta[-1] - 1.5) < 1e-3
+    err = np.abs(r["truth/q"] - r["reference/q"])[late]
+    assert err.max() < 0.6
+
+
+def test_a_three_link_recording_has_three_columns_and_draws_the_arm(tmp_path):
+    from robobs.world import ArmScene
+
+    out = tmp_path / "r.rrd"
+    robobs.run(robobs.load_scenario(PLANAR, {"duration": 1.0}), out)
+    rec = robobs.read_recording(out)
+    for key in ("truth/q", "sensor/q", "control/tau", "control/z2", "observer/qdot_hat"):
+        assert rec[key].shape == (101, 3), key
+    assert rec["observer/theta_hat"].shape == (101, 1)
+    for model in (THREE, PANDA):
+        scene = ArmScene(model)
+        assert {int(scene.model.jnt_bodyid[j]) for j in range(scene.model.njnt)} <= \
+            set(scene.moving)
+        q = np.random.default_rng(4).uniform(-3, 3, (50, scene.model.nq))
+        pos, quat = scene.poses(q)
+        ref_pos, ref_quat = scene._poses_by_mj_kinematics(q)
+        np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(quat, ref_quat, rtol=0, atol=1e-13)
