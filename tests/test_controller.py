@@ -110,8 +110,10 @@ ORACLE = {"type": "computed_torque_true_velocity", "known": {"m1": 1, "l1": 1, "
           "Kp": [100, 100], "Kd": [20, 20]}
 
 
-def _reachable(obj):
-    seen, todo, found = set(), [obj], []
+def _reachable(obj, own=()):
+    """(ids seen, forbidden types found) walking from ``obj``; ``own``: objects it may hold
+    though their type is forbidden (a controller's own compiled MuJoCo model)."""
+    seen, todo, found = {id(o) for o in own}, [obj], []
     forbidden = (plant_mod.MujocoPlant, plant_mod.Truth, mujoco.MjModel, mujoco.MjData,
                  scenario_mod.Plant, scenario_mod.Scenario)
     while todo:
@@ -142,6 +144,17 @@ def _run_capturing(scenario, overrides):
     finally:
         runner_mod.make_controller = original
     return captured[0]
+
+
+def test_no_ground_truth_is_reachable_from_the_mujoco_model_controller(paper_scenario):
+    """The controller on its own MuJoCo model (``controller.model``) reaches no plant, ground
+    truth or scenario, and no MuJoCo model or data but the ones it compiled itself."""
+    c = _run_capturing(paper_scenario, {"controller.known": None})
+    own = [x for sim in c.model._sims for x in sim[:2]]
+    assert all(isinstance(x, (mujoco.MjModel, mujoco.MjData)) for x in own)
+    seen, found = _reachable(c, own)
+    assert not found, f"the model controller reaches {found}"
+    assert len(seen) > 20 and c.oracle is False and not hasattr(c, "observe_truth")
 
 
 @pytest.mark.parametrize("kind", list(ORACLE_FREE))
