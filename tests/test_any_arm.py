@@ -250,3 +250,16 @@ def test_a_three_link_recording_has_three_columns_and_draws_the_arm(tmp_path):
         ref_pos, ref_quat = scene._poses_by_mj_kinematics(q)
         np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-13)
         np.testing.assert_allclose(quat, ref_quat, rtol=0, atol=1e-13)
+
+
+def test_planar_3link_follows_a_payload_step():
+    """scenarios/planar_3link_payload_step.yaml: 1.5 -> 2.5 kg at 20 s; theta_hat within 2 % of
+    the new payload over the last 10 s (it is from 23 s on)."""
+    r = robobs.run(robobs.load_scenario(SCENARIOS / "planar_3link_payload_step.yaml"))
+    assert r.outcome.value == "completed"
+    truth = r["truth/payload_mass"][:, 0]
+    assert truth[0] == 1.5 and truth[-1] == 2.5
+    late = r.time >= 30.0
+    theta = r["observer/theta_hat"][late, 0]
+    assert np.all(np.abs(theta - 2.5) <= 0.02 * 2.5)
+    assert abs(theta[-1] - 2.5) < 2e-3
