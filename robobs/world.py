@@ -131,7 +131,17 @@ class ArmScene:
         if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
             return rr.Ellipsoids3D(centers=[pos], half_sizes=[[size[0]] * 3], colors=[color],
                                    fill_mode="solid")
-        return None
+        # MuJoCo and Rerun alike: centred at pos; a cylinder along the geom's z
+        if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos],
+                                  quaternions=[quat], colors=[color], fill_mode="solid")
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[quat],
+                              colors=[color], fill_mode="solid")
+        if kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            return rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[quat],
+                                   colors=[color], fill_mode="solid")
+        return None                     # planes, meshes, ...: not drawn
 
 
 # Quaternions (w, x, y, z) and vectors below are tuples of per-step component arrays (or of

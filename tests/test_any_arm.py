@@ -263,3 +263,54 @@ def test_planar_3link_follows_a_payload_step():
     theta = r["observer/theta_hat"][late, 0]
     assert np.all(np.abs(theta - 2.5) <= 0.02 * 2.5)
     assert abs(theta[-1] - 2.5) < 2e-3
+
+
+PANDA_HOME = [0, 0, 0, -1.57079, 0, 1.57079, -0.7853]
+
+
+def test_the_panda_runs_with_seven_joints(tmp_path):
+    """The seven-joint Panda (its home keyframe as q0) under the paper's gains, a 0.3 rad
+    square about home on every joint: theta_hat within 2 % of the unknown 2 kg payload over the
+    last 10 s (from 8.9 s on; the feasibility run of the any-arm note found 8.8 s and 1.9989 kg);
+    a recording has seven columns per joint signal."""
+    raw = {"name": "panda", "duration": 20.0, "control_period": 0.01, "physics_substeps": 2,
+           "plant": {"model": str(PANDA), "payload_mass": 2.0},
+           "controller": {"type": "observer_backstepping", "K": 5, "Gamma": 0.1, "C1": 2,
+                          "C2": 2, "d": 1, "qdot_hat0": 0, "theta_hat0": 0.7},
+           "reference": {"type": "square", "amplitude": 0.3, "period": 10.0,
+                         "filter_pole": 2.0, "offset": PANDA_HOME, "start": PANDA_HOME}}
+    s = robobs.load_scenario(_scenario(tmp_path, raw))
+    assert s.plant.q0 == tuple(PANDA_HOME)
+    r = robobs.run(s)
+    assert r.outcome.value == "completed" and r["control/tau"].shape == (2001, 7)
+    theta = r["observer/theta_hat"][r.time >= 10.0, 0]
+    assert np.all(np.abs(theta - 2.0) <= 0.02 * 2.0)
+    assert abs(theta[-1] - 2.0) < 2e-3
+    out = tmp_path / "panda.rrd"
+    robobs.run(robobs.load_scenario(_scenario(tmp_path, raw), {"duration": 1.0}), out)
+    assert robobs.read_recording(out)["truth/q"].shape == (101, 7)
+
+
+def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
+    import rerun as rr
+    from robobs.world import ArmScene
+
+    model = tmp_path / "shapes.xml"
+    model.write_text("""<mujoco><worldbody><body name="a">
+      <joint type="hinge" axis="0 1 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+      <geom type="box" size="0.1 0.2 0.3" pos="1 0 0" quat="0 1 0 0"/>
+      <geom type="cylinder" size="0.05 0.4" pos="0 1 0"/>
+      <geom type="ellipsoid" size="0.1 0.2 0.3" pos="0 0 1"/>
+      <body name="payload" pos="1 0 0"><geom type="sphere" size="0.05"/></body>
+    </body></worldbody></mujoco>""")
+    scene = ArmScene(model)
+    box, cylinder, ellipsoid = (scene._shape(g, None) for g in range(3))
+    assert isinstance(box, rr.Boxes3D) and isinstance(cylinder, rr.Cylinders3D)
+    assert isinstance(ellipsoid, rr.Ellipsoids3D)
+    np.testing.assert_allclose(box.half_sizes.as_arrow_array().to_pylist(), [[0.1, 0.2, 0.3]],
+                               rtol=1e-6)
+    np.testing.assert_allclose(box.centers.as_arrow_array().to_pylist(), [[1, 0, 0]])
+    np.testing.assert_allclose(cylinder.lengths.as_arrow_array().to_pylist(), [0.8], rtol=1e-6)
+    np.testing.assert_allclose(cylinder.radii.as_arrow_array().to_pylist(), [0.05], rtol=1e-6)
+    np.testing.assert_allclose(ellipsoid.half_sizes.as_arrow_array().to_pylist(),
+                               [[0.1, 0.2, 0.3]], rtol=1e-6)
