@@ -487,6 +487,10 @@ def cmd_compare_controllers(args) -> int:
             raise ScenarioError(f"--controllers {kind}: the scenario's controller is "
                                 f"{own['type']}; the paper's needs its own gains (use a "
                                 f"scenario with an observer_backstepping controller)")
+        elif shared.get("known") is None:   # the controller's model is an MJCF (n joints)
+            raise ScenarioError(f"--controllers {kind}: the baselines take the two-link closed "
+                                f"form of eq. (38) (controller.known); this scenario's "
+                                f"controller model is {own.get('model')}")
         else:
             block = _baseline_block(kind, shared, DEFAULTS)
         scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))

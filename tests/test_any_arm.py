@@ -314,3 +314,18 @@ def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
     np.testing.assert_allclose(cylinder.radii.as_arrow_array().to_pylist(), [0.05], rtol=1e-6)
     np.testing.assert_allclose(ellipsoid.half_sizes.as_arrow_array().to_pylist(),
                                [[0.1, 0.2, 0.3]], rtol=1e-6)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["check", str(PLANAR)], "controller.known: robobs check evaluates the two-link closed form "
+                             "of eq. (38); this controller's model is"),
+    (["compare-controllers", str(PLANAR), "--controllers", "pd_gravity"],
+     "--controllers pd_gravity: the baselines take the two-link closed form of eq. (38) "
+     "(controller.known); this scenario's controller model is"),
+])
+def test_commands_still_two_link_only_refuse_an_mjcf_model_in_one_line(tmp_path, args, message):
+    p = subprocess.run([sys.executable, "-m", "robobs", *args], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert message in p.stderr
+    assert not any(tmp_path.iterdir())
