@@ -25,8 +25,8 @@ from typing import Any, Literal, Optional
 import yaml
 
 #: The arm of eq. (38) has two joints: the schema's per-joint fields are declared with this many
-#: entries (``d``: two per joint); a scenario's own lists take as many as its plant model has
-#: joints (``model_joints``), JOINTS being the unit the declared lengths are counted in.
+#: entries (``d``: two per joint); a scenario's own lists take as many per joint as its plant
+#: model has joints (``_Parser.length``; ``broadcast`` still counts JOINTS).
 JOINTS = 2
 
 Vector = tuple[float, ...]

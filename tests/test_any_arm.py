@@ -2,7 +2,6 @@
 fields take the model's n entries, and the observer-backstepping controller runs on its own
 MuJoCo model (``model_controller``), checked against the closed form of eq. (38)."""
 
-import dataclasses
 import subprocess
 import sys
 
@@ -168,8 +167,8 @@ def test_an_explicit_model_wins_over_an_inherited_known_and_known_null_removes_i
     # a base's relative controller.model stays relative to the base
     (tmp_path / "sub").mkdir()
     (tmp_path / "arm.xml").write_text(two_link.read_text())
-    base = _scenario(tmp_path / "sub", {"base": str(PAPER), "controller": {
-        "model": "../arm.xml"}}, "base.yaml")
+    _scenario(tmp_path / "sub", {"base": str(PAPER), "controller": {"model": "../arm.xml"}},
+              "base.yaml")
     top = _scenario(tmp_path, {"base": "sub/base.yaml"}, "top.yaml")
     assert robobs.load_scenario(top).controller.model == (tmp_path / "arm.xml").resolve()
 
@@ -329,3 +328,10 @@ def test_commands_still_two_link_only_refuse_an_mjcf_model_in_one_line(tmp_path,
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert message in p.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_several_unknown_bodies_are_refused_for_now():
+    """One unknown mass (the payload body) for now: ``controller.unknown_bodies`` is refused."""
+    with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): unknown "
+                                            r"field; allowed: type, known, K, Gamma"):
+        robobs.load_scenario(PLANAR, {"controller.unknown_bodies": ["payload", "tip2"]})
