@@ -1,7 +1,8 @@
 """The paper's figures 1-3 from a recording, as one PNG (needs matplotlib, the ``plot`` extra).
 
-Columns: link 1 (figure 1) and link 2 (figure 2): position q and reference q_d, true velocity
-and the observer's estimate, torque. Bottom row (figure 3): theta_hat against the true payload.
+Columns: link 1 (figure 1), link 2 (figure 2), ... one per joint: position q and reference
+q_d, true velocity and the observer's estimate, torque. Bottom row (figure 3): theta_hat
+against the true payload.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) 
     import matplotlib.pyplot as plt
 
     t, s = data.time, data.signals
-    fig = plt.figure(figsize=(11, 11), layout="constrained")
-    grid = fig.add_gridspec(4, 2)
+    joints = s["truth/q"].shape[1]
+    fig = plt.figure(figsize=(max(11.0, 3.6 * joints), 11), layout="constrained")
+    grid = fig.add_gridspec(4, joints)
     rows = [
         ("q (rad)", [("truth/q", "q", "C0", "-"), ("reference/q", "q_d", "k", "--")]),
         ("qdot (rad/s)", [("truth/qdot", "qdot (true)", "C0", "-"),
@@ -32,7 +34,7 @@ def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) 
         ("tau (Nm)", [("control/tau", "tau (commanded)", "C2", "-"),
                       ("control/tau_applied", "tau (applied)", "k", ":")]),
     ]
-    for j in range(2):
+    for j in range(joints):
         for r, (label, series) in enumerate(rows):
             ax = fig.add_subplot(grid[r, j])
             for path, name, color, style in series:

@@ -335,3 +335,19 @@ def test_several_unknown_bodies_are_refused_for_now():
     with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): unknown "
                                             r"field; allowed: type, known, K, Gamma"):
         robobs.load_scenario(PLANAR, {"controller.unknown_bodies": ["payload", "tip2"]})
+
+
+def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import matplotlib.figure
+
+    from robobs.plot import plot_run
+
+    out = tmp_path / "r.rrd"
+    robobs.run(robobs.load_scenario(PLANAR, {"duration": 0.5}), out)
+    figures = []
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda self, path, **kw: (figures.append(self), open(path, "wb").close()))
+    plot_run(robobs.read_recording(out), tmp_path / "r.png")
+    titles = [ax.get_title() for ax in figures[0].axes]
+    assert titles.count("link 3") == 1 and len(titles) == 3 * 3 + 1
