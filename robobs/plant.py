@@ -69,17 +69,21 @@ def _compiled(path: str, mtime_ns: int, size: int) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(path)
 
 
-def arm_model(path, payload_body: str, where: str) -> mujoco.MjModel:
-    """The compiled MJCF at ``path`` (shared: copy it before changing it), checked to be an arm
-    the plant takes (``arm_misfit``); ``ScenarioError`` in one line, prefixed by ``where``,
-    if MuJoCo cannot load it or it does not fit."""
+def compiled_mjcf(path, where: str) -> mujoco.MjModel:
+    """The compiled MJCF at ``path`` (shared: copy it before changing it); ``ScenarioError`` in
+    one line, prefixed by ``where``, if MuJoCo cannot load it."""
     try:
-        m = _compiled(*_file_key(path))
+        return _compiled(*_file_key(path))
     except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
         lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
         text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
         raise ScenarioError(f"{where}: MuJoCo cannot load {path}: "
                             f"{text[:300] + '...' if len(text) > 300 else text}") from None
+
+
+def arm_model(path, payload_body: str, where: str) -> mujoco.MjModel:
+    """``compiled_mjcf``, checked to be an arm the plant takes (``arm_misfit``)."""
+    m = compiled_mjcf(path, where)
     misfit = arm_misfit(m, payload_body)
     if misfit is not None:
         raise ScenarioError(f"{where}: {os.path.basename(path)}: {misfit}")

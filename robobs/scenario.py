@@ -411,6 +411,8 @@ def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario
         elif c.model is None and c.known is None:
             c = dataclasses.replace(c, model=s.plant.model)
         s = dataclasses.replace(s, controller=c)
+        if c.model is not None:
+            _check_controller_model(c, n, name, parser)
         if c.known is not None and n != JOINTS:
             parser.fail("controller.known", f"is the two-link arm of eq. (38), the model {name} "
                                             f"has {n} joints: give controller.model (or known: "
@@ -420,6 +422,21 @@ def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario
                                        f"the model {name} has {n} joints: use "
                                        f"observer_backstepping")
     return s
+
+
+def _check_controller_model(c: Controller, n: int, plant_name: str, parser: _Parser) -> None:
+    """controller.model: an MJCF MuJoCo loads, with the plant model's joint count and the body
+    controller.payload_body (``nominal.NominalModel`` checks the rest when it is built)."""
+    import mujoco
+
+    from .plant import compiled_mjcf
+    m = compiled_mjcf(c.model, f"{parser.label}: controller.model")
+    if m.njnt != n:
+        parser.fail("controller.model", f"{c.model.name} has {m.njnt} joints, the plant model "
+                                        f"{plant_name} has {n}")
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.payload_body) < 0:
+        parser.fail("controller.payload_body", f"the controller's model {c.model.name} has no "
+                                               f"body named {excerpt(c.payload_body, quoted=True)}")
 
 
 def _plain_value(value: Any) -> Any:

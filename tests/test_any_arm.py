@@ -351,3 +351,20 @@ def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
     plot_run(robobs.read_recording(out), tmp_path / "r.png")
     titles = [ax.get_title() for ax in figures[0].axes]
     assert titles.count("link 3") == 1 and len(titles) == 3 * 3 + 1
+
+
+def test_a_controller_model_that_does_not_match_the_plant_is_refused_in_one_line(tmp_path):
+    two_link = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
+    with pytest.raises(ScenarioError) as e:
+        robobs.load_scenario(PLANAR, {"controller.model": str(two_link)})
+    assert str(e.value) == (f"{PLANAR}: controller.model (from --set): two_link_arm.xml has 2 "
+                            f"joints, the plant model planar_3link.xml has 3")
+    with pytest.raises(ScenarioError, match=r"controller.payload_body \(from --set\): the "
+                                            r"controller's model planar_3link.xml has no body "
+                                            r"named 'load'$"):
+        robobs.load_scenario(PLANAR, {"controller.payload_body": "load"})
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body></worldbody></mujoco>")
+    with pytest.raises(ScenarioError, match=r"controller.model: MuJoCo cannot load .*bad.xml: "
+                                            r"XML parse error"):
+        robobs.load_scenario(PLANAR, {"controller.model": str(bad)})
