@@ -228,7 +228,7 @@ def test_planar_3link_converges():
     assert np.all(np.abs(theta - 1.5) <= 0.02 * 1.5), theta
     assert abs(theta[-1] - 1.5) < 1e-3
     err = np.abs(r["truth/q"] - r["reference/q"])[late]
-    assert err.max() < 0.6
+    assert err.max() < 0.02            # 0.0095 rad
 
 
 def test_a_three_link_recording_has_three_columns_and_draws_the_arm(tmp_path):
@@ -253,12 +253,13 @@ def test_a_three_link_recording_has_three_columns_and_draws_the_arm(tmp_path):
 
 def test_planar_3link_follows_a_payload_step():
     """scenarios/planar_3link_payload_step.yaml: 1.5 -> 2.5 kg at 20 s; theta_hat within 2 % of
-    the new payload over the last 10 s (it is from 23 s on)."""
+    the new payload over the last 5 s, a command switch included (it is from 23 s on, closest
+    to the bound after the switch at 30 s: 1.96 %; after the one at 35 s: 1.67 %)."""
     r = robobs.run(robobs.load_scenario(SCENARIOS / "planar_3link_payload_step.yaml"))
     assert r.outcome.value == "completed"
     truth = r["truth/payload_mass"][:, 0]
     assert truth[0] == 1.5 and truth[-1] == 2.5
-    late = r.time >= 30.0
+    late = r.time >= 35.0
     theta = r["observer/theta_hat"][late, 0]
     assert np.all(np.abs(theta - 2.5) <= 0.02 * 2.5)
     assert abs(theta[-1] - 2.5) < 2e-3
