@@ -1,20 +1,21 @@
 """robobs: run observer-backstepping scenarios against a MuJoCo plant, and read the recordings.
 
-  robobs run SCENARIO.yaml [-o OUT.rrd] [--set dotted.key=value ...]
+  robobs run SCENARIO.yaml [-o OUT.rrd] [--set dotted.key=value ...] [--after S]
   robobs inspect RUN.rrd [--json] [--after S]
   robobs export RUN.rrd -o OUT.csv
   robobs compare A.rrd B.rrd [--json] [--after S]
   robobs plot RUN.rrd -o FIG.png
-  robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR]
+  robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR] [--set k=v ...]
   robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
-               [--range LO HI]
-  robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR]
-  robobs check SCENARIO.yaml [--omega-max W] [--margin F]
+               [--range LO HI] [--tol T] [--set k=v ...]
+  robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR] [--set k=v ...]
+  robobs check SCENARIO.yaml [--omega-max W] [--margin F] [--set k=v ...]
 
-Exit status: 0 success, 1 the run diverged (run; the recording up to then is written),
-2 bad input (one line on stderr; nothing written), 3 an internal error (a bug).
-130: interrupted by Ctrl-C (run: the recording is closed and left at OUT.rrd.partial).
-"""
+Exit status: 0 success; 1 the run diverged (run; the recording up to then is written), a
+sweep with runs that gave no result (outcome error or invalid), a boundary search that found
+no boundary, or check's conditions not all holding; 2 bad input (one line on stderr; nothing
+written); 3 an internal error (a bug); 130 interrupted by Ctrl-C (run: the recording is closed
+and left at OUT.rrd.partial)."""
 
 from __future__ import annotations
 
@@ -267,7 +268,7 @@ def cmd_inspect(args) -> int:
     upto = (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
             f"{d['duration_s']} s" if d["steps"] else "no complete step was written")
     if not d["complete"]:
-        print("  WARNING: the file has no footer: the run was cut short; " + upto)
+        print(f"  WARNING: the file has no footer: the run was {data.unfinished}; " + upto)
     elif d["outcome"] == "interrupted":
         print("  WARNING: the run was interrupted (Ctrl-C); " + upto)
     partial = partial_path(args.recording)

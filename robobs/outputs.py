@@ -61,6 +61,22 @@ def check_output(out: Path, suffix: str, what: str, inputs=()) -> None:
                                  f"{what} there would destroy it")
 
 
+def being_written(path: str | Path) -> bool:
+    """Whether a robobs process holds ``path`` (a partial file) under its writer's lock now."""
+    if fcntl is None:
+        return False
+    try:
+        with open(path, "rb") as f:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    except OSError:
+        pass
+    return False
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)          # symlinks followed; hard links share an inode

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from .outputs import partial_path
+from .outputs import being_written, partial_path
 from .recording import SIGNALS, RecordingError
 
 #: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
@@ -38,6 +38,7 @@ class RecordingData:
     signals: dict[str, np.ndarray]   # path -> (steps, width)
     properties: dict[str, dict]      # "scenario" -> {"yaml": ...}, "run" -> {...}
     complete: bool                   # the footer was written: the run ended normally
+    writing: bool = False            # a robobs process is writing the file now (its lock)
 
     def __getitem__(self, path: str) -> np.ndarray:
         return self.signals[path]
@@ -49,7 +50,10 @@ class RecordingData:
     @property
     def unfinished(self) -> str:
         """Why the run did not finish (``"cut short"``: no footer, the writer was killed;
-        ``"interrupted"``: Ctrl-C), or ``""`` for a run that completed or diverged."""
+        ``"still being written"``: its writer is running; ``"interrupted"``: Ctrl-C), or ``""``
+        for a run that completed or diverged."""
+        if self.writing:
+            return "still being written"
         if not self.complete:
             return "cut short"
         return "interrupted" if self.run_info.get("outcome") == "interrupted" else ""
@@ -119,7 +123,8 @@ def read_recording(path: str | Path) -> RecordingData:
     joints = sorted_parts["truth/q"][2].shape[1] if "truth/q" in sorted_parts else 2
     signals = {p: (sorted_parts[p][2][:n] if p in sorted_parts else np.zeros((0, w or joints)))
                for p, w in SIGNALS}
-    return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete)
+    return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete,
+                         not complete and being_written(path))
 
 
 def _read_chunks(path: Path):

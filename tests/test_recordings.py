@@ -190,6 +190,7 @@ def test_a_killed_run_leaves_a_readable_partial_file_and_a_second_writer_is_refu
     try:
         assert not out.exists()                   # the output path only holds finished runs
         second = _cli("run", str(PAPER), "--set", "duration=0.1", "-o", str(out), cwd=tmp_path)
+        live = _cli("inspect", str(partial), cwd=tmp_path)       # while its writer runs
         assert proc.poll() is None, "the run ended before it could be killed"
     finally:
         proc.send_signal(signal.SIGKILL)
@@ -199,6 +200,7 @@ def test_a_killed_run_leaves_a_readable_partial_file_and_a_second_writer_is_refu
         f"robobs: error: {out}: another robobs process is writing it now ({partial} is "
         f"locked); wait for it to end or give another output"]
     assert not out.exists()
+    assert live.returncode == 0 and "the run was still being written;" in live.stdout
     p = _cli("inspect", str(partial), "--json", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)                      # the first run's, untouched by the second
