@@ -178,7 +178,7 @@ def check_after(after: float | None, duration, label: str) -> float:
     if not (math.isfinite(after) and after >= 0 and (not bounded or after < duration)):
         end = f" and less than the run's duration ({duration:g} s)" if bounded else ""
         raise ScenarioError(f"{label}: --after: must be a number >= 0{end}, got {after:g}")
-    return after
+    return after + 0.0             # -0.0 as 0.0
 
 
 def cmd_run(args) -> int:

@@ -145,9 +145,10 @@ def _open_locked(path: Path):
 
 
 def write_replacing(out: str | Path, what: str, write) -> None:
-    """``write(partial_path)`` then rename it onto ``out``; on any error the partial file is
-    removed and ``out`` is left as it was."""
-    part = PartialFile(out, what)
+    """``write(partial_path)`` then rename it onto ``out`` (its missing parent directories
+    created first, as every writer does); on any error the partial file is removed and
+    ``out`` is left as it was."""
+    part = PartialFile(out, what, mkdir=True)
     try:
         write(part.path)
     except BaseException:

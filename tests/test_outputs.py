@@ -3,6 +3,7 @@ files are written beside their path and renamed into place, runs with overrides 
 default name, Ctrl-C closes the recording; and times read back as their decimal values.
 (Real killed and interrupted subprocesses: tests/test_recordings.py.)"""
 
+import importlib.util
 import csv
 import json
 import os
@@ -258,3 +259,15 @@ def test_event_times_and_diverged_at_are_the_floats_nearest_their_decimal_values
     step = diverged.events[-1].step
     assert diverged.outcome is robobs.Outcome.DIVERGED and step * 0.01 != step / 100   # 114
     assert diverged.diverged_at == float(Decimal(step) / 100) == diverged.events[-1].time
+
+
+def test_every_writer_creates_the_missing_directories_of_its_output(short_rrd, tmp_path):
+    """run made runs/ and any -o directory; export and plot refused a missing one: the same
+    rule for every writer."""
+    path, _ = short_rrd
+    csv_out = tmp_path / "new" / "deeper" / "out.csv"
+    assert robobs.cli.main(["export", str(path), "-o", str(csv_out)]) == 0
+    assert csv_out.is_file()
+    if importlib.util.find_spec("matplotlib"):
+        png = tmp_path / "figs" / "out.png"
+        assert robobs.cli.main(["plot", str(path), "-o", str(png)]) == 0 and png.is_file()
