@@ -1,3 +1,4 @@
+import signal
 from pathlib import Path
 
 import pytest
@@ -25,3 +26,14 @@ def paper_reference_run(paper_scenario):
     from robobs.ode_plant import ODEPlant
 
     return robobs.run(paper_scenario, plant=ODEPlant(paper_scenario, m1=1.0, l1=1.0, l2=1.0))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ctrl_c_as_at_a_terminal():
+    """The tests of Ctrl-C send SIGINT to this process or to children it starts. A process
+    started in the background by a shell without job control (as CI may be) inherits SIGINT
+    ignored, and robobs rightly keeps ignoring it then (like ``nohup``); the tests need it as
+    at a terminal: Python's handler here, and so the default in every child it executes."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
