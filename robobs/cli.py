@@ -471,10 +471,16 @@ def _boundary(args, spec) -> int:
             show.header = None
         print(f"  {name} = {p['value']:.6g}: {sw.probe_result(p, args.metric)}"
               + (" -> passes" if p["passes"] else " -> fails"), file=sys.stderr)
+        show.runs += 1
 
-    show.header = header
-    b = sw.find_boundary(spec, name, lo, hi, args.metric, args.threshold, args.workers,
-                         args.tol, on_probe=show)
+    show.header, show.runs = header, 0
+    try:
+        b = sw.find_boundary(spec, name, lo, hi, args.metric, args.threshold, args.workers,
+                             args.tol, on_probe=show)
+    except KeyboardInterrupt:
+        print(f"robobs: interrupted: the search stopped after {show.runs} runs, before it "
+              f"found a boundary", file=sys.stderr)
+        return 130
     if not b.found:
         print(f"{name}: {b.message}")
         return EXIT_DIVERGED

@@ -15,6 +15,7 @@ finished rows, sorted, in ``OUT.partial``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -327,7 +328,8 @@ def columns(sweep_axes: list[str]) -> list[str]:
 
 def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
     """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes. A batch
-    that fails as a whole (a worker that dies, say) gives rows with outcome ``error``.
+    that fails as a whole (a worker that dies, say) gives rows with outcome ``error``. On an
+    exception here (Ctrl-C, say) the workers are ended at once, their batches unfinished.
 
     A worker that dies breaks the pool: the executor then stops the other workers while this
     process may still be writing work to them. That write fails with EPIPE (``SIGPIPE`` is
@@ -346,8 +348,9 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
                                initializer=_worker_start, initargs=(os.getpid(),))
-    futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
     try:
+        with _sigint_blocked():       # the workers start with it blocked (``_worker_start``)
+            futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
         for future in as_completed(futures):
             try:
                 rows = future.result()
@@ -357,8 +360,36 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
                 rows = _failed(futures[future], f"{type(exc).__name__}: {exc}")
             for row in rows:
                 on_row(row)
+    except BaseException:   # Ctrl-C, or rows that cannot be written: the running batches end
+        _terminate(pool)    # now (``shutdown`` alone would wait for them and drop their rows)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """End the workers of ``pool`` now (SIGTERM), their batches unfinished, and wait until they
+    are gone; the executor then finds its pool broken and fails what is left. (Python 3.14's
+    ``ProcessPoolExecutor.terminate_workers``.)"""
+    processes = list((pool._processes or {}).values())
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join()
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT held pending in this thread, and in the processes it starts meanwhile, until the
+    end of the block (where a Ctrl-C that came meanwhile is raised)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _failed(batch: list[Job], reason: str) -> list[dict]:
@@ -367,10 +398,15 @@ def _failed(batch: list[Job], reason: str) -> list[dict]:
 
 def _worker_start(parent: int) -> None:
     """In each worker process: ``SIGPIPE`` ignored, as Python sets it (whatever the parent
-    set), and an end to the worker once the sweep's process is gone (killed, say), which
-    would otherwise leave it waiting for work forever."""
+    set); ``SIGINT`` ignored (a Ctrl-C at a terminal reaches the whole process group: the
+    sweep's process stops the workers, which would otherwise each print a traceback), then
+    unblocked (``_sigint_blocked``); and an end to the worker once the sweep's process is
+    gone (killed, say), which would otherwise leave it waiting for work forever."""
     if hasattr(signal, "SIGPIPE"):
         signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
 
 

@@ -195,16 +195,26 @@ def _crashing_scenario(job):
 
 #: Runs ``robobs.cli.main`` (so the CLI's own signal setup is in force) with a hook in the
 #: workers at the job index HOOK_AT: "die" (a hard crash), "kill-parent" (SIGKILL the sweep's
-#: process) or "interrupt-parent" (Ctrl-C to the sweep's process). Each worker notes its pid in
-#: PIDS. With BALLAST, every job carries 256 KiB, so that while the workers are busy the parent
-#: is still writing the next job into their pipe (more than a pipe holds): when a worker dies
-#: and the pool stops the others, that write finds no reader, every time.
+#: process), "interrupt-parent" (Ctrl-C to the sweep's process), "interrupt-while-blocked"
+#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits 30 s and notes
+#: "finished"; the job HOOK_AT + 2, on the other worker, waits for "blocking" and sends Ctrl-C
+#: to the sweep's process) or "interrupt-group" (once the other worker has delivered a row to
+#: out.csv.partial and waits for work: Ctrl-C to the whole process group, as a terminal sends
+#: it). Each worker notes its pid in PIDS. With BALLAST, every job carries 256 KiB, so that
+#: while the workers are busy the parent is still writing the next job into their pipe (more
+#: than a pipe holds): when a worker dies and the pool stops the others, that write finds no
+#: reader, every time.
 _HOOKED = """
-import dataclasses, os, signal, sys
+import dataclasses, os, signal, sys, time
 from robobs import cli, sweep as sw
 
 hook, at, pids = os.environ["HOOK"], int(os.environ["HOOK_AT"]), os.environ["PIDS"]
 real = sw._scenario
+
+def wait_for(ready):
+    deadline = time.monotonic() + 30      # bounded: a worker left behind ends anyway
+    while not ready() and time.monotonic() < deadline:
+        time.sleep(0.05)
 
 def hooked(job):
     open(os.path.join(pids, str(os.getpid())), "w").close()
@@ -215,6 +225,17 @@ def hooked(job):
             os.kill(os.getppid(), signal.SIGKILL)
         elif hook == "interrupt-parent":
             os.kill(os.getppid(), signal.SIGINT)
+        elif hook == "interrupt-while-blocked":
+            open("blocking", "w").close()
+            wait_for(lambda: False)
+            open("finished", "w").close()
+        elif hook == "interrupt-group":
+            wait_for(lambda: os.path.exists("out.csv.partial")
+                     and len(open("out.csv.partial").readlines()) >= 2)
+            os.killpg(0, signal.SIGINT)
+    if job.index == at + 2 and hook == "interrupt-while-blocked":
+        wait_for(lambda: os.path.exists("blocking"))
+        os.kill(os.getppid(), signal.SIGINT)
     return real(job)
 
 @dataclasses.dataclass(frozen=True)
@@ -230,7 +251,8 @@ sys.exit(cli.main(sys.argv[1:]))
 
 def _hooked(tmp_path, hook, at, *args, ballast=False):
     """(the finished process with its stdout and stderr, the pids of its workers). Its output
-    goes to files: workers left behind must not keep a pipe, and this wait, open."""
+    goes to files: workers left behind must not keep a pipe, and this wait, open. It runs in a
+    process group of its own (a Ctrl-C to its group reaches it and its workers alone)."""
     script, pids = tmp_path / "hooked.py", tmp_path / "pids"
     script.write_text(_HOOKED)
     pids.mkdir(exist_ok=True)
@@ -238,7 +260,7 @@ def _hooked(tmp_path, hook, at, *args, ballast=False):
            **({"BALLAST": "1"} if ballast else {})}
     with open(tmp_path / "stdout", "w+") as out, open(tmp_path / "stderr", "w+") as err:
         p = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env,
-                           stdout=out, stderr=err, timeout=600)
+                           stdout=out, stderr=err, timeout=600, start_new_session=True)
         out.seek(0)
         err.seek(0)
         p.stdout, p.stderr = out.read(), err.read()
@@ -315,6 +337,46 @@ def test_an_interrupted_sweep_leaves_its_finished_rows_sorted_in_the_partial_csv
         f"robobs: interrupted: the runs finished so far are in {partial} ({len(rows)} of 12 "
         f"runs, sorted by run); {out} is unchanged")
     assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_the_running_batches_instead_of_waiting_for_them(tmp_path):
+    """A worker busy with a long batch is stopped at once: it never gets to the end of its run
+    (it used to be waited for, its rows then thrown away); the rows delivered before stay."""
+    out = tmp_path / "out.csv"
+    p, pids = _hooked(tmp_path, "interrupt-while-blocked", 3, "sweep",
+                      str(_seeds(tmp_path, 12)), "-o", str(out), "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert (tmp_path / "blocking").exists() and not (tmp_path / "finished").exists()
+    assert pids and all(map(_ended, pids))            # stopped, and waited for by the sweep
+    rows = _rows(tmp_path / "out.csv.partial")
+    runs = [int(r["run"]) for r in rows]
+    assert runs == sorted(runs) and 3 not in runs and len(runs) < 12
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 12 runs, sorted by run); {out} is unchanged")
+    assert not out.exists() and "Traceback" not in p.stderr
+
+
+def test_ctrl_c_at_a_terminal_reaches_the_workers_too_and_none_prints_a_traceback(tmp_path):
+    """The group's SIGINT reaches the idle worker too: it ignores it (it used to print a
+    KeyboardInterrupt traceback) and the sweep's process stops it."""
+    p, _ = _hooked(tmp_path, "interrupt-group", 0, "sweep", str(_seeds(tmp_path, 2)), "-o",
+                   "out.csv", "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert "Traceback" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith(
+        "robobs: interrupted: the runs finished so far are in out.csv.partial (1 of 2 runs")
+    assert [r["run"] for r in _rows(tmp_path / "out.csv.partial")] == ["1"]
+
+
+def test_an_interrupted_boundary_search_ends_with_one_line(tmp_path):
+    p, _ = _hooked(tmp_path, "interrupt-parent", 0, "sweep", str(PAPER), "--find-boundary",
+                   "sensor.delay_steps", "--range", "0", "20", "--set", "duration=1.0",
+                   "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert p.stderr.strip() == ("robobs: interrupted: the search stopped after 0 runs, before "
+                                "it found a boundary") and p.stdout == ""
 
 
 def test_cli_main_leaves_the_sigpipe_disposition_alone():
