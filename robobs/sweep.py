@@ -578,9 +578,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
 
     Each round probes ``workers`` points spread over the current bracket in parallel (bisection
     for one worker), until the bracket is one apart (integer fields) or below ``tol``. The
-    field must hold a number (``boundary_field``; integer fields are probed at integers,
-    ``lo`` rounded down and ``hi`` up), must not be among the sweep's fields set in every run,
-    and both ends must make valid scenarios: ``ScenarioError`` otherwise, saying why.
+    field must hold a number (``boundary_field``; integer fields are probed at integers, from
+    integer ends), must not be among the sweep's fields set in every run, the range must be
+    finite with ``lo < hi``, ``tol`` (if given) finite and > 0, and both ends must make valid
+    scenarios: ``ScenarioError`` otherwise, saying why.
     """
     integer = boundary_field(field_name) is int
     for key in sweep.overrides:
@@ -588,14 +589,18 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
             raise ScenarioError(f"--set {key}: is the field --find-boundary searches "
                                 f"({field_name}), which would override it; give it one way")
     workers = max(1, workers or os.cpu_count() or 1)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ScenarioError(f"--find-boundary {field_name}: the range must be finite with LO < "
+                            f"HI, got [{lo:g}, {hi:g}]")
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise ScenarioError(f"--tol: must be a finite number > 0, got {tol:g}")
+    if integer and not (float(lo).is_integer() and float(hi).is_integer()):
+        raise ScenarioError(f"--find-boundary {field_name}: holds an integer, so the range must "
+                            f"be integers, got [{lo:g}, {hi:g}]")
     tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
-    if not (math.isfinite(tol) and tol > 0) or not (math.isfinite(lo) and math.isfinite(hi)
-                                                   and lo < hi):
-        raise ScenarioError(f"--find-boundary {field_name}: needs a finite range lo < hi and "
-                            f"a tolerance > 0, got [{lo}, {hi}] and {tol}")
     if integer:
         tol = max(tol, 1)
-        lo, hi = int(math.floor(lo)), int(math.ceil(hi))
+        lo, hi = int(lo), int(hi)
     for end in (lo, hi):
         exc = _value_error(sweep.base, sweep.overrides, field_name, end)
         if exc is not None:

@@ -519,6 +519,21 @@ def test_the_sweep_output_is_not_its_input_and_has_one_writer(tmp_path, small_sw
       "sensor.resolution=0.001"],
      "--find-boundary sensor.counts_per_rev: the range end 16 is invalid (give either "
      "sensor.resolution or sensor.counts_per_rev, not both)"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "2.5"],     # was rounded to 3
+     "--find-boundary sensor.delay_steps: holds an integer, so the range must be integers, "
+     "got [0, 2.5]"),
+    (["--find-boundary", "physics_substeps", "--range", "1.5", "4"],       # an int or "auto"
+     "--find-boundary physics_substeps: holds an integer, so the range must be integers, "
+     "got [1.5, 4]"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "-1"],      # no tolerance given
+     "--find-boundary sensor.delay_steps: the range must be finite with LO < HI, got [0, -1]"),
+    (["--find-boundary", "sensor.noise_std", "--range", "0.01", "0.01"],
+     "--find-boundary sensor.noise_std: the range must be finite with LO < HI, got [0.01, "
+     "0.01]"),
+    (["--find-boundary", "sensor.noise_std", "--range", "0", "0.05", "--tol", "-0.002"],
+     "--tol: must be a finite number > 0, got -0.002"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "9", "--tol", "0"],
+     "--tol: must be a finite number > 0, got 0"),
 ])
 def test_boundary_input_errors(tmp_path, args, message):
     p = _cli("sweep", str(PAPER), *args, cwd=tmp_path)
