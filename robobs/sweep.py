@@ -67,7 +67,10 @@ fields named under `axes`:
 
 In random mode an axis is {low: x, high: y} (uniform), {low: m, high: n, integer: true}
 or {choices: [a, b, ...]}. Every axis value is checked against its field before the sweep
-starts; a run whose combination of values is invalid is a row with outcome `invalid`.
+starts, and a value invalid only with other fields (e.g. a delay longer than the run) with
+the other axes' values (a random axis: its bounds or choices): a value invalid in every
+combination is refused; a run whose combination of values is invalid is a row with outcome
+`invalid`.
 """
 
 
@@ -164,30 +167,63 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
                                       f"every run; give it one way")
     overrides = {**overrides, **(extra or {})}
     _build(base, overrides)
-    for key, spec in axes.items():
-        _check_axis(label, base, overrides, key, spec)
+    for key in axes:
+        _check_axis(label, base, overrides, key, axes)
     return Sweep(path, base, overrides, mode, dict(axes), samples, seed, name=path.stem)
 
 
-def _check_axis(label: str, base: Path, overrides: dict, key: str, spec: Any) -> None:
-    """``ScenarioError`` if a value of the axis ``key`` (a grid list, or a random axis's bounds
-    and choices, as drawn) is invalid for its field: ``base`` with ``overrides`` and that value
-    fails the scenario's own validation (``load_scenario``). A value that fails only in
-    combination with other fields (``scenario.CrossFieldError``, e.g. a delay longer than the run)
-    is left to the runs, as rows with outcome ``invalid``: another axis may change those
-    fields."""
-    if isinstance(spec, list):
-        values = spec
-    elif "choices" in spec:
-        values = spec["choices"]
-    else:
-        kind = int if spec.get("integer") else float
-        values = [kind(spec["low"]), kind(spec["high"])]
-    for value in values:
+def _check_axis(label: str, base: Path, overrides: dict, key: str, axes: dict) -> None:
+    """``ScenarioError`` if a value of the axis ``key`` (``_axis_values``) is invalid in every
+    run it would be in: ``base`` with ``overrides`` and that value fails the scenario's own
+    validation (``load_scenario``), and, if it fails only in combination with other fields
+    (``scenario.CrossFieldError``, e.g. a delay longer than the run), with every combination of
+    the other axes' values too (``_combinations``; with more than ``COMBINATIONS`` of them it is
+    left to the runs), the reason given being the first combination's error about the field
+    the error with ``base`` is about (the value's own). A value valid in some combination is
+    left to the runs: the others are rows with outcome ``invalid``. (A value valid with
+    ``base`` is not tried in combinations.)"""
+    others = {k: v for k, v in axes.items() if k != key}
+    for value in _axis_values(axes[key]):
         exc = _value_error(base, overrides, key, value)
-        if exc is not None and not isinstance(exc, CrossFieldError):
-            raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid "
-                                f"({_why(exc, base, key)})")
+        if exc is None:
+            continue
+        where = ""
+        if isinstance(exc, CrossFieldError) and others:
+            combos, errors = _combinations(others), []
+            for combo in combos or ():
+                errors.append(_value_error(base, {**overrides, **combo}, key, value))
+                if errors[-1] is None:
+                    break
+            if combos is None or not all(errors):
+                continue
+            exc = next((e for e in errors if _field(e, base)[0] == _field(exc, base)[0]), exc)
+            where = " in every combination with the other axes"
+        raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid{where} "
+                            f"({_why(exc, base, key)})")
+
+
+#: the most combinations of other axes' values ``_check_axis`` tries for one value
+COMBINATIONS = 256
+
+
+def _axis_values(spec: Any) -> list:
+    """The values of an axis to check: a grid list, or a random axis's choices or its bounds
+    (as drawn: integers with ``integer: true``, else floats)."""
+    if isinstance(spec, list):
+        return spec
+    if "choices" in spec:
+        return spec["choices"]
+    kind = int if spec.get("integer") else float
+    return [kind(spec["low"]), kind(spec["high"])]
+
+
+def _combinations(axes: dict) -> list[dict] | None:
+    """Every combination of the ``_axis_values`` of ``axes``, or None if there are more than
+    ``COMBINATIONS``."""
+    values = [_axis_values(spec) for spec in axes.values()]
+    if math.prod(len(v) for v in values) > COMBINATIONS:
+        return None
+    return [dict(zip(axes, combo)) for combo in itertools.product(*values)]
 
 
 def _value_error(base: Path, overrides: dict, key: str, value: Any) -> ScenarioError | None:
@@ -204,11 +240,16 @@ def _why(exc: ScenarioError, base: Path, key: str) -> str:
     """A scenario error without the file's name, and without the field if it is ``key`` (or
     without its "(from --set)" if it is within ``key``: the value came from elsewhere)."""
     text = str(exc).removeprefix(f"{base}: ")
-    name, _, rest = text.partition(": ")
-    name = name.removesuffix(" (from --set)")
+    name, rest = _field(exc, base)
     if name == key:
         return rest
     return f"{name}: {rest}" if _overlap(name.split("[", 1)[0], key) else text
+
+
+def _field(exc: ScenarioError, base: Path) -> tuple[str, str]:
+    """The field a scenario error of ``base`` names (without "(from --set)"), and the rest."""
+    name, _, rest = str(exc).removeprefix(f"{base}: ").partition(": ")
+    return name.removesuffix(" (from --set)"), rest
 
 
 def _overlap(a: str, b: str) -> bool:

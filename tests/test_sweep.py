@@ -29,11 +29,10 @@ def small_sweep(tmp_path):
     f = tmp_path / "small.yaml"
     f.write_text(f"""
 base: {PAPER}
-set: {{duration: 3.0}}
 axes:
-  sensor.delay_steps: [0, 30, 5000]      # 5000 is longer than the run: an invalid row
+  sensor.delay_steps: [0, 30, 400]       # 400 is longer than a 3 s run: an invalid row
   sensor.noise_std: [0.0, 0.01]
-  seed: [0, 1]
+  duration: [3.0, 5.0]                   # (and valid in a 5 s run, so not refused up front)
 """)
     return f
 
@@ -44,19 +43,20 @@ def test_a_small_sweep_end_to_end(small_sweep, tmp_path):
              "--save-recordings", str(tmp_path / "rec"), cwd=tmp_path)
     assert p.returncode == 1, p.stderr            # 1: the invalid runs gave no result
     assert p.stdout.startswith(f"{out}: 12 rows (") and not (tmp_path / "out.csv.partial").exists()
-    assert p.stderr.strip().endswith("robobs: 4 of 12 runs gave no result (outcome error or "
+    assert p.stderr.strip().endswith("robobs: 2 of 12 runs gave no result (outcome error or "
                                      "invalid; the reason column says why)")
     rows = _rows(out)
     assert [int(r["run"]) for r in rows] == list(range(12))
     assert {r["outcome"] for r in rows} == {"completed", "diverged", "invalid"}
     invalid = [r for r in rows if r["outcome"] == "invalid"]
-    assert len(invalid) == 4 and all("must be less than the run's 301 steps" in r["reason"]
+    assert len(invalid) == 2 and all(r["sensor.delay_steps"] == "400" and r["duration"] == "3.0"
+                                     and "must be less than the run's 301 steps" in r["reason"]
                                      for r in invalid)
-    assert all(r["sensor.delay_steps"] == "30" for r in rows if r["outcome"] == "diverged")
+    assert all(r["sensor.delay_steps"] != "0" for r in rows if r["outcome"] == "diverged")
     ok = [r for r in rows if r["outcome"] == "completed"]
     assert len(ok) == 4 and all(float(r["tracking_rms_rad[0]"]) > 0 for r in ok)
     assert "12/12 runs" in p.stderr and "ETA" in p.stderr
-    assert len(list((tmp_path / "rec").glob("*.rrd"))) == 8      # the invalid runs write none
+    assert len(list((tmp_path / "rec").glob("*.rrd"))) == 10     # the invalid runs write none
 
 
 def test_the_same_sweep_gives_the_same_rows_on_any_number_of_workers(small_sweep, tmp_path):
@@ -464,6 +464,54 @@ def test_a_random_axis_bound_invalid_for_its_field_is_refused(tmp_path, axis, me
     with pytest.raises(robobs_error()) as exc:
         sw.load_sweep(f)
     assert str(exc.value) == f"{f}: {message}"
+
+
+@pytest.mark.parametrize("sweep, message", [
+    ("set: {duration: 0.5}\naxes:\n  sensor.delay_steps: [0, 100]",          # one axis
+     "axes.sensor.delay_steps: 100 is invalid (must be less than the run's 51 steps, got 100)"),
+    ("axes:\n  plant.integrator: [RK4, Euler]\n  seed: [0, 1]",      # physics_substeps: auto
+     "axes.plant.integrator: Euler is invalid in every combination with the other axes "
+     "(physics_substeps: auto needs plant.integrator RK4 (its error estimate is RK4's), got "
+     "Euler; give a number of substeps instead)"),
+    ("set: {duration: 3.0}\naxes:\n  sensor.delay_steps: [0, 30, 5000]\n"
+     "  sensor.noise_std: [0.0, 0.01]\n  seed: [0, 1]",     # no other axis makes 5000 valid
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 301 steps, got 5000)"),
+    ("mode: random\nsamples: 4\naxes:\n  sensor.delay_steps: {low: 0, high: 5000, integer: "
+     "true}\n  duration: {choices: [3.0, 5.0]}",    # the reason: in a run of the sweep's
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 301 steps, got 5000)"),
+    ("axes:\n  sensor.delay_steps: [0, 5000]\n  plant.integrator: [Euler, RK4]",
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 2001 steps, got 5000)"),   # not Euler's error (its own axis's)
+])
+def test_an_axis_value_invalid_in_every_run_is_refused_before_the_sweep(tmp_path, sweep,
+                                                                         message):
+    """A value invalid only with other fields (a CrossFieldError) used to be left to the rows,
+    even where no value of the other axes could make it valid."""
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"base: {PAPER}\n{sweep}\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == f"robobs: error: {f}: {message}"
+    assert not (tmp_path / "runs").exists()
+
+
+def test_an_axis_value_valid_in_some_combination_is_left_to_the_rows(tmp_path):
+    """Delay 400 is valid in a 5 s run and not in a 3 s one (random mode: by the other axes'
+    choices or bounds); beyond ``COMBINATIONS`` combinations the check is left to the rows."""
+    f = tmp_path / "s.yaml"
+    for axes in ("mode: random\nsamples: 8\naxes:\n  sensor.delay_steps: {choices: [0, 400]}"
+                 "\n  duration: {choices: [3.0, 5.0]}",
+                 "mode: random\nsamples: 8\naxes:\n  sensor.delay_steps: {low: 0, high: 400, "
+                 "integer: true}\n  duration: {low: 3.0, high: 5.0}",
+                 f"set: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, 5000]\n  seed: "
+                 f"{list(range(sw.COMBINATIONS + 1))}"):
+        f.write_text(f"base: {PAPER}\n{axes}\n")
+        assert sw.load_sweep(f).axes
+    f.write_text(f"base: {PAPER}\nset: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, "
+                 f"5000]\n  seed: {list(range(sw.COMBINATIONS))}\n")
+    with pytest.raises(robobs_error(), match="5000 is invalid in every combination"):
+        sw.load_sweep(f)
 
 
 def test_a_sweep_of_completed_and_diverged_runs_exits_0(tmp_path):
