@@ -15,6 +15,7 @@ finished rows, sorted, in ``OUT.partial``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
 import json
@@ -66,7 +67,10 @@ fields named under `axes`:
 
 In random mode an axis is {low: x, high: y} (uniform), {low: m, high: n, integer: true}
 or {choices: [a, b, ...]}. Every axis value is checked against its field before the sweep
-starts; a run whose combination of values is invalid is a row with outcome `invalid`.
+starts, and a value invalid only with other fields (e.g. a delay longer than the run) with
+the other axes' values (a random axis: its bounds or choices): a value invalid in every
+combination is refused; a run whose combination of values is invalid is a row with outcome
+`invalid`.
 """
 
 
@@ -163,30 +167,63 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
                                       f"every run; give it one way")
     overrides = {**overrides, **(extra or {})}
     _build(base, overrides)
-    for key, spec in axes.items():
-        _check_axis(label, base, overrides, key, spec)
+    for key in axes:
+        _check_axis(label, base, overrides, key, axes)
     return Sweep(path, base, overrides, mode, dict(axes), samples, seed, name=path.stem)
 
 
-def _check_axis(label: str, base: Path, overrides: dict, key: str, spec: Any) -> None:
-    """``ScenarioError`` if a value of the axis ``key`` (a grid list, or a random axis's bounds
-    and choices, as drawn) is invalid for its field: ``base`` with ``overrides`` and that value
-    fails the scenario's own validation (``load_scenario``). A value that fails only in
-    combination with other fields (``scenario.CrossFieldError``, e.g. a delay longer than the run)
-    is left to the runs, as rows with outcome ``invalid``: another axis may change those
-    fields."""
-    if isinstance(spec, list):
-        values = spec
-    elif "choices" in spec:
-        values = spec["choices"]
-    else:
-        kind = int if spec.get("integer") else float
-        values = [kind(spec["low"]), kind(spec["high"])]
-    for value in values:
+def _check_axis(label: str, base: Path, overrides: dict, key: str, axes: dict) -> None:
+    """``ScenarioError`` if a value of the axis ``key`` (``_axis_values``) is invalid in every
+    run it would be in: ``base`` with ``overrides`` and that value fails the scenario's own
+    validation (``load_scenario``), and, if it fails only in combination with other fields
+    (``scenario.CrossFieldError``, e.g. a delay longer than the run), with every combination of
+    the other axes' values too (``_combinations``; with more than ``COMBINATIONS`` of them it is
+    left to the runs), the reason given being the first combination's error about the field
+    the error with ``base`` is about (the value's own). A value valid in some combination is
+    left to the runs: the others are rows with outcome ``invalid``. (A value valid with
+    ``base`` is not tried in combinations.)"""
+    others = {k: v for k, v in axes.items() if k != key}
+    for value in _axis_values(axes[key]):
         exc = _value_error(base, overrides, key, value)
-        if exc is not None and not isinstance(exc, CrossFieldError):
-            raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid "
-                                f"({_why(exc, base, key)})")
+        if exc is None:
+            continue
+        where = ""
+        if isinstance(exc, CrossFieldError) and others:
+            combos, errors = _combinations(others), []
+            for combo in combos or ():
+                errors.append(_value_error(base, {**overrides, **combo}, key, value))
+                if errors[-1] is None:
+                    break
+            if combos is None or not all(errors):
+                continue
+            exc = next((e for e in errors if _field(e, base)[0] == _field(exc, base)[0]), exc)
+            where = " in every combination with the other axes"
+        raise ScenarioError(f"{label}: axes.{key}: {_cell(value)} is invalid{where} "
+                            f"({_why(exc, base, key)})")
+
+
+#: the most combinations of other axes' values ``_check_axis`` tries for one value
+COMBINATIONS = 256
+
+
+def _axis_values(spec: Any) -> list:
+    """The values of an axis to check: a grid list, or a random axis's choices or its bounds
+    (as drawn: integers with ``integer: true``, else floats)."""
+    if isinstance(spec, list):
+        return spec
+    if "choices" in spec:
+        return spec["choices"]
+    kind = int if spec.get("integer") else float
+    return [kind(spec["low"]), kind(spec["high"])]
+
+
+def _combinations(axes: dict) -> list[dict] | None:
+    """Every combination of the ``_axis_values`` of ``axes``, or None if there are more than
+    ``COMBINATIONS``."""
+    values = [_axis_values(spec) for spec in axes.values()]
+    if math.prod(len(v) for v in values) > COMBINATIONS:
+        return None
+    return [dict(zip(axes, combo)) for combo in itertools.product(*values)]
 
 
 def _value_error(base: Path, overrides: dict, key: str, value: Any) -> ScenarioError | None:
@@ -203,11 +240,16 @@ def _why(exc: ScenarioError, base: Path, key: str) -> str:
     """A scenario error without the file's name, and without the field if it is ``key`` (or
     without its "(from --set)" if it is within ``key``: the value came from elsewhere)."""
     text = str(exc).removeprefix(f"{base}: ")
-    name, _, rest = text.partition(": ")
-    name = name.removesuffix(" (from --set)")
+    name, rest = _field(exc, base)
     if name == key:
         return rest
     return f"{name}: {rest}" if _overlap(name.split("[", 1)[0], key) else text
+
+
+def _field(exc: ScenarioError, base: Path) -> tuple[str, str]:
+    """The field a scenario error of ``base`` names (without "(from --set)"), and the rest."""
+    name, _, rest = str(exc).removeprefix(f"{base}: ").partition(": ")
+    return name.removesuffix(" (from --set)"), rest
 
 
 def _overlap(a: str, b: str) -> bool:
@@ -327,7 +369,8 @@ def columns(sweep_axes: list[str]) -> list[str]:
 
 def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
     """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes. A batch
-    that fails as a whole (a worker that dies, say) gives rows with outcome ``error``.
+    that fails as a whole (a worker that dies, say) gives rows with outcome ``error``. On an
+    exception here (Ctrl-C, say) the workers are ended at once, their batches unfinished.
 
     A worker that dies breaks the pool: the executor then stops the other workers while this
     process may still be writing work to them. That write fails with EPIPE (``SIGPIPE`` is
@@ -346,8 +389,9 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
                                initializer=_worker_start, initargs=(os.getpid(),))
-    futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
     try:
+        with _sigint_blocked():       # the workers start with it blocked (``_worker_start``)
+            futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
         for future in as_completed(futures):
             try:
                 rows = future.result()
@@ -357,8 +401,36 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
                 rows = _failed(futures[future], f"{type(exc).__name__}: {exc}")
             for row in rows:
                 on_row(row)
+    except BaseException:   # Ctrl-C, or rows that cannot be written: the running batches end
+        _terminate(pool)    # now (``shutdown`` alone would wait for them and drop their rows)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """End the workers of ``pool`` now (SIGTERM), their batches unfinished, and wait until they
+    are gone; the executor then finds its pool broken and fails what is left. (Python 3.14's
+    ``ProcessPoolExecutor.terminate_workers``.)"""
+    processes = list((pool._processes or {}).values())
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join()
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT held pending in this thread, and in the processes it starts meanwhile, until the
+    end of the block (where a Ctrl-C that came meanwhile is raised)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def _failed(batch: list[Job], reason: str) -> list[dict]:
@@ -367,10 +439,15 @@ def _failed(batch: list[Job], reason: str) -> list[dict]:
 
 def _worker_start(parent: int) -> None:
     """In each worker process: ``SIGPIPE`` ignored, as Python sets it (whatever the parent
-    set), and an end to the worker once the sweep's process is gone (killed, say), which
-    would otherwise leave it waiting for work forever."""
+    set); ``SIGINT`` ignored (a Ctrl-C at a terminal reaches the whole process group: the
+    sweep's process stops the workers, which would otherwise each print a traceback), then
+    unblocked (``_sigint_blocked``); and an end to the worker once the sweep's process is
+    gone (killed, say), which would otherwise leave it waiting for work forever."""
     if hasattr(signal, "SIGPIPE"):
         signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
 
 
@@ -542,9 +619,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
 
     Each round probes ``workers`` points spread over the current bracket in parallel (bisection
     for one worker), until the bracket is one apart (integer fields) or below ``tol``. The
-    field must hold a number (``boundary_field``; integer fields are probed at integers,
-    ``lo`` rounded down and ``hi`` up), must not be among the sweep's fields set in every run,
-    and both ends must make valid scenarios: ``ScenarioError`` otherwise, saying why.
+    field must hold a number (``boundary_field``; integer fields are probed at integers, from
+    integer ends), must not be among the sweep's fields set in every run, the range must be
+    finite with ``lo < hi``, ``tol`` (if given) finite and > 0, and both ends must make valid
+    scenarios: ``ScenarioError`` otherwise, saying why.
     """
     integer = boundary_field(field_name) is int
     for key in sweep.overrides:
@@ -552,14 +630,18 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
             raise ScenarioError(f"--set {key}: is the field --find-boundary searches "
                                 f"({field_name}), which would override it; give it one way")
     workers = max(1, workers or os.cpu_count() or 1)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ScenarioError(f"--find-boundary {field_name}: the range must be finite with LO < "
+                            f"HI, got [{lo:g}, {hi:g}]")
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise ScenarioError(f"--tol: must be a finite number > 0, got {tol:g}")
+    if integer and not (float(lo).is_integer() and float(hi).is_integer()):
+        raise ScenarioError(f"--find-boundary {field_name}: holds an integer, so the range must "
+                            f"be integers, got [{lo:g}, {hi:g}]")
     tol = tol if tol is not None else (1 if integer else (hi - lo) * 1e-3)
-    if not (math.isfinite(tol) and tol > 0) or not (math.isfinite(lo) and math.isfinite(hi)
-                                                   and lo < hi):
-        raise ScenarioError(f"--find-boundary {field_name}: needs a finite range lo < hi and "
-                            f"a tolerance > 0, got [{lo}, {hi}] and {tol}")
     if integer:
         tol = max(tol, 1)
-        lo, hi = int(math.floor(lo)), int(math.ceil(hi))
+        lo, hi = int(lo), int(hi)
     for end in (lo, hi):
         exc = _value_error(sweep.base, sweep.overrides, field_name, end)
         if exc is not None:

@@ -29,11 +29,10 @@ def small_sweep(tmp_path):
     f = tmp_path / "small.yaml"
     f.write_text(f"""
 base: {PAPER}
-set: {{duration: 3.0}}
 axes:
-  sensor.delay_steps: [0, 30, 5000]      # 5000 is longer than the run: an invalid row
+  sensor.delay_steps: [0, 30, 400]       # 400 is longer than a 3 s run: an invalid row
   sensor.noise_std: [0.0, 0.01]
-  seed: [0, 1]
+  duration: [3.0, 5.0]                   # (and valid in a 5 s run, so not refused up front)
 """)
     return f
 
@@ -44,19 +43,20 @@ def test_a_small_sweep_end_to_end(small_sweep, tmp_path):
              "--save-recordings", str(tmp_path / "rec"), cwd=tmp_path)
     assert p.returncode == 1, p.stderr            # 1: the invalid runs gave no result
     assert p.stdout.startswith(f"{out}: 12 rows (") and not (tmp_path / "out.csv.partial").exists()
-    assert p.stderr.strip().endswith("robobs: 4 of 12 runs gave no result (outcome error or "
+    assert p.stderr.strip().endswith("robobs: 2 of 12 runs gave no result (outcome error or "
                                      "invalid; the reason column says why)")
     rows = _rows(out)
     assert [int(r["run"]) for r in rows] == list(range(12))
     assert {r["outcome"] for r in rows} == {"completed", "diverged", "invalid"}
     invalid = [r for r in rows if r["outcome"] == "invalid"]
-    assert len(invalid) == 4 and all("must be less than the run's 301 steps" in r["reason"]
+    assert len(invalid) == 2 and all(r["sensor.delay_steps"] == "400" and r["duration"] == "3.0"
+                                     and "must be less than the run's 301 steps" in r["reason"]
                                      for r in invalid)
-    assert all(r["sensor.delay_steps"] == "30" for r in rows if r["outcome"] == "diverged")
+    assert all(r["sensor.delay_steps"] != "0" for r in rows if r["outcome"] == "diverged")
     ok = [r for r in rows if r["outcome"] == "completed"]
     assert len(ok) == 4 and all(float(r["tracking_rms_rad[0]"]) > 0 for r in ok)
     assert "12/12 runs" in p.stderr and "ETA" in p.stderr
-    assert len(list((tmp_path / "rec").glob("*.rrd"))) == 8      # the invalid runs write none
+    assert len(list((tmp_path / "rec").glob("*.rrd"))) == 10     # the invalid runs write none
 
 
 def test_the_same_sweep_gives_the_same_rows_on_any_number_of_workers(small_sweep, tmp_path):
@@ -195,16 +195,26 @@ def _crashing_scenario(job):
 
 #: Runs ``robobs.cli.main`` (so the CLI's own signal setup is in force) with a hook in the
 #: workers at the job index HOOK_AT: "die" (a hard crash), "kill-parent" (SIGKILL the sweep's
-#: process) or "interrupt-parent" (Ctrl-C to the sweep's process). Each worker notes its pid in
-#: PIDS. With BALLAST, every job carries 256 KiB, so that while the workers are busy the parent
-#: is still writing the next job into their pipe (more than a pipe holds): when a worker dies
-#: and the pool stops the others, that write finds no reader, every time.
+#: process), "interrupt-parent" (Ctrl-C to the sweep's process), "interrupt-while-blocked"
+#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits 30 s and notes
+#: "finished"; the job HOOK_AT + 2, on the other worker, waits for "blocking" and sends Ctrl-C
+#: to the sweep's process) or "interrupt-group" (once the other worker has delivered a row to
+#: out.csv.partial and waits for work: Ctrl-C to the whole process group, as a terminal sends
+#: it). Each worker notes its pid in PIDS. With BALLAST, every job carries 256 KiB, so that
+#: while the workers are busy the parent is still writing the next job into their pipe (more
+#: than a pipe holds): when a worker dies and the pool stops the others, that write finds no
+#: reader, every time.
 _HOOKED = """
-import dataclasses, os, signal, sys
+import dataclasses, os, signal, sys, time
 from robobs import cli, sweep as sw
 
 hook, at, pids = os.environ["HOOK"], int(os.environ["HOOK_AT"]), os.environ["PIDS"]
 real = sw._scenario
+
+def wait_for(ready):
+    deadline = time.monotonic() + 30      # bounded: a worker left behind ends anyway
+    while not ready() and time.monotonic() < deadline:
+        time.sleep(0.05)
 
 def hooked(job):
     open(os.path.join(pids, str(os.getpid())), "w").close()
@@ -215,6 +225,17 @@ def hooked(job):
             os.kill(os.getppid(), signal.SIGKILL)
         elif hook == "interrupt-parent":
             os.kill(os.getppid(), signal.SIGINT)
+        elif hook == "interrupt-while-blocked":
+            open("blocking", "w").close()
+            wait_for(lambda: False)
+            open("finished", "w").close()
+        elif hook == "interrupt-group":
+            wait_for(lambda: os.path.exists("out.csv.partial")
+                     and len(open("out.csv.partial").readlines()) >= 2)
+            os.killpg(0, signal.SIGINT)
+    if job.index == at + 2 and hook == "interrupt-while-blocked":
+        wait_for(lambda: os.path.exists("blocking"))
+        os.kill(os.getppid(), signal.SIGINT)
     return real(job)
 
 @dataclasses.dataclass(frozen=True)
@@ -230,7 +251,8 @@ sys.exit(cli.main(sys.argv[1:]))
 
 def _hooked(tmp_path, hook, at, *args, ballast=False):
     """(the finished process with its stdout and stderr, the pids of its workers). Its output
-    goes to files: workers left behind must not keep a pipe, and this wait, open."""
+    goes to files: workers left behind must not keep a pipe, and this wait, open. It runs in a
+    process group of its own (a Ctrl-C to its group reaches it and its workers alone)."""
     script, pids = tmp_path / "hooked.py", tmp_path / "pids"
     script.write_text(_HOOKED)
     pids.mkdir(exist_ok=True)
@@ -238,7 +260,7 @@ def _hooked(tmp_path, hook, at, *args, ballast=False):
            **({"BALLAST": "1"} if ballast else {})}
     with open(tmp_path / "stdout", "w+") as out, open(tmp_path / "stderr", "w+") as err:
         p = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, env=env,
-                           stdout=out, stderr=err, timeout=600)
+                           stdout=out, stderr=err, timeout=600, start_new_session=True)
         out.seek(0)
         err.seek(0)
         p.stdout, p.stderr = out.read(), err.read()
@@ -315,6 +337,46 @@ def test_an_interrupted_sweep_leaves_its_finished_rows_sorted_in_the_partial_csv
         f"robobs: interrupted: the runs finished so far are in {partial} ({len(rows)} of 12 "
         f"runs, sorted by run); {out} is unchanged")
     assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_the_running_batches_instead_of_waiting_for_them(tmp_path):
+    """A worker busy with a long batch is stopped at once: it never gets to the end of its run
+    (it used to be waited for, its rows then thrown away); the rows delivered before stay."""
+    out = tmp_path / "out.csv"
+    p, pids = _hooked(tmp_path, "interrupt-while-blocked", 3, "sweep",
+                      str(_seeds(tmp_path, 12)), "-o", str(out), "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert (tmp_path / "blocking").exists() and not (tmp_path / "finished").exists()
+    assert pids and all(map(_ended, pids))            # stopped, and waited for by the sweep
+    rows = _rows(tmp_path / "out.csv.partial")
+    runs = [int(r["run"]) for r in rows]
+    assert runs == sorted(runs) and 3 not in runs and len(runs) < 12
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 12 runs, sorted by run); {out} is unchanged")
+    assert not out.exists() and "Traceback" not in p.stderr
+
+
+def test_ctrl_c_at_a_terminal_reaches_the_workers_too_and_none_prints_a_traceback(tmp_path):
+    """The group's SIGINT reaches the idle worker too: it ignores it (it used to print a
+    KeyboardInterrupt traceback) and the sweep's process stops it."""
+    p, _ = _hooked(tmp_path, "interrupt-group", 0, "sweep", str(_seeds(tmp_path, 2)), "-o",
+                   "out.csv", "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert "Traceback" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith(
+        "robobs: interrupted: the runs finished so far are in out.csv.partial (1 of 2 runs")
+    assert [r["run"] for r in _rows(tmp_path / "out.csv.partial")] == ["1"]
+
+
+def test_an_interrupted_boundary_search_ends_with_one_line(tmp_path):
+    p, _ = _hooked(tmp_path, "interrupt-parent", 0, "sweep", str(PAPER), "--find-boundary",
+                   "sensor.delay_steps", "--range", "0", "20", "--set", "duration=1.0",
+                   "--workers", "2")
+    assert p.returncode == 130, p.stderr
+    assert p.stderr.strip() == ("robobs: interrupted: the search stopped after 0 runs, before "
+                                "it found a boundary") and p.stdout == ""
 
 
 def test_cli_main_leaves_the_sigpipe_disposition_alone():
@@ -404,6 +466,54 @@ def test_a_random_axis_bound_invalid_for_its_field_is_refused(tmp_path, axis, me
     assert str(exc.value) == f"{f}: {message}"
 
 
+@pytest.mark.parametrize("sweep, message", [
+    ("set: {duration: 0.5}\naxes:\n  sensor.delay_steps: [0, 100]",          # one axis
+     "axes.sensor.delay_steps: 100 is invalid (must be less than the run's 51 steps, got 100)"),
+    ("axes:\n  plant.integrator: [RK4, Euler]\n  seed: [0, 1]",      # physics_substeps: auto
+     "axes.plant.integrator: Euler is invalid in every combination with the other axes "
+     "(physics_substeps: auto needs plant.integrator RK4 (its error estimate is RK4's), got "
+     "Euler; give a number of substeps instead)"),
+    ("set: {duration: 3.0}\naxes:\n  sensor.delay_steps: [0, 30, 5000]\n"
+     "  sensor.noise_std: [0.0, 0.01]\n  seed: [0, 1]",     # no other axis makes 5000 valid
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 301 steps, got 5000)"),
+    ("mode: random\nsamples: 4\naxes:\n  sensor.delay_steps: {low: 0, high: 5000, integer: "
+     "true}\n  duration: {choices: [3.0, 5.0]}",    # the reason: in a run of the sweep's
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 301 steps, got 5000)"),
+    ("axes:\n  sensor.delay_steps: [0, 5000]\n  plant.integrator: [Euler, RK4]",
+     "axes.sensor.delay_steps: 5000 is invalid in every combination with the other axes (must "
+     "be less than the run's 2001 steps, got 5000)"),   # not Euler's error (its own axis's)
+])
+def test_an_axis_value_invalid_in_every_run_is_refused_before_the_sweep(tmp_path, sweep,
+                                                                         message):
+    """A value invalid only with other fields (a CrossFieldError) used to be left to the rows,
+    even where no value of the other axes could make it valid."""
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"base: {PAPER}\n{sweep}\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == f"robobs: error: {f}: {message}"
+    assert not (tmp_path / "runs").exists()
+
+
+def test_an_axis_value_valid_in_some_combination_is_left_to_the_rows(tmp_path):
+    """Delay 400 is valid in a 5 s run and not in a 3 s one (random mode: by the other axes'
+    choices or bounds); beyond ``COMBINATIONS`` combinations the check is left to the rows."""
+    f = tmp_path / "s.yaml"
+    for axes in ("mode: random\nsamples: 8\naxes:\n  sensor.delay_steps: {choices: [0, 400]}"
+                 "\n  duration: {choices: [3.0, 5.0]}",
+                 "mode: random\nsamples: 8\naxes:\n  sensor.delay_steps: {low: 0, high: 400, "
+                 "integer: true}\n  duration: {low: 3.0, high: 5.0}",
+                 f"set: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, 5000]\n  seed: "
+                 f"{list(range(sw.COMBINATIONS + 1))}"):
+        f.write_text(f"base: {PAPER}\n{axes}\n")
+        assert sw.load_sweep(f).axes
+    f.write_text(f"base: {PAPER}\nset: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, "
+                 f"5000]\n  seed: {list(range(sw.COMBINATIONS))}\n")
+    with pytest.raises(robobs_error(), match="5000 is invalid in every combination"):
+        sw.load_sweep(f)
+
+
 def test_a_sweep_of_completed_and_diverged_runs_exits_0(tmp_path):
     f = tmp_path / "ok.yaml"
     f.write_text(f"base: {PAPER}\nset: {{duration: 3.0}}\naxes:\n  sensor.delay_steps: [0, 30]\n")
@@ -457,6 +567,21 @@ def test_the_sweep_output_is_not_its_input_and_has_one_writer(tmp_path, small_sw
       "sensor.resolution=0.001"],
      "--find-boundary sensor.counts_per_rev: the range end 16 is invalid (give either "
      "sensor.resolution or sensor.counts_per_rev, not both)"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "2.5"],     # was rounded to 3
+     "--find-boundary sensor.delay_steps: holds an integer, so the range must be integers, "
+     "got [0, 2.5]"),
+    (["--find-boundary", "physics_substeps", "--range", "1.5", "4"],       # an int or "auto"
+     "--find-boundary physics_substeps: holds an integer, so the range must be integers, "
+     "got [1.5, 4]"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "-1"],      # no tolerance given
+     "--find-boundary sensor.delay_steps: the range must be finite with LO < HI, got [0, -1]"),
+    (["--find-boundary", "sensor.noise_std", "--range", "0.01", "0.01"],
+     "--find-boundary sensor.noise_std: the range must be finite with LO < HI, got [0.01, "
+     "0.01]"),
+    (["--find-boundary", "sensor.noise_std", "--range", "0", "0.05", "--tol", "-0.002"],
+     "--tol: must be a finite number > 0, got -0.002"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "9", "--tol", "0"],
+     "--tol: must be a finite number > 0, got 0"),
 ])
 def test_boundary_input_errors(tmp_path, args, message):
     p = _cli("sweep", str(PAPER), *args, cwd=tmp_path)
