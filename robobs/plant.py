@@ -63,17 +63,77 @@ def _file_key(path) -> tuple[str, int, int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(path: str, mtime_ns: int, size: int) -> mujoco.MjModel:
+def _compiled(path: str, mtime_ns: int, size: int,
+              torque_motors: bool = False) -> tuple[mujoco.MjModel, str]:
     """The MJCF compiled once per process (and again if the file changes; files it includes
-    are not watched); plants copy it."""
-    return mujoco.MjModel.from_xml_path(path)
+    are not watched), with ``torque_motors`` converted (``_torque_motors``); plants copy it.
+    (model, what the conversion did: "" without it)."""
+    if not torque_motors:
+        return mujoco.MjModel.from_xml_path(path), ""
+    spec = mujoco.MjSpec.from_file(path)
+    note = _torque_motors(spec, spec.compile())
+    return spec.compile(), note
 
 
-def compiled_mjcf(path, where: str) -> mujoco.MjModel:
-    """The compiled MJCF at ``path`` (shared: copy it before changing it); ``ScenarioError`` in
-    one line, prefixed by ``where``, if MuJoCo cannot load it."""
+def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
+    """``plant.torque_motors``: a model as MuJoCo Menagerie ships it (position servos, no
+    sensors) made one the plant takes, in ``spec`` (``m``: it compiled as it was). Every
+    actuator is deleted and each joint gets one torque motor named after it (gear 1, no ctrl
+    or force limits: ``plant.torque_limit`` saturates); an actuator with armature or damping
+    is refused (they are the arm's dynamics, which the motors must not change); a joint without
+    a ``jointpos`` sensor gets one (``NAME_pos``). Keyframe controls (servo targets) are
+    cleared. Returns the sentence the run's events carry."""
+    names = [m.joint(j).name for j in range(m.njnt)]
+    if not all(names):
+        j = names.index("")
+        raise ValueError(f"joint {j} has no name; plant.torque_motors names each motor after "
+                         f"its joint")
+    kinds: dict[str, int] = {}
+    for a, act in enumerate(spec.actuators):
+        if act.armature or np.any(act.damping):
+            raise ValueError(f"actuator '{act.name or a}' has armature or damping, which "
+                             f"plant.torque_motors would drop: put them on its joint")
+        kind = _actuator_kind(m, a)
+        kinds[kind] = kinds.get(kind, 0) + 1
+    for act in list(spec.actuators):
+        spec.delete(act)
+    for name in names:
+        motor = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor.set_to_motor()
+        motor.gear = [1, 0, 0, 0, 0, 0]
+        motor.ctrllimited = motor.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    sensed = {int(m.sensor_objid[k]) for k in range(m.nsensor)
+              if m.sensor_type[k] == mujoco.mjtSensor.mjSENS_JOINTPOS}
+    added = [name for j, name in enumerate(names) if j not in sensed]
+    for name in added:
+        spec.add_sensor(name=f"{name}_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_JOINT, objname=name)
+    for key in spec.keys:
+        key.ctrl = []
+    replaced = ", ".join(f"{c} {k} actuator{'s' * (c != 1)}" for k, c in kinds.items()) \
+        or "no actuators"
+    return (f"plant: {replaced} replaced by torque motors, {len(added)} jointpos "
+            f"sensor{'s' * (len(added) != 1)} added (plant.torque_motors)")
+
+
+def _actuator_kind(m: mujoco.MjModel, a: int) -> str:
+    """What actuator ``a`` of ``m`` is, in a word: motor, position, velocity or general."""
+    fixed = m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+    dyn = m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+    if fixed and dyn and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE:
+        return "motor"
+    if fixed and dyn and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_AFFINE:
+        kp, kv = -m.actuator_biasprm[a, 1], -m.actuator_biasprm[a, 2]
+        if kp > 0 and m.actuator_biasprm[a, 0] == 0:
+            return "position"
+        if kp == 0 and kv > 0 and m.actuator_biasprm[a, 0] == 0:
+            return "velocity"
+    return "general"
+
+
+def _load(path, where: str, torque_motors: bool) -> tuple[mujoco.MjModel, str]:
     try:
-        return _compiled(*_file_key(path))
+        return _compiled(*_file_key(path), torque_motors)
     except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
         lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
         text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
@@ -81,13 +141,37 @@ def compiled_mjcf(path, where: str) -> mujoco.MjModel:
                             f"{text[:300] + '...' if len(text) > 300 else text}") from None
 
 
-def arm_model(path, payload_body: str, where: str) -> mujoco.MjModel:
-    """``compiled_mjcf``, checked to be an arm the plant takes (``arm_misfit``)."""
-    m = compiled_mjcf(path, where)
+def compiled_mjcf(path, where: str, torque_motors: bool = False) -> mujoco.MjModel:
+    """The compiled MJCF at ``path`` (shared: copy it before changing it), converted by
+    ``plant.torque_motors`` if asked (``_torque_motors``); ``ScenarioError`` in one line,
+    prefixed by ``where``, if MuJoCo cannot load it (or convert it)."""
+    return _load(path, where, torque_motors)[0]
+
+
+def torque_motors_note(path) -> str:
+    """What ``plant.torque_motors`` did to the model at ``path`` (for the run's events)."""
+    return _load(path, str(path), True)[1]
+
+
+def arm_model(path, payload_body: str, where: str, torque_motors: bool = False) -> mujoco.MjModel:
+    """``compiled_mjcf``, checked to be an arm the plant takes (``arm_misfit``). A misfit that
+    ``torque_motors`` would mend says so."""
+    m = compiled_mjcf(path, where, torque_motors)
     misfit = arm_misfit(m, payload_body)
     if misfit is not None:
+        if not torque_motors and _mended(path, payload_body):
+            misfit += ("; set plant.torque_motors: true to replace its actuators by torque "
+                       "motors and add jointpos sensors")
         raise ScenarioError(f"{where}: {os.path.basename(path)}: {misfit}")
     return m
+
+
+def _mended(path, payload_body: str) -> bool:
+    """Whether ``plant.torque_motors`` would make the model at ``path`` an arm the plant takes."""
+    try:
+        return arm_misfit(compiled_mjcf(path, "", True), payload_body) is None
+    except ScenarioError:
+        return False
 
 
 def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
@@ -151,7 +235,10 @@ class MujocoPlant:
     def __init__(self, scenario: Scenario):
         spec = scenario.plant
         where = f"{scenario.source}: plant.model"
-        self.model = m = copy.copy(arm_model(spec.model, spec.payload_body, where))  # its own
+        self.model = m = copy.copy(arm_model(spec.model, spec.payload_body, where,
+                                             spec.torque_motors))       # its own
+        #: INFO texts for the run's events at step 0: what the plant did to the model
+        self.notes = (torque_motors_note(spec.model),) if spec.torque_motors else ()
         n = m.njnt
         if len(spec.q0) != n:          # a scenario built for another model (load_scenario checks)
             raise ScenarioError(f"{where}: the model {spec.model.name} has {n} joints, the "

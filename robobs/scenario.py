@@ -133,6 +133,10 @@ class Plant:
                               "robobs.error_control", check="positive", default=1e-7)
     payload_body: str = _field("the model's body whose mass is payload_mass (its inertia "
                                "scales with its mass)", default="payload")
+    torque_motors: bool = _field("replace the model's actuators by torque motors (gear 1, no "
+                                 "ctrl limits, one per joint) and add a jointpos sensor to "
+                                 "each joint without one: a model as MuJoCo Menagerie ships it "
+                                 "(position servos, no sensors) used as it is", default=False)
 
 
 @dataclass(frozen=True)
@@ -399,7 +403,8 @@ def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
     from .plant import arm_model             # the plant's compiled copy (plant imports us)
     body = plant.get("payload_body", "payload")
     path = (base_dir / model).resolve()
-    m = arm_model(path, body if isinstance(body, str) else "payload", f"{label}: plant.model")
+    m = arm_model(path, body if isinstance(body, str) else "payload", f"{label}: plant.model",
+                  plant.get("torque_motors") is True)
     home = None
     for k in range(m.nkey):
         if m.key(k).name == "home" and m.nq == m.njnt:      # hinges and slides only
@@ -643,6 +648,10 @@ class _Parser:
             if not resolved.is_file():
                 self.fail(name, f"no such file: {resolved}")
             return resolved
+        if hint is bool:
+            if not isinstance(raw, bool):
+                self.fail(name, f"must be true or false, got {_kind(raw)}")
+            return raw
         if hint is str:
             if not isinstance(raw, str) or not raw.strip():
                 self.fail(name, f"must be a non-empty string, got {_kind(raw)}")
