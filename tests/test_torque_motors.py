@@ -91,6 +91,17 @@ def test_a_servo_model_is_refused_in_one_line_that_names_torque_motors(tmp_path)
     assert "set plant.torque_motors: true" in text
 
 
+def test_the_cli_refuses_a_servo_model_with_exit_2_and_one_line(tmp_path, capsys):
+    from robobs import cli
+
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(raw(menagerie_style(tmp_path))))
+    assert cli.main(["run", str(path), "-o", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "set plant.torque_motors: true" in err
+    assert not (tmp_path / "x.rrd").exists()
+
+
 def test_a_misfit_torque_motors_cannot_mend_gets_no_hint(tmp_path):
     model = menagerie_style(tmp_path)
     with pytest.raises(ScenarioError) as err:
@@ -148,3 +159,54 @@ def test_servo_armature_is_refused_not_dropped(tmp_path):
     spec.actuators[2].armature = 0.1
     with pytest.raises(ValueError, match="actuator 'actuator3' has armature or damping"):
         _torque_motors(spec, spec.compile())
+
+
+MESH_ARM = """<mujoco model="mesh_arm">
+  <compiler angle="radian" autolimits="true" meshdir="assets"/>
+  <asset><mesh name="tet" file="tet.obj"/></asset>
+  <default><default class="arm"><joint axis="0 1 0" damping="1" armature="0.1"/>
+    <general dyntype="none" biastype="affine" ctrlrange="-2.9 2.9" forcerange="-87 87"/>
+  </default></default>
+  <worldbody>
+    <body name="link1">
+      <joint name="j1" class="arm"/>
+      <geom type="mesh" mesh="tet" mass="1"/>
+      <body name="link2" pos="1 0 0">
+        <joint name="j2" class="arm"/>
+        <geom type="mesh" mesh="tet" mass="1"/>
+        <body name="payload" pos="1 0 0">
+          <inertial pos="0 0 0" mass="1.5" diaginertia="0 0 0"/></body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <general class="arm" name="a1" joint="j1" gainprm="4500" biasprm="0 -4500 -450"/>
+    <position name="a2" joint="j2" kp="2000" kv="200" ctrlrange="-1 1"/>
+  </actuator>
+  <keyframe><key name="home" qpos="0.1 0.2" ctrl="0.1 0.2"/></keyframe>
+</mujoco>
+"""
+
+
+def test_a_model_with_meshes_in_its_meshdir_converts_and_runs(tmp_path, monkeypatch):
+    """Meshes resolved beside the model file (its meshdir), whatever the working directory;
+    the run starts at the home keyframe and completes."""
+    (tmp_path / "arm" / "assets").mkdir(parents=True)
+    (tmp_path / "arm" / "assets" / "tet.obj").write_text(
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    model = tmp_path / "arm" / "mesh_arm.xml"
+    model.write_text(MESH_ARM)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    m = compiled_mjcf(model, "test", torque_motors=True)
+    assert m.nmesh == 1 and arm_misfit(m, "payload") is None
+    r = raw(model, torque_motors=True)
+    r["reference"] = {"type": "square", "amplitude": 0.3, "period": 10.0, "filter_pole": 2.0}
+    s = load(r, tmp_path)
+    assert s.plant.q0 == (0.1, 0.2)
+    result = robobs.run(s)
+    assert result.outcome.value == "completed" and result["truth/q"].shape == (101, 2)
+    assert torque_motors_note(model) == ("plant: 2 position actuators replaced by torque "
+                                         "motors, 2 jointpos sensors added "
+                                         "(plant.torque_motors)")
