@@ -210,3 +210,16 @@ def test_a_model_with_meshes_in_its_meshdir_converts_and_runs(tmp_path, monkeypa
     assert torque_motors_note(model) == ("plant: 2 position actuators replaced by torque "
                                          "motors, 2 jointpos sensors added "
                                          "(plant.torque_motors)")
+
+
+def test_existing_jointpos_sensors_are_kept_and_unnamed_joints_refused(tmp_path):
+    assert torque_motors_note(PANDA) == ("plant: 7 motor actuators replaced by torque motors, "
+                                         "0 jointpos sensors added (plant.torque_motors)")
+    m = compiled_mjcf(PANDA, "test", torque_motors=True)
+    assert m.nsensor == 7 and arm_misfit(m, "payload") is None
+    spec = mujoco.MjSpec.from_string(MESH_ARM.replace(' name="j2"', "").replace(
+        'joint="j2"', 'joint="j1"').replace('meshdir="assets"', "").replace(
+        '<asset><mesh name="tet" file="tet.obj"/></asset>', "").replace(
+        'type="mesh" mesh="tet"', 'type="sphere" size="0.05"'))
+    with pytest.raises(ValueError, match="joint 1 has no name"):
+        _torque_motors(spec, spec.compile())
