@@ -61,6 +61,22 @@ def check_output(out: Path, suffix: str, what: str, inputs=()) -> None:
                                  f"{what} there would destroy it")
 
 
+def being_written(path: str | Path) -> bool:
+    """Whether a robobs process holds ``path`` (a partial file) under its writer's lock now."""
+    if fcntl is None:
+        return False
+    try:
+        with open(path, "rb") as f:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    except OSError:
+        pass
+    return False
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)          # symlinks followed; hard links share an inode
@@ -129,9 +145,10 @@ def _open_locked(path: Path):
 
 
 def write_replacing(out: str | Path, what: str, write) -> None:
-    """``write(partial_path)`` then rename it onto ``out``; on any error the partial file is
-    removed and ``out`` is left as it was."""
-    part = PartialFile(out, what)
+    """``write(partial_path)`` then rename it onto ``out`` (its missing parent directories
+    created first, as every writer does); on any error the partial file is removed and
+    ``out`` is left as it was."""
+    part = PartialFile(out, what, mkdir=True)
     try:
         write(part.path)
     except BaseException:
