@@ -184,6 +184,8 @@ def _run_batch(scenarios: list[Scenario]) -> list[Result]:
 
     for k, s in enumerate(scenarios):
         event(k, 0, f"run started: {s.name}")
+        for text in plants[k].notes:
+            event(k, 0, text)
     pending = [sorted(s.events, key=lambda e: e.time) for s in scenarios]
     max_tau = _column(s.divergence.max_torque for s in scenarios)
     max_theta = _column(s.divergence.max_theta_hat for s in scenarios)

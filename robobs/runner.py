@@ -172,6 +172,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
             recorder.event(step, step_time(step, dt), text, level)
 
     event(0, f"run started: {scenario.name}")
+    for text in getattr(plant, "notes", ()):        # what the plant did to its model
+        event(0, text)
     refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in trajectory)))
     bounds = scenario.divergence
     max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity

@@ -146,6 +146,8 @@ def test_the_converted_panda_runs_exactly_as_the_hand_written_one(tmp_path):
     assert plant.notes == (torque_motors_note(model),)
     assert MujocoPlant(shipped).notes == ()
     a, b = robobs.run(servo), robobs.run(shipped)
+    assert [e.text for e in a.events if e.step == 0][1:] == [torque_motors_note(model)]
+    assert not any("torque motors" in e.text for e in b.events)     # the run's events say so
     assert len(a.time) == 101 and a.signals.keys() == b.signals.keys()
     assert a["truth/q"].shape == (101, 7) and np.ptp(a["truth/q"], axis=0).min() > 0.01
     for path in a.signals:
