@@ -11,6 +11,11 @@
   (``oracle = True``, through ``observe_truth``); it bounds what any output-feedback scheme
   could do.
 
+Each has two forms: the two-link closed form of eq. (38) (``controller.known``) and the n-joint
+form on the controller's own MuJoCo model (``model``, a ``nominal.NominalModel``: ``ModelPDGravity``,
+``ModelErlicLuPD``, ``ModelComputedTorqueOracle``; ``MODEL_KINDS``), which the tests check
+against the closed form on the two-link arm.
+
 The non-adaptive observer-backstepping scheme of Lim, Dawson and Anderson (1996), which the
 paper extends, is ``observer_backstepping`` with ``Gamma: 0``. ``DEFAULTS`` holds the gains
 ``robobs compare-controllers`` uses for a type the scenario does not configure.
@@ -20,12 +25,16 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .arm import Trig, TwoLinkArm
 from .controller import ReferenceSample
 from .observer import AdaptiveObserver
 from .scenario import ComputedTorqueOracle as OracleSpec
 from .scenario import ErlicLuPD as ErlicLuSpec
 from .scenario import PDGravity as PDSpec
+from .model_controller import ModelObserver, definite
+from .nominal import NominalModel
 
 _NAN = (math.nan, math.nan)
 
@@ -35,6 +44,14 @@ DEFAULTS = {
     "pd_gravity": {"Kp": [100.0, 50.0], "Kd": [20.0, 10.0], "velocity_filter": 50.0},
     "erlic_lu_pd": {"Kp": [100.0, 50.0], "Kd": [20.0, 10.0]},
     "computed_torque_true_velocity": {"Kp": [100.0, 100.0], "Kd": [20.0, 20.0]},
+}
+
+#: the gains for an arm of n != 2 joints, one number for every joint; pd_gravity's Kd and
+#: filter suit the Panda's light wrist too (Kd 20 with a 50 1/s filter makes its joint 7 unstable)
+DEFAULTS_N = {
+    "pd_gravity": {"Kp": 100.0, "Kd": 10.0, "velocity_filter": 100.0},
+    "erlic_lu_pd": {"Kp": 100.0, "Kd": 20.0},
+    "computed_torque_true_velocity": {"Kp": 100.0, "Kd": 20.0},
 }
 
 
@@ -143,3 +160,125 @@ class ComputedTorqueOracle:
 
     def inertia_definite(self) -> bool:
         return True
+
+
+# -- n joints, on the controller's own MuJoCo model ------------------------------------------
+
+def _nominal(spec) -> NominalModel:
+    """The controller's model of ``spec.model``, the mass of ``spec.payload_body`` its one
+    parameter; compiled here, its own copy."""
+    return NominalModel(spec.model, (spec.payload_body,), where=f"controller.model {spec.model}")
+
+
+def _pd(Kp, Kd, y, ref, v) -> np.ndarray:
+    """Kp (q_d - y) + Kd (qdot_d - v), the gains diagonal."""
+    return Kp * (np.asarray(ref.q) - y) + Kd * (np.asarray(ref.qdot) - v)
+
+
+class ModelPDGravity:
+    """``PDGravityController`` for n joints: G_hat(y) = C_hat(y, 0) 0 + G_hat(y), the nominal
+    model's bias at zero velocity with the payload ``gravity_payload``."""
+
+    oracle = False
+
+    def __init__(self, spec: PDSpec, dt: float):
+        self.model = _nominal(spec)
+        n = self.model.n
+        self.Kp, self.Kd = np.asarray(spec.Kp, dtype=float), np.asarray(spec.Kd, dtype=float)
+        self.dt, self.alpha = dt, 1.0 - math.exp(-spec.velocity_filter * dt)
+        self.payload = spec.gravity_payload
+        self.v, self._y, self._zero = np.zeros(n), None, np.zeros(n)
+        self.z1 = np.full(n, math.nan)
+
+    def step(self, t: float, y, ref: ReferenceSample):
+        y = np.asarray(y, dtype=float)
+        if self._y is not None:
+            self.v = self.v + self.alpha * ((y - self._y) / self.dt - self.v)
+        self._y = y
+        g = (self.model.dynamics(y, self._zero).bias_force([self.payload])
+             if self.payload is not None else self._zero)
+        self.z1 = y - np.asarray(ref.q)
+        return tuple((_pd(self.Kp, self.Kd, y, ref, self.v) + g).tolist())
+
+    def signals(self):
+        m = self.payload if self.payload is not None else math.nan
+        nan = (math.nan,) * len(self.v)
+        return {"observer/qdot_hat": tuple(self.v.tolist()), "observer/theta_hat": (m,),
+                "control/z1": tuple(self.z1.tolist()), "control/z2": nan}
+
+    def inertia_definite(self) -> bool:
+        return True
+
+
+class ModelErlicLuPD:
+    """``ErlicLuPDController`` for n joints: ``model_controller.ModelObserver`` ((64)-(65))
+    feeding tau = Kp (q_d - y) + Kd (qdot_d - v_hat) + G_hat(y; theta_hat)."""
+
+    oracle = False
+
+    def __init__(self, spec: ErlicLuSpec, dt: float):
+        self.model = _nominal(spec)
+        n = self.model.n
+        self.Kp, self.Kd = np.asarray(spec.Kp, dtype=float), np.asarray(spec.Kd, dtype=float)
+        self.observer = ModelObserver(self.model, spec.K, spec.Gamma, dt, spec.qdot_hat0,
+                                      spec.theta_hat0, spec.adaptation)
+        self._zero, self._mass = np.zeros(n), np.eye(n)
+        self.z1 = np.full(n, math.nan)
+
+    def step(self, t: float, y, ref: ReferenceSample):
+        y = np.asarray(y, dtype=float)
+        obs = self.observer
+        obs.update(y)                                                      # (64)-(65)
+        dyn, self._mass, bias = obs.terms(y)                               # at (y, v_hat)
+        g = self.model.dynamics(y, self._zero).bias_force(obs.theta)       # G_hat(y)
+        self.z1 = y - np.asarray(ref.q)
+        tau = _pd(self.Kp, self.Kd, y, ref, obs.v) + g
+        obs.remember(dyn, self._mass, bias, tau)                           # psi, phi (i)
+        return tuple(tau.tolist())
+
+    def signals(self):
+        obs = self.observer
+        return {"observer/qdot_hat": tuple(obs.v.tolist()),
+                "observer/theta_hat": tuple(obs.theta.tolist()),
+                "control/z1": tuple(self.z1.tolist()), "control/z2": (math.nan,) * len(obs.v)}
+
+    def inertia_definite(self) -> bool:
+        return definite(self._mass)
+
+
+class ModelComputedTorqueOracle:
+    """``ComputedTorqueOracle`` for n joints: tau = M(y) w + C(y, qdot) qdot + G(y), w =
+    qddot_d + Kd (qdot_d - qdot) + Kp (q_d - y), from the controller's model with its payload
+    body at the TRUE mass and the TRUE velocity (ground truth, given by the runner)."""
+
+    oracle = True
+
+    def __init__(self, spec: OracleSpec, dt: float):
+        self.model = _nominal(spec)
+        n = self.model.n
+        self.Kp, self.Kd = np.asarray(spec.Kp, dtype=float), np.asarray(spec.Kd, dtype=float)
+        self._qdot, self._m2 = np.zeros(n), math.nan
+        self.z1 = np.full(n, math.nan)
+
+    def observe_truth(self, qdot, payload_mass: float) -> None:
+        """Ground truth, for this oracle only: the true velocity (rad/s) and payload (kg)."""
+        self._qdot, self._m2 = np.array(qdot, dtype=float), float(payload_mass)
+
+    def step(self, t: float, y, ref: ReferenceSample):
+        y = np.asarray(y, dtype=float)
+        w = np.asarray(ref.qddot) + _pd(self.Kp, self.Kd, y, ref, self._qdot)
+        mass, bias = self.model.dynamics(y, self._qdot).at([self._m2])
+        self.z1 = y - np.asarray(ref.q)
+        return tuple((mass @ w + bias).tolist())
+
+    def signals(self):
+        return {"observer/qdot_hat": tuple(self._qdot.tolist()), "observer/theta_hat": (self._m2,),
+                "control/z1": tuple(self.z1.tolist()), "control/z2": (math.nan,) * len(self._qdot)}
+
+    def inertia_definite(self) -> bool:
+        return True
+
+
+#: the n-joint baselines by type, for a spec with ``model``
+MODEL_KINDS = {"pd_gravity": ModelPDGravity, "erlic_lu_pd": ModelErlicLuPD,
+               "computed_torque_true_velocity": ModelComputedTorqueOracle}

@@ -474,7 +474,7 @@ def _boundary(args, spec) -> int:
 
 
 def cmd_compare_controllers(args) -> int:
-    from .baselines import DEFAULTS
+    from .baselines import DEFAULTS, DEFAULTS_N
 
     label = str(args.scenario)
     overrides = parse_overrides(args.overrides, label)
@@ -490,8 +490,8 @@ def cmd_compare_controllers(args) -> int:
                             f"once, separated by commas")
     out_dir = args.output or Path("runs")
     own = base.to_dict()["controller"]
-    shared = {key: own[key] for key in ("known", "K", "Gamma", "qdot_hat0", "theta_hat0",
-                                        "adaptation") if key in own}
+    shared = {key: own[key] for key in ("known", "model", "payload_body", "K", "Gamma",
+                                        "qdot_hat0", "theta_hat0", "adaptation") if key in own}
     scenarios = []                     # every one validated before anything is written
     for kind in kinds:
         if kind == NON_ADAPTIVE:       # a setting of the paper's controller, not a copy
@@ -505,12 +505,9 @@ def cmd_compare_controllers(args) -> int:
             raise ScenarioError(f"--controllers {kind}: the scenario's controller is "
                                 f"{own['type']}; the paper's needs its own gains (use a "
                                 f"scenario with an observer_backstepping controller)")
-        elif shared.get("known") is None:   # the controller's model is an MJCF (n joints)
-            raise ScenarioError(f"--controllers {kind}: the baselines take the two-link closed "
-                                f"form of eq. (38) (controller.known); this scenario's "
-                                f"controller model is {own.get('model')}")
         else:
-            block = _baseline_block(kind, shared, DEFAULTS)
+            block = _baseline_block(kind, shared, DEFAULTS if len(base.plant.q0) == 2
+                                    else DEFAULTS_N)
         scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))
     rows = []
     for kind, scenario in scenarios:
@@ -552,7 +549,10 @@ def controller_choices() -> list[str]:
 
 
 def _baseline_block(kind: str, shared: dict, defaults: dict) -> dict:
-    block = {"type": kind, "known": shared["known"], **defaults.get(kind, {})}
+    """The controller block of baseline ``kind``: the scenario controller's model (``known``,
+    or ``model`` and ``payload_body``) and estimates, ``defaults`` for the rest."""
+    block = {"type": kind, **{k: shared[k] for k in ("known", "model", "payload_body")
+                              if shared.get(k) is not None}, **defaults.get(kind, {})}
     if kind == "erlic_lu_pd":
         block.update({k: shared[k] for k in ("K", "Gamma", "qdot_hat0", "theta_hat0",
                                              "adaptation") if k in shared})

@@ -97,6 +97,8 @@ def make_controller(spec: ControllerSpec, dt: float) -> Controller:
 
     if getattr(spec, "model", None) is not None:     # the controller's model from MuJoCo
         from .model_controller import ModelObserverBackstepping
+        if spec.type in baselines.MODEL_KINDS:
+            return baselines.MODEL_KINDS[spec.type](spec, dt)
         return ModelObserverBackstepping(spec, dt)
     kinds = {"observer_backstepping": ObserverBackstepping,
              "pd_gravity": baselines.PDGravityController,

@@ -64,6 +64,57 @@ def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     return out
 
 
+class ModelObserver:
+    """The observer (64)-(65) on a ``NominalModel``: x1_hat = v_hat and theta_hat, one theta.
+
+    Shared by ``ModelObserverBackstepping`` and ``baselines.ModelErlicLuPD``: per step,
+    ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
+    ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step.
+    """
+
+    def __init__(self, model: NominalModel, K, Gamma: float, dt: float, qdot_hat0,
+                 theta_hat0: float, adaptation):
+        n = model.n
+        self.model = model
+        self.K, self.Gamma, self.dt = np.asarray(K, dtype=float), Gamma, float(dt)
+        self.sigma, self.dead_zone = adaptation.sigma, adaptation.dead_zone
+        self.bounds = (None if adaptation.theta_bounds is None
+                       else tuple(adaptation.theta_bounds))
+        self.v = np.array(qdot_hat0, dtype=float)                          # v_hat = x1_hat
+        self.theta = self.theta0 = np.array([theta_hat0], dtype=float)
+        self._y = None                                                     # y(i-1)
+        self._psi, self._phi = np.zeros(n), np.zeros((n, 1))               # psi, phi (i-1)
+
+    def update(self, y: np.ndarray) -> None:
+        """v_hat(i) by (64) and theta_hat(i) by (65), from y(i) and step i-1's terms."""
+        if self._y is not None:
+            dy = y - self._y
+            e = self.dt * self.v - dy                                      # innovation of (65)
+            self.theta = adapted(self.theta, self.theta0, self._phi, e, self.Gamma, self.dt,
+                                 self.sigma, self.dead_zone, self.bounds)              # (65)
+            self.v = (1.0 - self.dt * self.K) * self.v + self.dt * self._psi + self.K * dy  # (64)
+        self._y = y
+
+    def terms(self, y: np.ndarray):
+        """(dynamics at (y, v_hat), M_hat(y), C_hat v_hat + G_hat) at theta_hat; (40)-(42)."""
+        dyn = self.model.dynamics(y, self.v)
+        return (dyn, *dyn.at(self.theta))
+
+    def remember(self, dyn, mass: np.ndarray, bias: np.ndarray, tau: np.ndarray) -> None:
+        """psi(i) = M_hat^-1 (tau - C_hat v_hat - G_hat) of (64), phi(i) of (65)."""
+        self._psi = solve(mass, tau - bias)
+        self._phi = dyn.regressor(self._psi)
+
+
+def definite(mass: np.ndarray) -> bool:
+    """Whether the symmetric matrix ``mass`` is positive definite (Cholesky)."""
+    try:
+        np.linalg.cholesky(mass)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 class ModelObserverBackstepping:
     """The observer (64)-(65) feeding the law (21), the controller's model from MuJoCo.
 
@@ -80,45 +131,29 @@ class ModelObserverBackstepping:
         n = self.model.n
         g = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
         self._a, self._b = g.C1 + g.D1, g.C2 + g.D2
-        self.K, self.Gamma, self.dt = np.asarray(spec.K, dtype=float), spec.Gamma, float(dt)
-        ad = spec.adaptation
-        self.sigma, self.dead_zone = ad.sigma, ad.dead_zone
-        self.bounds = None if ad.theta_bounds is None else tuple(ad.theta_bounds)
-        self.v = np.array(spec.qdot_hat0, dtype=float)                     # v_hat = x1_hat
-        self.theta = self.theta0 = np.array([spec.theta_hat0], dtype=float)
-        self._y = None                                                     # y(i-1)
-        self._psi, self._phi = np.zeros(n), np.zeros((n, 1))               # psi, phi (i-1)
+        self.observer = ModelObserver(self.model, spec.K, spec.Gamma, dt, spec.qdot_hat0,
+                                      spec.theta_hat0, spec.adaptation)
         self.z1 = self.z2 = np.zeros(n)
         self._mass = np.eye(n)
 
     def step(self, t: float, y, ref) -> tuple[float, ...]:
         y = np.asarray(y, dtype=float)
-        if self._y is not None:
-            dy = y - self._y
-            e = self.dt * self.v - dy                                      # innovation of (65)
-            self.theta = adapted(self.theta, self.theta0, self._phi, e, self.Gamma, self.dt,
-                                 self.sigma, self.dead_zone, self.bounds)              # (65)
-            self.v = (1.0 - self.dt * self.K) * self.v + self.dt * self._psi + self.K * dy  # (64)
-        self._y = y
+        obs = self.observer
+        obs.update(y)                                                      # (64)-(65)
         qd, qdot_d, qddot_d = (np.asarray(x, dtype=float) for x in ref)
-        self.z1, self.z2 = errors(self._a, y, self.v, qd, qdot_d)
+        self.z1, self.z2 = errors(self._a, y, obs.v, qd, qdot_d)
         w = desired_acceleration(self._a, self._b, self.z1, self.z2, qddot_d)
-        dyn = self.model.dynamics(y, self.v)
-        self._mass, bias = dyn.at(self.theta)                              # (40)-(42)
+        dyn, self._mass, bias = obs.terms(y)                               # (40)-(42)
         tau = self._mass @ w + bias                                        # (21)
-        self._psi = solve(self._mass, tau - bias)                          # psi(i), (64)
-        self._phi = dyn.regressor(self._psi)                               # phi(i), (65)
+        obs.remember(dyn, self._mass, bias, tau)                           # psi, phi (i)
         return tuple(tau.tolist())
 
     def signals(self) -> dict[str, tuple[float, ...]]:
-        return {"observer/qdot_hat": tuple(self.v.tolist()),
-                "observer/theta_hat": tuple(self.theta.tolist()),
+        obs = self.observer
+        return {"observer/qdot_hat": tuple(obs.v.tolist()),
+                "observer/theta_hat": tuple(obs.theta.tolist()),
                 "control/z1": tuple(self.z1.tolist()), "control/z2": tuple(self.z2.tolist())}
 
     def inertia_definite(self) -> bool:
         """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
-        try:
-            np.linalg.cholesky(self._mass)
-        except np.linalg.LinAlgError:
-            return False
-        return True
+        return definite(self._mass)

@@ -230,13 +230,15 @@ class Controller:
                                default="payload")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PDGravity:
     """A practitioner's baseline: PD on a low-pass-filtered finite difference of the measured
     positions, plus gravity compensation with a nominal payload."""
 
     type: Literal["pd_gravity"] = _field("controller kind")
-    known: Known = _field("the parameters of eq. (38) the controller knows")
+    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+                                    "two-link closed form); none: the controller's model is "
+                                    "model", default=None)
     Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
                         per_joint=True)
     Kd: Vector = _field("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
@@ -245,15 +247,23 @@ class PDGravity:
                                     "difference (y(i) - y(i-1)) / Delta", check="positive")
     gravity_payload: Optional[float] = _field("kg, the payload assumed in the gravity term G(q); "
                                               "none: no gravity compensation", default=None)
+    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
+                                   "wins over known; default when known is absent: plant.model "
+                                   "as written", default=None)
+    payload_body: str = _field("the body of model whose mass is the payload",
+                               default="payload")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ErlicLuPD:
     """The reduced-order adaptive observer (64)-(65) feeding a PD law with the estimated gravity
     term (Erlic and Lu, IEEE T-RA 11(2), 1995: the paper's reference [1])."""
 
     type: Literal["erlic_lu_pd"] = _field("controller kind")
-    known: Known = _field("the parameters of eq. (38) the controller knows")
+    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+                                    "two-link closed form); none: the controller's model is "
+                                    "model", default=None)
     K: Vector = _field("1/s, observer gain of (64)", check="positive", length=JOINTS,
                        per_joint=True)
     Gamma: float = _field("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
@@ -266,19 +276,33 @@ class ErlicLuPD:
     theta_hat0: float = _field("kg, initial payload estimate")
     adaptation: Adaptation = _field("the adaptation law and its robust options",
                                     default=Adaptation())
+    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
+                                   "wins over known; default when known is absent: plant.model "
+                                   "as written", default=None)
+    payload_body: str = _field("the body of model whose mass is the payload",
+                               default="payload")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ComputedTorqueOracle:
     """The ideal reference: computed torque given the TRUE velocity and payload (an oracle
     baseline; the only controller allowed ground truth)."""
 
     type: Literal["computed_torque_true_velocity"] = _field("controller kind")
-    known: Known = _field("the parameters of eq. (38) besides the payload")
+    known: Optional[Known] = _field("the parameters of eq. (38) besides the payload (the "
+                                    "two-link closed form); none: the controller's model is "
+                                    "model", default=None)
     Kp: Vector = _field("1/s^2, position gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
     Kd: Vector = _field("1/s, velocity gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
+    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
+                                   "wins over known; default when known is absent: plant.model "
+                                   "as written", default=None)
+    payload_body: str = _field("the body of model whose mass is set to the true payload",
+                               default="payload")
 
 
 ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOracle]
@@ -411,31 +435,26 @@ def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario
     """The defaults that depend on the plant model, and what its joint count n rules out:
     q0 the model's home keyframe unless given; the observer-backstepping controller's model
     (``controller.model`` wins over ``known``; without either, the plant's MJCF file as
-    written); the two-link closed form and the baselines (eq. (38) only) on n != 2."""
+    written), the same for the baselines; the two-link closed form (known) on n != 2."""
     n, name = parser.joints, parser.model_name
     if home is not None and not q0_given:
         s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, q0=home))
     c = s.controller
-    if isinstance(c, Controller):
-        if c.model is not None and c.known is not None:
-            c = dataclasses.replace(c, known=None)
-        elif c.model is None and c.known is None:
-            c = dataclasses.replace(c, model=s.plant.model)
-        s = dataclasses.replace(s, controller=c)
-        if c.model is not None:
-            _check_controller_model(c, n, name, parser)
-        if c.known is not None and n != JOINTS:
-            parser.fail("controller.known", f"is the two-link arm of eq. (38), the model {name} "
-                                            f"has {n} joints: give controller.model (or known: "
-                                            f"null for the plant's own MJCF)")
-    elif n != JOINTS:
-        parser.fail("controller.type", f"{c.type} is written for the two-link arm of eq. (38), "
-                                       f"the model {name} has {n} joints: use "
-                                       f"observer_backstepping")
+    if c.model is not None and c.known is not None:
+        c = dataclasses.replace(c, known=None)
+    elif c.model is None and c.known is None:
+        c = dataclasses.replace(c, model=s.plant.model)
+    s = dataclasses.replace(s, controller=c)
+    if c.model is not None:
+        _check_controller_model(c, n, name, parser)
+    if c.known is not None and n != JOINTS:
+        parser.fail("controller.known", f"is the two-link arm of eq. (38), the model {name} "
+                                        f"has {n} joints: give controller.model (or known: "
+                                        f"null for the plant's own MJCF)")
     return s
 
 
-def _check_controller_model(c: Controller, n: int, plant_name: str, parser: _Parser) -> None:
+def _check_controller_model(c: ControllerSpec, n: int, plant_name: str, parser: _Parser) -> None:
     """controller.model: an MJCF MuJoCo loads, with the plant model's joint count and the body
     controller.payload_body (``nominal.NominalModel`` checks the rest when it is built)."""
     import mujoco

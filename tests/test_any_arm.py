@@ -149,9 +149,9 @@ def test_the_closed_form_and_the_baselines_are_refused_on_another_arm(tmp_path):
     raw["controller"] = {"type": "pd_gravity", "known": {"m1": 1.0, "l1": 1.0, "l2": 1.0,
                                                          "g": 9.81},
                          "Kp": 10, "Kd": 1, "velocity_filter": 50}
-    with pytest.raises(ScenarioError, match="controller.type: pd_gravity is written for the "
-                                            "two-link arm"):
-        robobs.load_scenario(_scenario(tmp_path, raw))
+    with pytest.raises(ScenarioError, match=r"controller.known: is the two-link arm of eq. "
+                                            r"\(38\), the model planar_3link.xml has 3 joints"):
+        robobs.load_scenario(_scenario(tmp_path, raw))      # the closed form, not the baseline
 
 
 def test_an_explicit_model_wins_over_an_inherited_known_and_known_null_removes_it(tmp_path):
@@ -319,9 +319,6 @@ def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["check", str(PLANAR)], "controller.known: robobs check evaluates the two-link closed form "
                              "of eq. (38); this controller's model is"),
-    (["compare-controllers", str(PLANAR), "--controllers", "pd_gravity"],
-     "--controllers pd_gravity: the baselines take the two-link closed form of eq. (38) "
-     "(controller.known); this scenario's controller model is"),
 ])
 def test_commands_still_two_link_only_refuse_an_mjcf_model_in_one_line(tmp_path, args, message):
     p = subprocess.run([sys.executable, "-m", "robobs", *args], capture_output=True, text=True,

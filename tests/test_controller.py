@@ -170,6 +170,23 @@ def test_no_ground_truth_is_reachable_from_a_running_controller(kind, paper_scen
     assert c.oracle is False and not hasattr(c, "observe_truth")
 
 
+@pytest.mark.parametrize("kind", ["pd_gravity", "erlic_lu_pd", "computed_torque_true_velocity"])
+def test_no_ground_truth_is_reachable_from_the_n_joint_baselines(kind, paper_scenario):
+    """The baselines on their own MuJoCo model (``known: null``): no plant, ground truth or
+    scenario, no MuJoCo model or data but those their ``NominalModel`` compiled; only the
+    oracle is marked, and it holds values, not the plant."""
+    spec = ORACLE if kind == "computed_torque_true_velocity" else ORACLE_FREE[kind]
+    c = _run_capturing(paper_scenario, {"controller": {**spec, "known": None}})
+    assert type(c).__name__.startswith("Model")                  # the n-joint form ran
+    own = [x for sim in c.model._sims for x in sim[:2]]
+    assert all(isinstance(x, (mujoco.MjModel, mujoco.MjData)) for x in own)
+    seen, found = _reachable(c, own)
+    assert not found, f"{kind} reaches {found}"
+    assert len(seen) > 20
+    oracle = kind == "computed_torque_true_velocity"
+    assert c.oracle is oracle and hasattr(c, "observe_truth") is oracle
+
+
 def test_only_the_marked_oracle_is_given_ground_truth(paper_scenario):
     import robobs
 

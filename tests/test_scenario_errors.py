@@ -425,14 +425,17 @@ def test_setting_the_controller_type_alone_says_to_give_the_whole_block():
     assert str(err.value) == (
         f"{PAPER}: controller.type (from --set): a pd_gravity controller has other fields than "
         f"the block it replaces (controller.K is not one of them); set the whole block "
-        f"instead, e.g. --set 'controller={{type: pd_gravity, known: ..., Kp: ..., Kd: ..., "
+        f"instead, e.g. --set 'controller={{type: pd_gravity, Kp: ..., Kd: ..., "
         f"velocity_filter: ...}}'")
-    # what it advises works
+    # what it advises works (known is optional: without it, the model is the plant's MJCF)
     from robobs.cli import parse_overrides
+    s = robobs.load_scenario(PAPER, parse_overrides([
+        "controller={type: pd_gravity, Kp: 100, Kd: 20, velocity_filter: 50}"], "x"))
+    assert s.controller.type == "pd_gravity" and s.controller.model == s.plant.model
     s = robobs.load_scenario(PAPER, parse_overrides([
         "controller={type: pd_gravity, known: {m1: 1, l1: 1, l2: 1, g: 9.81}, Kp: 100, Kd: 20, "
         "velocity_filter: 50}"], "x"))
-    assert s.controller.type == "pd_gravity"
+    assert s.controller.type == "pd_gravity" and s.controller.model is None
     # a field of the new type set on its own is still an ordinary unknown-field error
     with pytest.raises(ScenarioError, match=r"controller.Kp \(from --set\): unknown field"):
         robobs.load_scenario(PAPER, {"controller.Kp": 1})
