@@ -24,6 +24,12 @@ p_l at the lightest, C_M and p_u at the heaviest). Assumption (2), ||qdot(t)|| <
 is checked on an actual run of the scenario; a run that diverges before breaking the bound
 leaves (2) not evaluated (never reported as holding).
 
+For an arm of n joints (``controller.model``, no ``known``) sigma, C_M and p_l, p_u come from
+the controller's MuJoCo model with the true payload, as workspace estimates (``workspace``:
+sampling overestimates sigma and p_l and underestimates C_M and p_u, so the conditions err
+toward holding); the output says so, and gives each condition that holds the margin its verdict
+needs. The two-link closed forms above are those estimates' tests.
+
 Plus discrete-time sanity checks the continuous proof does not cover: Delta K < 1 (the factor
 I - Delta K of (64)), the step gains Delta (C1 + D1) and Delta (C2 + D2) of the error dynamics
 (19), (22) below 1, and no measurement delay.
@@ -129,22 +135,25 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     if not isinstance(spec, Controller):
         raise ScenarioError(f"{label}: controller.type: robobs check applies to "
                             f"observer_backstepping, got {spec.type}")
-    if spec.known is None:
-        raise ScenarioError(f"{label}: controller.known: robobs check evaluates the two-link "
-                            f"closed form of eq. (38); this controller's model is "
-                            f"{spec.model} (n-joint checks are not written yet)")
     if omega_max is not None and not (math.isfinite(omega_max) and omega_max > 0):
         raise ScenarioError(f"--omega-max: must be a finite number > 0, got {omega_max}")
     if not (math.isfinite(margin) and margin >= 0):
         raise ScenarioError(f"--margin: must be a finite number >= 0, got {margin}")
-    k = spec.known
-    arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
     m2 = scenario.plant.payload_mass
     payloads = [m2] + [e.payload_mass for e in scenario.events]
     dt = scenario.control_period
     gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
-    sig, q2_min = min((sigma(arm, m, spec.K) for m in payloads), key=lambda x: x[0])
-    cm = max(c_m(arm, m) for m in payloads)
+    sampled = spec.known is None
+    if sampled:                      # n joints: the controller's MuJoCo model, estimates
+        sig, sig_at, cm, m_lo, m_hi, count = _sampled(spec, payloads)
+    else:                            # the two-link closed form of eq. (38)
+        k = spec.known
+        arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
+        sig, q2_min = min((sigma(arm, m, spec.K) for m in payloads), key=lambda x: x[0])
+        cm = max(c_m(arm, m) for m in payloads)
+        bounds = [inertia_bounds(arm, m) for m in payloads]
+        m_lo, m_hi = min(b[0] for b in bounds), max(b[1] for b in bounds)
+        sig_at = f"q2 = {q2_min:.4f} rad"
     qd, qdot_d, _ = reference.trajectory(scenario.reference, dt, scenario.steps)
     if omega_max is None:
         fastest = max(float(np.max(np.linalg.norm(qdot_d, axis=1))),
@@ -154,8 +163,6 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     else:
         omega_note = "given"
     p = float(np.sum(1.0 / np.asarray(spec.d)))
-    bounds = [inertia_bounds(arm, m) for m in payloads]
-    m_lo, m_hi = min(b[0] for b in bounds), max(b[1] for b in bounds)
     adaptive = spec.Gamma > 0
     blocks = [m_lo, m_hi] + ([1.0 / spec.Gamma] if adaptive else [])
     p_l, p_u = min(blocks), max(blocks)
@@ -178,9 +185,9 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
                     f"worst over the payloads {', '.join(f'{m:g}' for m in payloads)} kg")
     theta_note = (f"theta_tilde(0) = {theta_tilde0:g} kg" if adaptive else
                   "Gamma = 0: theta_hat fixed, left out")
-    return [
-        Check("sigma (8)", f"{sig:.6g}", None, f"min over q of lambda_min(KM + MK)/2, at q2 = "
-                                              f"{q2_min:.4f} rad ({payload_note})"),
+    checks = [
+        Check("sigma (8)", f"{sig:.6g}", None, f"min over q of lambda_min(KM + MK)/2, at "
+                                              f"{sig_at} ({payload_note})"),
         Check("C_M (Property 3)", f"{cm:.6g}", None, "||C(q, qdot)|| <= C_M ||qdot||, "
                                                      "Christoffel factorisation"),
         Check("omega_max (2)", f"{omega_max:.6g} rad/s", None, omega_note),
@@ -214,6 +221,58 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
               "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
               "checked)"),
     ]
+    if not sampled:
+        return checks
+    sides = {"(11) sigma > C_M omega_max": (sig, cm * omega_max), "B_e radius, Theorem 1":
+             (r_obs, e0), "(37) at t = 0": (sig, need37), "B_e radius, closed loop": (r_cl, e0_cl)}
+    return [_as_estimate(c, sides.get(c.name), count) for c in checks]
+
+
+def _sampled(spec: Controller, payloads) -> tuple:
+    """(sigma, where, C_M, p_l of M, p_u of M, states sampled): ``workspace``'s estimates on
+    the controller's model with its payload body at the run's payloads."""
+    from . import workspace
+    from .nominal import NominalModel
+    from .plant import compiled_mjcf
+
+    where = f"controller.model {spec.model}"
+    model = NominalModel(spec.model, (spec.payload_body,), where=where)
+    box = workspace.workspace(model, compiled_mjcf(spec.model, where))
+    sig = workspace.sigma(model, payloads, spec.K, box)
+    low, high = workspace.inertia_bounds(model, payloads, box)
+    cm = workspace.c_m(model, payloads, box)
+    return (float(sig.value), f"q = {_fmt(sig.q)} rad", float(cm.value), float(low.value),
+            float(high.value), (sig.samples, cm.samples))
+
+
+#: the checks whose values are workspace estimates, and what sampling does to them
+_ESTIMATED = {"sigma (8)": "an estimate, sampling overestimates it",
+              "C_M (Property 3)": "an estimate, sampling underestimates it",
+              "p_l, p_u (10)": "estimates, sampling over- / underestimates them",
+              "K = k I needed for (37)": "from the estimate of min lambda_min(M)"}
+
+
+def _as_estimate(c: Check, sides: tuple[float, float] | None, count: tuple[int, int]) -> Check:
+    """``c`` with the n-joint estimates said: which values are sampled and, for a condition
+    lhs > rhs (``sides``), the margin its verdict needs. Sampling errs toward the conditions
+    holding (sigma and p_l high, C_M and p_u low: the left sides high, the right sides low): a
+    condition that fails on the estimates fails on the true values; one that holds does so
+    for the true values if their sampling errors together move the sides by less than the
+    margin (lhs - rhs) / lhs."""
+    if c.name in _ESTIMATED:
+        n_sig, n_cm = count
+        states = (f"{n_cm} states" if c.name.startswith("C_M") else f"{n_sig} states")
+        return Check(c.name, c.value, c.holds, f"{c.meaning}; {_ESTIMATED[c.name]} "
+                                               f"(best of {states} sampled, refined)")
+    if sides is None or c.holds is None:
+        return c
+    if c.holds:
+        lhs, rhs = sides
+        note = (f"on estimates: holds by a margin of {100 * (lhs - rhs) / lhs:.3g} % of its "
+                f"left side; the sampling errors of both sides together must stay below it")
+    else:
+        note = "on estimates that err toward holding: fails for the true values too"
+    return Check(c.name, c.value, c.holds, f"{c.meaning}; {note}")
 
 
 def _in_a_run(result, v_run: float, omega_max: float) -> Check:

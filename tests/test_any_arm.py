@@ -316,18 +316,6 @@ def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
                                [[0.1, 0.2, 0.3]], rtol=1e-6)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["check", str(PLANAR)], "controller.known: robobs check evaluates the two-link closed form "
-                             "of eq. (38); this controller's model is"),
-])
-def test_commands_still_two_link_only_refuse_an_mjcf_model_in_one_line(tmp_path, args, message):
-    p = subprocess.run([sys.executable, "-m", "robobs", *args], capture_output=True, text=True,
-                       cwd=tmp_path)
-    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
-    assert message in p.stderr
-    assert not any(tmp_path.iterdir())
-
-
 def test_several_unknown_bodies_are_refused_for_now():
     """One unknown mass (the payload body) for now: ``controller.unknown_bodies`` is refused."""
     with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): unknown "

@@ -119,3 +119,137 @@ def test_compare_controllers_runs_all_four_on_planar_3link(tmp_path):
     # three joints: three RMS errors per row (the oracle's, first: it sorts best)
     assert lines[2].split()[0] == "computed_torque_true_velocity"
     assert len(lines[2].split("completed")[1].split(",")) >= 3
+
+
+# -- robobs check for n joints -------------------------------------------------------------
+
+TWO_LINK = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
+B = np.array([[2.0, 1.0], [1.0, 0.0]])      # dM/dq2 = -m2 l1 l2 sin(q2) B for eq. (38)
+
+
+def _nominal(path):
+    from robobs.nominal import NominalModel
+    from robobs.plant import compiled_mjcf
+    from robobs import workspace
+
+    model = NominalModel(path, ("payload",))
+    return model, workspace.workspace(model, compiled_mjcf(path, "test"))
+
+
+def _half_gap(x) -> float:
+    """Half the largest gap between the angles x on the circle: every angle is within it of
+    a sample (the covering radius)."""
+    x = np.sort(np.mod(x, 2 * np.pi))
+    return float(np.max(np.diff(np.append(x, x[0] + 2 * np.pi)))) / 2
+
+
+@pytest.mark.parametrize("K, m2", [((5.0, 5.0), 1.5), ((3.0, 8.0), 0.7), ((20.0, 2.0), 4.0)])
+def test_the_sampled_estimates_agree_with_the_closed_forms_on_the_two_link_arm(K, m2):
+    """On the paper's MJCF, ``workspace``'s sampled sigma, p_l, p_u and C_M against the closed
+    forms of ``stability`` (eq. (38)), within the sampling error, bounded so: M depends on q2
+    only, so every q2 is within r (half the largest gap of the sampled q2) of a sample; by
+    Weyl's inequality lambda_min((KM + MK)/2) is Lipschitz in q2 with L = m2 l1 l2
+    ||(KB + BK)/2||_2 (B above), so the best sample lies within L r of the true minimum, and
+    the refinement only improves on it; sampling errs one way (sigma, p_l high; C_M, p_u low).
+    For C_M = m2 l1 l2 max |sin q2| max_v ||A(v)||, the best sample gives at least C_M times
+    max |sin q2| over the sampled q2 (the direction search at a state being exact). Measured:
+    sigma, p_l, p_u within 4e-12 relative of their closed forms (4096 states), C_M
+    within 7e-11 (128 states); asserted to 1e-8."""
+    from robobs import stability, workspace
+
+    model, box = _nominal(TWO_LINK)
+    arm = stability.TwoLinkArm(m1=1.0, l1=1.0, l2=1.0, g=9.81)
+    rounding = 1e-12
+    sig = workspace.sigma(model, [m2], K, box)
+    exact = stability.sigma(arm, m2, K)[0]
+    r = _half_gap(workspace.samples(box, workspace.SIGMA_SAMPLES)[:, 1])
+    Kd = np.diag(K)
+    L = m2 * np.linalg.norm((Kd @ B + B @ Kd) / 2, 2)
+    assert exact - rounding <= sig.value <= exact + L * r, (sig.value, exact, L * r)
+    assert abs(sig.value - exact) <= 1e-8 * abs(exact)           # measured: 3e-12
+    low, high = workspace.inertia_bounds(model, [m2], box)
+    lo, hi = stability.inertia_bounds(arm, m2)
+    L = m2 * np.linalg.norm(B, 2)
+    assert lo - rounding <= low.value <= lo + L * r
+    assert hi - L * r <= high.value <= hi + rounding
+    assert abs(low.value - lo) <= 1e-8 * lo and abs(high.value - hi) <= 1e-8 * hi
+    cm = workspace.c_m(model, [m2], box)
+    exact = stability.c_m(arm, m2)
+    best_sin = np.abs(np.sin(workspace.samples(box, workspace.CM_SAMPLES)[:, 1])).max()
+    assert exact * best_sin - 1e-9 <= cm.value <= exact + rounding, (cm.value, exact, best_sin)
+    assert abs(cm.value - exact) <= 1e-8 * exact                 # measured: 7e-11
+
+
+def test_the_christoffel_tensor_is_the_closed_form_and_mdot_minus_2c_is_skew():
+    """C(q, v) = T @ v from polarisation equals the two-link closed form (README) at random
+    states, and on the three-link arm and the Panda Mdot - 2C is skew (Property 4), Mdot by
+    central differences of the model's M along v: the factorisation is the Christoffel one."""
+    from robobs import stability, workspace
+
+    rng = np.random.default_rng(5)
+    model, _ = _nominal(TWO_LINK)
+    arm = stability.TwoLinkArm(m1=1.0, l1=1.0, l2=1.0, g=9.81)
+    for _ in range(20):
+        q, v = rng.uniform(-np.pi, np.pi, 2), rng.normal(size=2)
+        T = workspace.christoffel_tensor(model, q, 1.5)
+        np.testing.assert_allclose(T @ v, stability.christoffel_c(arm, 1.5, q, v), atol=1e-12)
+    for path in (ROOT / "mjcf" / "planar_3link" / "planar_3link.xml", PANDA):
+        model, _ = _nominal(path)
+        zero = np.zeros(model.n)
+        for _ in range(5):
+            q, v = rng.uniform(-1.5, 1.5, model.n), rng.normal(size=model.n)
+            C = workspace.christoffel_tensor(model, q, 2.0) @ v
+            np.testing.assert_allclose(C @ v, model.dynamics(q, v).bias_force([2.0])
+                                       - model.dynamics(q, zero).bias_force([2.0]), atol=1e-10)
+            h = 1e-6
+            Mdot = (model.dynamics(q + h * v, zero).inertia([2.0])
+                    - model.dynamics(q - h * v, zero).inertia([2.0])) / (2 * h)
+            S = Mdot - 2 * C
+            np.testing.assert_allclose(S + S.T, 0, atol=1e-6 * np.abs(Mdot).max())
+
+
+CONDITIONS = ["sigma (8)", "C_M (Property 3)", "omega_max (2)", "(2) in a run", "p (33)",
+              "p_l, p_u (10)", "||e(0)|| (9)", "(11) sigma > C_M omega_max",
+              "B_e radius, Theorem 1", "(37) at t = 0", "B_e radius, closed loop",
+              "K = k I needed for (37)", "Delta K < 1", "Delta (C1 + D1) < 1",
+              "Delta (C2 + D2) < 1", "measurement delay"]
+
+
+def test_check_on_planar_3link_prints_every_condition_with_the_estimates_said(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "robobs.cli", "check", str(PLANAR)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode == 1, p.stderr                  # the sufficient conditions fail
+    lines = p.stdout.splitlines()
+    assert [line[2:].split("  ")[0] for line in lines[1:-1]] == CONDITIONS
+    row = {name: line for name, line in zip(CONDITIONS, lines[1:-1])}
+    assert "an estimate, sampling overestimates it (best of 4096 states" in row["sigma (8)"]
+    assert "an estimate, sampling underestimates it (best of 128 states" in row[
+        "C_M (Property 3)"]
+    for name in ("(11) sigma > C_M omega_max", "(37) at t = 0"):
+        assert "FAILS" in row[name] and "fails for the true values too" in row[name]
+    assert lines[-1].startswith("verdict: the sufficient conditions do NOT hold")
+    assert not any(tmp_path.iterdir())
+
+
+def test_check_on_n_joints_states_the_margin_a_holding_verdict_needs(tmp_path):
+    """K = 60 I, exact initial estimates and a small command on the three-link arm: (11)
+    holds on the estimates; its margin is (sigma - C_M omega_max) / sigma of the values
+    printed. With K = k I, sigma = k min lambda_min(M) = k p_l (an identity of (8)), on the
+    three-link arm and on the Panda at its home keyframe."""
+    from robobs import stability
+
+    s = robobs.load_scenario(PLANAR, {"controller.K": 60.0, "reference.amplitude": 0.05,
+                                      "controller.qdot_hat0": 0.0, "controller.theta_hat0": 1.5,
+                                      "duration": 1.0})
+    checks = {c.name: c for c in stability.evaluate(s)}
+    c = checks["(11) sigma > C_M omega_max"]
+    lhs, rhs = map(float, c.value.split(" vs "))
+    assert c.holds is True
+    assert f"holds by a margin of {100 * (lhs - rhs) / lhs:.3g} % of its left side" in c.meaning
+    for scenario, k in ((s, 60.0), (robobs.load_scenario(_panda(tmp_path),
+                                                         {"duration": 1.0}), 5.0)):
+        checks = {c.name: c for c in stability.evaluate(scenario)}
+        sig = float(checks["sigma (8)"].value)
+        p_l = float(checks["p_l, p_u (10)"].value.split(", ")[0])
+        assert sig == pytest.approx(k * p_l, rel=1e-5)            # 6 printed digits
+        assert all(c.holds is None or isinstance(c.holds, bool) for c in checks.values())
