@@ -7,7 +7,8 @@ The Lyapunov function (30) of the closed loop (section 5),
     V = \\tfrac12\\big(z^T z + \\tilde x_1^T M(q)\\tilde x_1 + \\tilde\\theta^T\\Gamma^{-1}\\tilde\\theta\\big),
 
 with z1 = q - q_d, z2 = v_hat - alpha1(q) from the true q, x1_tilde = qdot - v_hat,
-theta_tilde = m2 - theta_hat and M(q) with the true payload. The theorem's certificate is that V
+theta_tilde = m2 - theta_hat (one entry per unknown body: ``truth/theta`` - theta_hat) and M(q)
+with the true payload. The theorem's certificate is that V
 decreases; the recording's ``analysis/lyapunov`` shows whether it does. It is defined for the
 observer-backstepping controller only (other controllers have no z2): NaN for them. With
 Gamma = 0 (the non-adaptive scheme) theta_hat is constant and the parameter term is left out.
@@ -30,7 +31,7 @@ def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:
     q, qdot = signals["truth/q"][lo:hi], signals["truth/qdot"][lo:hi]
     m2 = signals["truth/payload_mass"][lo:hi, 0]
     qd, qdot_d = signals["reference/q"][lo:hi], signals["reference/qdot"][lo:hi]
-    v_hat, theta_hat = signals["observer/qdot_hat"][lo:hi], signals["observer/theta_hat"][lo:hi, 0]
+    v_hat, theta_hat = signals["observer/qdot_hat"][lo:hi], signals["observer/theta_hat"][lo:hi]
     n = q.shape[1]
     a = np.asarray(spec.C1) + np.asarray(spec.d[:n])          # C1 + D1
     z1 = q - qd
@@ -46,5 +47,10 @@ def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:
         m12 = m22 + m2 * arm.l1 * arm.l2 * c2
         m11 = m22 + 2 * m2 * arm.l1 * arm.l2 * c2 + (arm.m1 + m2) * arm.l1 ** 2   # eq. (38)
         quad = m11 * e[:, 0] ** 2 + 2 * m12 * e[:, 0] * e[:, 1] + m22 * e[:, 1] ** 2
-    theta_term = (m2 - theta_hat) ** 2 / spec.Gamma if spec.Gamma > 0 else 0.0
+    if theta_hat.shape[1] == 1:                               # the payload alone
+        theta_term = (m2 - theta_hat[:, 0]) ** 2 / spec.Gamma if spec.Gamma > 0 else 0.0
+    else:                                                     # diagonal Gamma, p bodies
+        gamma = np.broadcast_to(np.asarray(spec.Gamma, dtype=float), theta_hat.shape[1:])
+        tilde = signals["truth/theta"][lo:hi] - theta_hat
+        theta_term = (tilde ** 2 / np.where(gamma > 0, gamma, np.inf)).sum(axis=1)
     return 0.5 * ((z1 ** 2).sum(axis=1) + (z2 ** 2).sum(axis=1) + quad + theta_term)

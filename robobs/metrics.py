@@ -69,6 +69,24 @@ def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float 
         "qdot_hat_rms_error_rad_s": _list(velocity_estimate_rms(time, signals, after)),
         "tau_peak_nm": _list(peak),
         "tau_peak_time_s": _list(when),
+        **per_body(time, signals),
+    }
+
+
+def per_body(time: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
+    """theta_hat against the truth for each unknown body (``truth/theta``; a recording without
+    it has the payload alone), lists in ``controller.unknown_bodies`` order."""
+    theta = signals["observer/theta_hat"]
+    true = signals.get("truth/theta", signals["truth/payload_mass"])
+    final = [_number(x) for x in theta[-1]] if len(theta) else [None] * theta.shape[1]
+    last = [float(x) for x in true[-1]] if len(true) else [None] * true.shape[1]
+    return {
+        "theta_hat_final_per_body_kg": final,
+        "theta_true_per_body_kg": last,
+        "theta_hat_error_per_body_kg": [f - t if f is not None and t is not None else None
+                                        for f, t in zip(final, last)],
+        "theta_hat_settle_per_body_s": [settle_time(time, theta[:, k], true[:, k])
+                                        for k in range(theta.shape[1])],
     }
 
 

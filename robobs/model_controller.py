@@ -2,7 +2,8 @@
 
 Calugi, Robertsson, Johansson, IROS 2002, sections 5 and Appendix B, for any n joints: the
 controller's model is ``controller.model`` (an MJCF file, ``nominal.NominalModel``) with the
-mass of ``controller.payload_body`` as theta (one unknown parameter, p = 1). Per step i:
+masses of ``controller.unknown_bodies`` as theta (p unknown parameters; by default the mass of
+``controller.payload_body`` alone, p = 1). Per step i:
 
 .. math::
 
@@ -18,11 +19,13 @@ mass of ``controller.payload_body`` as theta (one unknown parameter, p = 1). Per
     w = -[-(C_1 + D_1)^2 z_1 + (C_1 + D_1) z_2 - \\ddot q_d + (C_2 + D_2) z_2 + z_1]  \\quad (21)
 
 with D1 of (18) and D2 of (24) (``backstepping.BacksteppingGains``), psi(i) = M_hat^-1 (tau -
-C_hat v_hat - G_hat) and phi(i) = M_1 psi + b_1 (the regressor column of Property 5), both at
-step i. The gains are diagonal, so every product with K, C1, C2, D1, D2 is element-wise: the
+C_hat v_hat - G_hat) and phi(i), n x p, column k = M_k psi + b_k (the regressor of Property
+5), both at step i; Gamma is diagonal, p x p. The gains are diagonal, so every product with K, C1, C2, D1, D2 is element-wise: the
 arithmetic is written on arrays whose last axis is the joint (shape (..., n)), so the same code
 serves a batch of runs, (runs, n). The robust options of (65) are ``observer``'s (projection,
-sigma-modification, dead zone), with the same semantics.
+sigma-modification, dead zone), with the same semantics, per unknown body: each theta_hat_k is
+projected onto its own [lo_k, hi_k] and leaks towards its own theta_hat0_k; the dead zone is
+on the innovation, shared.
 
 ``controller.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
 path and this class's independent check (tests/test_model_controller.py).
@@ -52,7 +55,8 @@ def desired_acceleration(a, b, z1, z2, qddot_d):
 
 def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
-    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p)."""
+    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p);
+    ``Gamma`` (p,), the diagonal of Gamma; ``bounds`` None or (lo, hi), each (p,)."""
     step = Gamma * np.einsum("...jk,...j->...k", phi, e)                          # (65)
     moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)              # dead zone
     out = theta + np.where(moving, step, 0.0)
@@ -75,19 +79,21 @@ class ModelObserverBackstepping:
     oracle = False
 
     def __init__(self, spec: ControllerSpec, dt: float):
-        self.model = NominalModel(spec.model, (spec.payload_body,),
+        self.model = NominalModel(spec.model, spec.unknown_bodies or (spec.payload_body,),
                                   where=f"controller.model {spec.model}")
-        n = self.model.n
+        n, p = self.model.n, self.model.p
         g = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
         self._a, self._b = g.C1 + g.D1, g.C2 + g.D2
-        self.K, self.Gamma, self.dt = np.asarray(spec.K, dtype=float), spec.Gamma, float(dt)
+        self.K, self.dt = np.asarray(spec.K, dtype=float), float(dt)
+        self.Gamma = np.broadcast_to(np.asarray(spec.Gamma, dtype=float), (p,))  # diag, (65)
         ad = spec.adaptation
         self.sigma, self.dead_zone = ad.sigma, ad.dead_zone
-        self.bounds = None if ad.theta_bounds is None else tuple(ad.theta_bounds)
+        self.bounds = None if ad.theta_bounds is None else \
+            tuple(np.asarray(ad.theta_bounds, dtype=float).reshape(p, 2).T)     # (lo, hi)
         self.v = np.array(spec.qdot_hat0, dtype=float)                     # v_hat = x1_hat
-        self.theta = self.theta0 = np.array([spec.theta_hat0], dtype=float)
+        self.theta = self.theta0 = np.array(spec.theta_hat0, dtype=float).reshape(p)
         self._y = None                                                     # y(i-1)
-        self._psi, self._phi = np.zeros(n), np.zeros((n, 1))               # psi, phi (i-1)
+        self._psi, self._phi = np.zeros(n), np.zeros((n, p))               # psi, phi (i-1)
         self.z1 = self.z2 = np.zeros(n)
         self._mass = np.eye(n)
 

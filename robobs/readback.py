@@ -111,6 +111,8 @@ def read_recording(path: str | Path) -> RecordingData:
         order = np.argsort(step, kind="stable")
         sorted_parts[entity] = (step[order], np.concatenate([c[1] for c in chunks_])[order],
                                 np.concatenate([c[2] for c in chunks_])[order])
+    if "truth/theta" not in sorted_parts and "truth/payload_mass" in sorted_parts:
+        sorted_parts["truth/theta"] = sorted_parts["truth/payload_mass"]   # older: the payload
     # A cut file may hold a chunk less of some signals, or none yet of some (a run that
     # diverged at step 0 has none at all): keep the steps that every signal has.
     n = min(len(sorted_parts[p][0]) if p in sorted_parts else 0 for p, _ in SIGNALS)

@@ -20,7 +20,12 @@ path                        signal                                              
 ``control/z1``              z1 = q - q_d (14), rad                              joints
 ``control/z2``              z2 = v_hat - alpha1 (15), rad/s                     joints
 ``analysis/lyapunov``       V of (30) from ground truth (see ``analysis``)      1
+``truth/theta``             true mass of each unknown body (the payload's is    p
+                            ``truth/payload_mass``), kg
 ==========================  ==================================================  ======
+
+p is the number of unknown bodies (``controller.unknown_bodies``; 1 by default, the payload):
+``observer/theta_hat`` has one column per body, in that order (``PER_BODY``).
 
 ``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
@@ -57,8 +62,11 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("observer/qdot_hat", None), ("observer/theta_hat", 1),
     ("control/tau", None), ("control/tau_applied", None),
     ("control/z1", None), ("control/z2", None),
-    ("analysis/lyapunov", 1),
+    ("analysis/lyapunov", 1), ("truth/theta", 1),
 )
+
+#: the signals with one column per unknown body (width 1 in SIGNALS: one body)
+PER_BODY = ("observer/theta_hat", "truth/theta")
 
 #: A chunk is written once at least CHUNK_STEPS steps (one simulated second at Delta = 10 ms) and
 #: CHUNK_SECONDS of wall-clock time have passed since the last one, and at the end: a killed

@@ -35,7 +35,7 @@ from .arm import SingularMatrixError, TwoLinkArm
 from .controller import ReferenceSample, make_controller
 from .nominal import NominalModel
 from .plant import MujocoPlant, PlantError, captured_warnings
-from .recording import CHUNK_STEPS, SIGNALS, Recorder, step_time, step_times
+from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Scenario
 from .sensor import PositionSensor
 
@@ -47,7 +47,8 @@ ORACLES = ("computed_torque_true_velocity",)
 #: indices into SIGNALS of what the loop itself collects each step, in its tuple's order (the
 #: reference comes from its precomputed arrays, V of (30) from the analysis)
 _ROW = tuple(k for k, (path, _) in enumerate(SIGNALS)
-             if not path.startswith("reference/") and path != "analysis/lyapunov")
+             if not path.startswith("reference/")
+             and path not in ("analysis/lyapunov", "truth/theta"))
 
 
 class Outcome(enum.Enum):
@@ -198,15 +199,16 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
             try:
                 tau = controller.step(i * dt, y, ref)
             except SingularMatrixError as exc:
-                theta_hat = controller.signals()["observer/theta_hat"][0]
+                theta_hat = max(controller.signals()["observer/theta_hat"], key=abs)
                 raise Diverged(i, step_failure(exc, None, theta_hat, bounds)) from None
             sig = controller.signals()
-            theta_hat = sig["observer/theta_hat"][0]
+            theta_hat = max(sig["observer/theta_hat"], key=abs)    # the largest estimate
             if not all(abs(t) <= max_tau for t in tau) or \
                     abs(theta_hat) > max_theta:   # a NaN theta_hat: a controller without one
                 raise Diverged(i, step_failure(None, tau, theta_hat, bounds))
             applied = plant.applied(tau)
-            rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"], theta_hat,
+            rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"],
+                         *sig["observer/theta_hat"],
                          *tau, *applied, *sig["control/z1"], *sig["control/z2"]))   # _ROW order
             if applied != tau or any(saturated):       # saturation starts or ends: an event
                 for j, name in enumerate(plant.joint_names):
@@ -259,7 +261,10 @@ class Table:
 
     def __init__(self, scenario: Scenario, trajectory):
         n, joints = scenario.steps, len(scenario.plant.q0)
-        widths = [width or joints for _, width in SIGNALS]
+        #: per unknown body, its true mass (None: the payload, ``truth/payload_mass``)
+        self._truth_theta = truth_theta(scenario)
+        widths = [len(self._truth_theta) if path in PER_BODY else width or joints
+                  for path, width in SIGNALS]
         edges = np.cumsum([0] + widths)
         self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
         self.table = np.full((n, sum(widths)), np.nan)
@@ -283,12 +288,29 @@ class Table:
         self.table[lo:upto, self._row_cols] = rows[lo:upto]
         for path, values in self._reference:
             self.buf[path][lo:upto] = values[lo:upto]
+        for k, mass in enumerate(self._truth_theta):
+            self.buf["truth/theta"][lo:upto, k] = \
+                self.buf["truth/payload_mass"][lo:upto, 0] if mass is None else mass
         self.buf["analysis/lyapunov"][lo:upto, 0] = lyapunov(self._spec, self._arm, self.buf,
                                                              lo, upto)
         self.done = upto
 
     def signals(self, upto: int) -> dict[str, np.ndarray]:
         return {path: np.ascontiguousarray(values[:upto]) for path, values in self.buf.items()}
+
+
+def truth_theta(scenario: Scenario) -> list[float | None]:
+    """The true mass (kg) of each unknown body (``controller.unknown_bodies``): the plant
+    MJCF's; None for the plant's payload, whose mass is ``plant.payload_mass`` and the events.
+    Controllers without unknown bodies estimate the payload alone: [None]."""
+    from .plant import compiled_mjcf
+
+    spec, plant = scenario.controller, scenario.plant
+    bodies = getattr(spec, "unknown_bodies", None) if getattr(spec, "model", None) else None
+    if not bodies or tuple(bodies) == (plant.payload_body,):
+        return [None]
+    m = compiled_mjcf(plant.model, "plant.model")
+    return [None if b == plant.payload_body else float(m.body(b).mass[0]) for b in bodies]
 
 
 class Diverged(Exception):

@@ -90,16 +90,20 @@ def _parse_yaml(text: str):
 
 
 def _field(unit: str, *, check: str | None = None, length: int | None = None,
-           per_joint: bool | None = None, default: Any = dataclasses.MISSING) -> Any:
+           per_joint: bool | None = None, per_body: bool = False,
+           default: Any = dataclasses.MISSING) -> Any:
     """A schema field: its ``unit`` (and meaning), the ``check`` of its value(s), ``length``
     for a list of numbers. ``per_joint``: the list holds entries per joint (``length`` of them:
     ``JOINTS``, or ``2 * JOINTS`` for ``d``), and one number stands for that number in every
     entry (``K: 5`` is ``K: [5, 5]``). Unset, a list of ``JOINTS`` numbers is per joint; a pair
-    that is not (``theta_bounds``) says ``per_joint=False``."""
+    that is not (``theta_bounds``) says ``per_joint=False``. ``per_body``: the value may also
+    be given once per unknown body (``controller.unknown_bodies``), as a list of them: a number
+    or a list of numbers (``theta_hat0``, ``Gamma``), a pair or a list of pairs
+    (``theta_bounds``); ``_check_per_body`` checks the count."""
     if per_joint is None:
         per_joint = length == JOINTS
     return field(default=default, metadata={"unit": unit, "check": check, "length": length,
-                                            "per_joint": per_joint})
+                                            "per_joint": per_joint, "per_body": per_body})
 
 
 @dataclass(frozen=True)
@@ -172,8 +176,10 @@ class Adaptation:
     """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
 
     law: Literal["gradient"] = _field("the update (65)", default="gradient")
-    theta_bounds: Optional[Vector] = _field("kg [lo, hi]: project theta_hat onto this interval",
-                                            length=2, per_joint=False, default=None)
+    theta_bounds: Optional[Vector] = _field("kg [lo, hi]: project theta_hat onto this interval; "
+                                            "one [lo, hi] per unknown body when there are "
+                                            "several", length=2, per_joint=False,
+                                            per_body=True, default=None)
     sigma: float = _field("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
                           check="nonnegative", default=0.0)
     dead_zone: float = _field("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
@@ -209,8 +215,9 @@ class Controller:
                                     "controller.model", default=None)
     K: Vector = _field("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
                        length=JOINTS, per_joint=True)
-    Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat",
-                          check="nonnegative")
+    Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat; "
+                          "one number, or one per unknown body (the diagonal of Gamma)",
+                          check="nonnegative", per_body=True)
     C1: Vector = _field("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS,
                         per_joint=True)
     C2: Vector = _field("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS,
@@ -219,7 +226,8 @@ class Controller:
                        check="positive", length=2 * JOINTS, per_joint=True)
     qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS,
                                per_joint=True)
-    theta_hat0: float = _field("kg, initial payload estimate")
+    theta_hat0: float = _field("kg, initial payload estimate; one per unknown body when there "
+                               "are several", per_body=True)
     adaptation: Adaptation = _field("the adaptation law and its robust options",
                                     default=Adaptation())
     model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
@@ -228,6 +236,10 @@ class Controller:
                                    "plant.model as written", default=None)
     payload_body: str = _field("the body of controller.model whose mass is theta_hat",
                                default="payload")
+    unknown_bodies: Optional[tuple[str, ...]] = _field(
+        "the bodies of controller.model whose masses are theta, one entry of theta_hat per "
+        "body in this order (their true masses: the plant MJCF's, the payload's "
+        "plant.payload_mass); default: [payload_body]", default=None)
 
 
 @dataclass(frozen=True)
@@ -381,11 +393,64 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     scenario = dataclasses.replace(scenario, source=path)
     try:
         _check_whole(scenario, parser)
+        scenario = _resolve_bodies(scenario, parser)
         return _resolve_arm(scenario, parser, arm[2], "q0" in raw.get("plant", {}))
     except CrossFieldError:
         raise
     except ScenarioError as exc:
         raise CrossFieldError(str(exc)) from None
+
+
+def _resolve_bodies(s: Scenario, parser: _Parser) -> Scenario:
+    """The fields given once per unknown body: ``controller.unknown_bodies`` defaults to
+    [payload_body] (the closed form of (38) and the baselines have the payload alone);
+    ``theta_hat0`` takes one number per body (a number when there is one), ``Gamma`` a number
+    or one per body, ``adaptation.theta_bounds`` one [lo, hi] per body (a pair when there is
+    one; a list of one is that one). Each [lo, hi] has lo < hi and holds its theta_hat0."""
+    c = s.controller
+    if not hasattr(c, "theta_hat0"):
+        return s
+    bodies = getattr(c, "unknown_bodies", None)
+    if isinstance(c, Controller) and bodies is None:
+        c = dataclasses.replace(c, unknown_bodies=(c.payload_body,))
+    p = len(c.unknown_bodies) if isinstance(c, Controller) else 1
+    if isinstance(c, Controller) and c.known is not None and p != 1:
+        parser.fail("controller.unknown_bodies", f"the closed form of eq. (38) (controller."
+                                                 f"known) has the payload alone, got {p} bodies:"
+                                                 f" give controller.model (or known: null)")
+    names = f" ({', '.join(c.unknown_bodies)})" if isinstance(c, Controller) else ""
+
+    def count(field: str, value, what: str, one_allowed: bool):
+        if not isinstance(value, tuple):
+            if p == 1 or one_allowed:
+                return value                 # one number (one pair): as it was, or all bodies
+            parser.fail(field, f"must be a list of {p} {what}, one per unknown body{names}, got "
+                               f"one")
+        if len(value) != p:
+            parser.fail(field, f"must be a list of {p} {what}, one per unknown body{names}, got "
+                               f"{len(value)}")
+        return value[0] if p == 1 else value
+
+    adaptation = c.adaptation
+    bounds = adaptation.theta_bounds
+    if bounds is not None:
+        pairs = bounds if isinstance(bounds[0], tuple) else (bounds,)
+        bounds = count("controller.adaptation.theta_bounds", pairs, "[lo, hi] pairs", False)
+        adaptation = dataclasses.replace(adaptation, theta_bounds=bounds)
+    theta0 = count("controller.theta_hat0", c.theta_hat0, "numbers", False)
+    gamma = count("controller.Gamma", c.Gamma, "numbers", True)
+    c = dataclasses.replace(c, theta_hat0=theta0, Gamma=gamma, adaptation=adaptation)
+    if bounds is not None:
+        field = "controller.adaptation.theta_bounds"
+        for k, (pair, start) in enumerate(zip(bounds if p > 1 else (bounds,),
+                                              theta0 if p > 1 else (theta0,))):
+            at = f"{field}[{k}]" if p > 1 else field
+            if not pair[0] < pair[1]:
+                parser.fail(at, f"must be [lo, hi] with lo < hi, got {list(pair)}")
+            if not pair[0] <= start <= pair[1]:
+                parser.fail(f"controller.theta_hat0{f'[{k}]' if p > 1 else ''}",
+                            f"must lie within {at} {list(pair)}, got {start}")
+    return dataclasses.replace(s, controller=c)
 
 
 def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
@@ -424,6 +489,8 @@ def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario
         s = dataclasses.replace(s, controller=c)
         if c.model is not None:
             _check_controller_model(c, n, name, parser)
+            if c.unknown_bodies != (c.payload_body,):
+                _check_unknown_bodies(c, s.plant, parser)
         if c.known is not None and n != JOINTS:
             parser.fail("controller.known", f"is the two-link arm of eq. (38), the model {name} "
                                             f"has {n} joints: give controller.model (or known: "
@@ -448,6 +515,24 @@ def _check_controller_model(c: Controller, n: int, plant_name: str, parser: _Par
     if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, c.payload_body) < 0:
         parser.fail("controller.payload_body", f"the controller's model {c.model.name} has no "
                                                f"body named {excerpt(c.payload_body, quoted=True)}")
+
+
+def _check_unknown_bodies(c: Controller, plant: Plant, parser: _Parser) -> None:
+    """controller.unknown_bodies: bodies of the controller's model whose masses the dynamics
+    can tell apart (``nominal.NominalModel`` refuses a body fixed to the world, one listed
+    twice and linearly dependent regressor columns), each one a body of the plant model (its
+    true mass)."""
+    import mujoco
+
+    from .nominal import NominalModel
+    from .plant import compiled_mjcf
+    field = "controller.unknown_bodies"
+    NominalModel(c.model, c.unknown_bodies, where=f"{parser.label}: {field}")
+    m = compiled_mjcf(plant.model, f"{parser.label}: plant.model")
+    for body in c.unknown_bodies:
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) < 0:
+            parser.fail(field, f"the plant model {plant.model.name} has no body named "
+                               f"{excerpt(body, quoted=True)} (the unknown body's true mass)")
 
 
 def _plain_value(value: Any) -> Any:
@@ -607,6 +692,10 @@ class _Parser:
 
     def value(self, hint: Any, raw: Any, name: str, meta: Any) -> Any:
         origin, args = typing.get_origin(hint), typing.get_args(hint)
+        if meta.get("per_body") and isinstance(raw, list) and (
+                hint is float or (raw and all(isinstance(x, list) for x in raw))):
+            one = {**meta, "per_body": False}          # one value per unknown body
+            return tuple(self.value(hint, x, f"{name}[{i}]", one) for i, x in enumerate(raw))
         if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
             kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
             kind = raw.get("type") if isinstance(raw, dict) else None
@@ -653,6 +742,10 @@ class _Parser:
             return self.checked(raw, name, meta, "an integer")
         if hint is float:
             return self.checked(self.number(raw, name), name, meta, "a number")
+        if origin is tuple and args[0] is str:
+            if not isinstance(raw, list) or not raw:
+                self.fail(name, f"must be a non-empty list of names, got {_kind(raw)}")
+            return tuple(self.value(str, x, f"{name}[{i}]", meta) for i, x in enumerate(raw))
         if origin is tuple and dataclasses.is_dataclass(args[0]):
             if not isinstance(raw, list):
                 self.fail(name, f"must be a list of mappings, got {_kind(raw)}")
@@ -741,15 +834,6 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
         parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
                                              "sensor.counts_per_rev, not both")
-    adaptation = getattr(s.controller, "adaptation", None)
-    bounds = adaptation.theta_bounds if adaptation else None
-    if bounds is not None and not bounds[0] < bounds[1]:
-        parser.fail("controller.adaptation.theta_bounds", f"must be [lo, hi] with lo < hi, "
-                                                          f"got {list(bounds)}")
-    if bounds is not None and not bounds[0] <= s.controller.theta_hat0 <= bounds[1]:
-        parser.fail("controller.theta_hat0", f"must lie within controller.adaptation."
-                                             f"theta_bounds {list(bounds)}, got "
-                                             f"{s.controller.theta_hat0}")
     if s.reference.type in ("square", "sine") and s.reference.period is None:
         parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
     dt = s.control_period

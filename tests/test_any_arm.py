@@ -331,13 +331,6 @@ def test_commands_still_two_link_only_refuse_an_mjcf_model_in_one_line(tmp_path,
     assert not any(tmp_path.iterdir())
 
 
-def test_several_unknown_bodies_are_refused_for_now():
-    """One unknown mass (the payload body) for now: ``controller.unknown_bodies`` is refused."""
-    with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): unknown "
-                                            r"field; allowed: type, known, K, Gamma"):
-        robobs.load_scenario(PLANAR, {"controller.unknown_bodies": ["payload", "tip2"]})
-
-
 def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib.figure
