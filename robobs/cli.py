@@ -199,8 +199,12 @@ def cmd_run(args) -> int:
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)
         print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad')}")
-        print(f"  final theta_hat: {s['observer/theta_hat'][-1, 0]:.6f} kg "
-              f"(true payload {s['truth/payload_mass'][-1, 0]:g} kg)")
+        if s["observer/theta_hat"].shape[1] == 1:
+            print(f"  final theta_hat: {s['observer/theta_hat'][-1, 0]:.6f} kg "
+                  f"(true payload {s['truth/payload_mass'][-1, 0]:g} kg)")
+        else:                                # one per unknown body
+            print(f"  final theta_hat: {_vec(s['observer/theta_hat'][-1], 'kg', '.6f')} "
+                  f"(true {_vec(s['truth/theta'][-1], 'kg', 'g')})")
         print(f"  peak |tau|: {_vec(peak, 'Nm')} at t = {_vec(when, 's', '.2f')}")
     warnings = [e for e in result.events if e.level != "INFO"]
     for e in warnings[:5]:
@@ -301,6 +305,11 @@ def _metric_lines(m: dict) -> list[str]:
         f"{_num(m['payload_true_kg'], 'g')} kg, error {_num(m['theta_hat_error_kg'], '+.3g')} kg)",
         f"theta_hat within {metrics.SETTLE_BAND:.0%} of the true payload from: "
         + (f"{settle:.2f} s" if settle is not None else "never"),
+        *([f"per unknown body: final theta_hat "
+           f"{_vec(m['theta_hat_final_per_body_kg'], 'kg', '.6f')} (true "
+           f"{_vec(m['theta_true_per_body_kg'], 'kg', 'g')}), within "
+           f"{metrics.SETTLE_BAND:.0%} from {_vec(m['theta_hat_settle_per_body_s'], 's', '.2f')}"]
+          if len(m.get("theta_true_per_body_kg", ())) > 1 else []),
         f"RMS velocity-estimate error (t >= {m['after_s']:g} s): "
         f"{_vec(m['qdot_hat_rms_error_rad_s'], 'rad/s')}",
         f"peak |tau|: {_vec(m['tau_peak_nm'], 'Nm')} at t = {_vec(m['tau_peak_time_s'], 's', '.2f')}",

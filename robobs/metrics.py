@@ -55,7 +55,9 @@ def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
 
 def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0) -> dict:
     """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
-    theta, true = signals["observer/theta_hat"][:, 0], signals["truth/payload_mass"][:, 0]
+    # the first unknown body (the payload by default; a recording without truth/theta has it)
+    theta = signals["observer/theta_hat"][:, 0]
+    true = signals.get("truth/theta", signals["truth/payload_mass"])[:, 0]
     peak, when = peak_torque(time, signals)
     final = _number(theta[-1]) if len(theta) else None      # None: no estimate (NaN)
     return {

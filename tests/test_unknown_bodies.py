@@ -256,3 +256,15 @@ def test_the_recording_holds_a_column_per_body(tmp_path):
         assert data.signals[path].shape == (101, 2)
         np.testing.assert_array_equal(data.signals[path], r[path])
     np.testing.assert_array_equal(data.signals["truth/payload_mass"][:, 0], 1.5)
+
+
+def test_run_and_inspect_print_every_body(tmp_path):
+    out = tmp_path / "two.rrd"
+    p = subprocess.run([sys.executable, "-m", "robobs", "run", str(TWO), "-o", str(out),
+                        "--set", "duration=1.0"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "  final theta_hat: [" in p.stdout and "kg (true [1, 1.5] kg)" in p.stdout
+    p = subprocess.run([sys.executable, "-m", "robobs", "inspect", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "per unknown body: final theta_hat [" in p.stdout and "(true [1, 1.5] kg)" in p.stdout
