@@ -3,7 +3,8 @@
 Left: the 3D arm (with its ghost and the payload's trail over the last seconds) above the
 ``events`` log. Right, a grid of time series, one joint per view where a signal has one value
 per joint: q vs q_d, true qdot vs ``observer/qdot_hat``, torque, z1 and z2; and
-``observer/theta_hat`` vs ``truth/payload_mass``. Views pick one joint's series out of an entity
+``observer/theta_hat`` vs ``truth/payload_mass`` (vs ``truth/theta``, a series per unknown body, when
+there are several). Views pick one joint's series out of an entity
 with a per-view ``visible_series`` override.
 """
 
@@ -27,9 +28,14 @@ _COLORS = {"truth/q": [31, 119, 180], "truth/qdot": [31, 119, 180],
            "control/z1": [31, 119, 180], "control/z2": [255, 127, 14], "analysis/lyapunov": [148, 103, 189]}
 
 
-def series_style(path: str, joints: tuple[str, ...], width: int | None) -> rr.SeriesLines:
-    """Names and colours of one signal's series (``width`` None: one series per joint)."""
+def series_style(path: str, joints: tuple[str, ...], width: int | None,
+                 bodies: tuple[str, ...] = ()) -> rr.SeriesLines:
+    """Names and colours of one signal's series (``width`` None: one series per joint;
+    ``bodies``: the unknown bodies, a series each for ``observer/theta_hat`` and
+    ``truth/theta`` when there are several, e.g. ``theta_hat tip2``)."""
     names = series_names(path, joints) if width is None else [path.rsplit("/", 1)[1]]
+    if len(bodies) > 1 and path in ("observer/theta_hat", "truth/theta"):
+        names = [f"{names[0]} {b}" for b in bodies]
     return rr.SeriesLines(names=names, colors=[_COLORS.get(path, [200, 200, 200])] * len(names))
 
 
@@ -52,7 +58,7 @@ def _joint_view(title: str, paths: list[str], joint: int, joints: tuple[str, ...
                    for p in paths})
 
 
-def default_blueprint(joints: tuple[str, ...]) -> rrb.Blueprint:
+def default_blueprint(joints: tuple[str, ...], bodies: tuple[str, ...] = ()) -> rrb.Blueprint:
     per_joint = [
         ("q vs q_d (rad)", ["truth/q", "reference/q"]),
         ("qdot vs qdot_hat (rad/s)", ["truth/qdot", "observer/qdot_hat"]),
@@ -61,8 +67,9 @@ def default_blueprint(joints: tuple[str, ...]) -> rrb.Blueprint:
     ]
     plots = [_joint_view(title, paths, j, joints) for title, paths in per_joint
              for j in range(len(joints))]
+    truth = "/truth/theta" if len(bodies) > 1 else "/truth/payload_mass"   # several masses
     plots.append(rrb.TimeSeriesView(name="payload: theta_hat vs true (kg)", origin="/",
-                                    contents=["/observer/theta_hat", "/truth/payload_mass"]))
+                                    contents=["/observer/theta_hat", truth]))
     plots.append(rrb.TimeSeriesView(name="Lyapunov function V of (30)", origin="/",
                                     contents=["/analysis/lyapunov"]))
     trail = rrb.VisibleTimeRanges(

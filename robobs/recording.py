@@ -98,7 +98,8 @@ class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 
     def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
-                 joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload"):
+                 joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload",
+                 unknown_bodies: tuple[str, ...] = ()):
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path, payload_body)
@@ -106,13 +107,13 @@ class Recorder:
         self._file = PartialFile(self.path, "the recording", mkdir=True)
         self.partial = self._file.path
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        self._rec.save(self.partial, default_blueprint=default_blueprint(joints))
+        self._rec.save(self.partial, default_blueprint=default_blueprint(joints, unknown_bodies))
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
         self._run_info = dict(run_info)
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in SIGNALS:
-            self._rec.log(path_, series_style(path_, joints, width), static=True)
+            self._rec.log(path_, series_style(path_, joints, width, unknown_bodies), static=True)
         self._scene.log_static(self._rec)
         # Properties and static data first in the file, so a file cut anywhere after them is
         # still recognisably a robobs recording (Rerun's batcher would write them later).

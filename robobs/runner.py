@@ -164,7 +164,9 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
                             model_path=scenario.plant.model, joint_names=plant.joint_names,
                             run_info=_run_info(scenario, plant, overrides),
-                            payload_body=scenario.plant.payload_body)
+                            payload_body=scenario.plant.payload_body,
+                            unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
+                                                         None) or ()))
     events: list[Event] = []
 
     def event(step: int, text: str, level: str = "INFO") -> None:

@@ -268,3 +268,15 @@ def test_run_and_inspect_print_every_body(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "per unknown body: final theta_hat [" in p.stdout and "(true [1, 1.5] kg)" in p.stdout
+
+
+def test_the_estimate_and_truth_series_are_named_per_body():
+    from robobs.blueprint import series_style
+
+    joints = ("shoulder", "elbow", "wrist")
+    style = series_style("observer/theta_hat", joints, 1, ("tip2", "payload"))
+    assert style.names.as_arrow_array().to_pylist() == ["theta_hat tip2", "theta_hat payload"]
+    style = series_style("truth/theta", joints, 1, ("tip2", "payload"))
+    assert style.names.as_arrow_array().to_pylist() == ["theta tip2", "theta payload"]
+    one = series_style("observer/theta_hat", joints, 1, ("payload",))
+    assert one.names.as_arrow_array().to_pylist() == ["theta_hat"]
