@@ -99,7 +99,7 @@ def _field(unit: str, *, check: str | None = None, length: int | None = None,
     that is not (``theta_bounds``) says ``per_joint=False``. ``per_body``: the value may also
     be given once per unknown body (``controller.unknown_bodies``), as a list of them: a number
     or a list of numbers (``theta_hat0``, ``Gamma``), a pair or a list of pairs
-    (``theta_bounds``); ``_check_per_body`` checks the count."""
+    (``theta_bounds``); ``_resolve_bodies`` checks the count."""
     if per_joint is None:
         per_joint = length == JOINTS
     return field(default=default, metadata={"unit": unit, "check": check, "length": length,
@@ -414,10 +414,12 @@ def _resolve_bodies(s: Scenario, parser: _Parser) -> Scenario:
     if isinstance(c, Controller) and bodies is None:
         c = dataclasses.replace(c, unknown_bodies=(c.payload_body,))
     p = len(c.unknown_bodies) if isinstance(c, Controller) else 1
-    if isinstance(c, Controller) and c.known is not None and p != 1:
+    if isinstance(c, Controller) and c.known is not None and c.model is None \
+            and c.unknown_bodies != (c.payload_body,):      # (controller.model wins over known)
         parser.fail("controller.unknown_bodies", f"the closed form of eq. (38) (controller."
-                                                 f"known) has the payload alone, got {p} bodies:"
-                                                 f" give controller.model (or known: null)")
+                                                 f"known) estimates the payload alone, got "
+                                                 f"{list(c.unknown_bodies)}: give controller."
+                                                 f"model (or known: null)")
     names = f" ({', '.join(c.unknown_bodies)})" if isinstance(c, Controller) else ""
 
     def count(field: str, value, what: str, one_allowed: bool):

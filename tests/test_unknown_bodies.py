@@ -239,13 +239,24 @@ def test_per_body_lists_of_the_wrong_length_are_one_line_errors(over, message):
     assert message in str(exc.value) and "\n" not in str(exc.value), str(exc.value)
 
 
-def test_the_closed_form_of_38_has_the_payload_alone():
+@pytest.mark.parametrize("bodies", [["link2", "payload"], ["link2"]])
+def test_the_closed_form_of_38_estimates_the_payload_alone(bodies):
     with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): the closed "
-                                            r"form of eq. \(38\) \(controller.known\) has the "
-                                            r"payload alone, got 2 bodies"):
+                                            r"form of eq. \(38\) \(controller.known\) estimates "
+                                            r"the payload alone, got \['link2"):
         robobs.load_scenario(ROOT / "scenarios" / "paper.yaml", {
-            "controller.unknown_bodies": ["link2", "payload"],
-            "controller.theta_hat0": [1.0, 1.0]})
+            "controller.unknown_bodies": bodies, "controller.theta_hat0": [1.0] * len(bodies)})
+
+
+def test_an_explicit_model_wins_over_an_inherited_known(tmp_path):
+    """paper.yaml's closed form, with controller.model given: two unknown bodies are the
+    MuJoCo model's (the explicit model drops the inherited known)."""
+    f = tmp_path / "two_link_two.yaml"
+    f.write_text(f"base: {ROOT / 'scenarios' / 'paper.yaml'}\ncontroller:\n  model: "
+                 f"{ROOT / 'mjcf' / 'two_link_arm' / 'two_link_arm.xml'}\n  unknown_bodies: "
+                 f"[link2, payload]\n  theta_hat0: [0.5, 0.7]\n")
+    s = robobs.load_scenario(f)
+    assert s.controller.known is None and s.controller.unknown_bodies == ("link2", "payload")
 
 
 def test_the_recording_holds_a_column_per_body(tmp_path):
@@ -280,3 +291,11 @@ def test_the_estimate_and_truth_series_are_named_per_body():
     assert style.names.as_arrow_array().to_pylist() == ["theta tip2", "theta payload"]
     one = series_style("observer/theta_hat", joints, 1, ("payload",))
     assert one.names.as_arrow_array().to_pylist() == ["theta_hat"]
+
+
+def test_truth_theta_follows_a_payload_event_and_keeps_the_other_masses():
+    r = robobs.run(robobs.load_scenario(TWO, {
+        "duration": 1.0, "events": [{"time": 0.5, "payload_mass": 2.0}]}))
+    np.testing.assert_array_equal(r["truth/theta"][:, 1], r["truth/payload_mass"][:, 0])
+    assert r["truth/theta"][0, 1] == 1.5 and r["truth/theta"][-1, 1] == 2.0
+    assert np.all(r["truth/theta"][:, 0] == 1.0)
