@@ -2,7 +2,8 @@
 
 Calugi, Robertsson, Johansson, IROS 2002, sections 5 and Appendix B, for any n joints: the
 controller's model is ``controller.model`` (an MJCF file, ``nominal.NominalModel``) with the
-mass of ``controller.payload_body`` as theta (one unknown parameter, p = 1). Per step i:
+masses of ``controller.unknown_bodies`` as theta (p unknown parameters; by default the mass of
+``controller.payload_body`` alone, p = 1). Per step i:
 
 .. math::
 
@@ -18,11 +19,13 @@ mass of ``controller.payload_body`` as theta (one unknown parameter, p = 1). Per
     w = -[-(C_1 + D_1)^2 z_1 + (C_1 + D_1) z_2 - \\ddot q_d + (C_2 + D_2) z_2 + z_1]  \\quad (21)
 
 with D1 of (18) and D2 of (24) (``backstepping.BacksteppingGains``), psi(i) = M_hat^-1 (tau -
-C_hat v_hat - G_hat) and phi(i) = M_1 psi + b_1 (the regressor column of Property 5), both at
-step i. The gains are diagonal, so every product with K, C1, C2, D1, D2 is element-wise: the
-arithmetic is written on arrays whose last axis is the joint (shape (..., n)), so the same code
-serves a batch of runs, (runs, n). The robust options of (65) are ``observer``'s (projection,
-sigma-modification, dead zone), with the same semantics.
+C_hat v_hat - G_hat) and phi(i), n x p, column k = M_k psi + b_k (the regressor of Property
+5), both at step i; Gamma is diagonal, p x p. The gains are diagonal, so every product with
+K, C1, C2, D1, D2 is element-wise: the arithmetic is written on arrays whose last axis is the
+joint (shape (..., n)), so the same code serves a batch of runs, (runs, n). The robust options of (65) are ``observer``'s (projection,
+sigma-modification, dead zone), with the same semantics, per unknown body: each theta_hat_k is
+projected onto its own [lo_k, hi_k] and leaks towards its own theta_hat0_k; the dead zone is
+on the innovation, shared.
 
 ``controller.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
 path and this class's independent check (tests/test_model_controller.py).
@@ -52,7 +55,8 @@ def desired_acceleration(a, b, z1, z2, qddot_d):
 
 def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
-    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p)."""
+    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p);
+    ``Gamma`` (p,), the diagonal of Gamma; ``bounds`` None or (lo, hi), each (p,)."""
     step = Gamma * np.einsum("...jk,...j->...k", phi, e)                          # (65)
     moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)              # dead zone
     out = theta + np.where(moving, step, 0.0)
@@ -65,25 +69,28 @@ def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
 
 
 class ModelObserver:
-    """The observer (64)-(65) on a ``NominalModel``: x1_hat = v_hat and theta_hat, one theta.
+    """The observer (64)-(65) on a ``NominalModel``: x1_hat = v_hat and theta_hat, one mass
+    per unknown body of the model (p = ``model.p``; ``Gamma``, ``theta_hat0`` and the bounds a
+    number or one per body).
 
     Shared by ``ModelObserverBackstepping`` and ``baselines.ModelErlicLuPD``: per step,
     ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
     ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step.
     """
 
-    def __init__(self, model: NominalModel, K, Gamma: float, dt: float, qdot_hat0,
-                 theta_hat0: float, adaptation):
-        n = model.n
+    def __init__(self, model: NominalModel, K, Gamma, dt: float, qdot_hat0, theta_hat0,
+                 adaptation):
+        n, p = model.n, model.p
         self.model = model
-        self.K, self.Gamma, self.dt = np.asarray(K, dtype=float), Gamma, float(dt)
+        self.K, self.dt = np.asarray(K, dtype=float), float(dt)
+        self.Gamma = np.broadcast_to(np.asarray(Gamma, dtype=float), (p,))      # diag, (65)
         self.sigma, self.dead_zone = adaptation.sigma, adaptation.dead_zone
-        self.bounds = (None if adaptation.theta_bounds is None
-                       else tuple(adaptation.theta_bounds))
+        self.bounds = None if adaptation.theta_bounds is None else \
+            tuple(np.asarray(adaptation.theta_bounds, dtype=float).reshape(p, 2).T)  # lo, hi
         self.v = np.array(qdot_hat0, dtype=float)                          # v_hat = x1_hat
-        self.theta = self.theta0 = np.array([theta_hat0], dtype=float)
+        self.theta = self.theta0 = np.array(theta_hat0, dtype=float).reshape(p)
         self._y = None                                                     # y(i-1)
-        self._psi, self._phi = np.zeros(n), np.zeros((n, 1))               # psi, phi (i-1)
+        self._psi, self._phi = np.zeros(n), np.zeros((n, p))               # psi, phi (i-1)
 
     def update(self, y: np.ndarray) -> None:
         """v_hat(i) by (64) and theta_hat(i) by (65), from y(i) and step i-1's terms."""
@@ -126,9 +133,9 @@ class ModelObserverBackstepping:
     oracle = False
 
     def __init__(self, spec: ControllerSpec, dt: float):
-        self.model = NominalModel(spec.model, (spec.payload_body,),
+        self.model = NominalModel(spec.model, spec.unknown_bodies or (spec.payload_body,),
                                   where=f"controller.model {spec.model}")
-        n = self.model.n
+        n, p = self.model.n, self.model.p
         g = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
         self._a, self._b = g.C1 + g.D1, g.C2 + g.D2
         self.observer = ModelObserver(self.model, spec.K, spec.Gamma, dt, spec.qdot_hat0,

@@ -20,7 +20,12 @@ path                        signal                                              
 ``control/z1``              z1 = q - q_d (14), rad                              joints
 ``control/z2``              z2 = v_hat - alpha1 (15), rad/s                     joints
 ``analysis/lyapunov``       V of (30) from ground truth (see ``analysis``)      1
+``truth/theta``             true mass of each unknown body (the payload's is    p
+                            ``truth/payload_mass``), kg
 ==========================  ==================================================  ======
+
+p is the number of unknown bodies (``controller.unknown_bodies``; 1 by default, the payload):
+``observer/theta_hat`` has one column per body, in that order (``PER_BODY``).
 
 ``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
@@ -57,8 +62,11 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("observer/qdot_hat", None), ("observer/theta_hat", 1),
     ("control/tau", None), ("control/tau_applied", None),
     ("control/z1", None), ("control/z2", None),
-    ("analysis/lyapunov", 1),
+    ("analysis/lyapunov", 1), ("truth/theta", 1),
 )
+
+#: the signals with one column per unknown body (width 1 in SIGNALS: one body)
+PER_BODY = ("observer/theta_hat", "truth/theta")
 
 #: A chunk is written once at least CHUNK_STEPS steps (one simulated second at Delta = 10 ms) and
 #: CHUNK_SECONDS of wall-clock time have passed since the last one, and at the end: a killed
@@ -90,7 +98,8 @@ class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 
     def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
-                 joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload"):
+                 joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload",
+                 unknown_bodies: tuple[str, ...] = ()):
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path, payload_body)
@@ -98,13 +107,13 @@ class Recorder:
         self._file = PartialFile(self.path, "the recording", mkdir=True)
         self.partial = self._file.path
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        self._rec.save(self.partial, default_blueprint=default_blueprint(joints))
+        self._rec.save(self.partial, default_blueprint=default_blueprint(joints, unknown_bodies))
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
         self._run_info = dict(run_info)
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in SIGNALS:
-            self._rec.log(path_, series_style(path_, joints, width), static=True)
+            self._rec.log(path_, series_style(path_, joints, width, unknown_bodies), static=True)
         self._scene.log_static(self._rec)
         # Properties and static data first in the file, so a file cut anywhere after them is
         # still recognisably a robobs recording (Rerun's batcher would write them later).

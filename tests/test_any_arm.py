@@ -316,13 +316,6 @@ def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
                                [[0.1, 0.2, 0.3]], rtol=1e-6)
 
 
-def test_several_unknown_bodies_are_refused_for_now():
-    """One unknown mass (the payload body) for now: ``controller.unknown_bodies`` is refused."""
-    with pytest.raises(ScenarioError, match=r"controller.unknown_bodies \(from --set\): unknown "
-                                            r"field; allowed: type, known, K, Gamma"):
-        robobs.load_scenario(PLANAR, {"controller.unknown_bodies": ["payload", "tip2"]})
-
-
 def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib.figure
