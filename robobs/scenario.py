@@ -26,7 +26,7 @@ import yaml
 
 #: The arm of eq. (38) has two joints: the schema's per-joint fields are declared with this many
 #: entries (``d``: two per joint); a scenario's own lists take as many per joint as its plant
-#: model has joints (``_Parser.length``; ``broadcast`` still counts JOINTS).
+#: model has joints (``_Parser.length``; ``broadcast``, which knows no model, counts JOINTS).
 JOINTS = 2
 
 Vector = tuple[float, ...]

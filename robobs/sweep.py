@@ -38,7 +38,8 @@ import numpy as np
 
 from . import metrics
 from .outputs import PartialFile
-from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, broadcast, field_info, \
+from .scenario import broadcast  # noqa: F401  (robobs.sweep.broadcast, as before)
+from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, field_info, \
     load_scenario, read_yaml_mapping
 
 #: inspect metrics in the CSV, per joint where they have one value per joint
@@ -329,9 +330,9 @@ def _scenario(job: Job):
 
 
 def _build(base: str | Path, overrides: dict) -> Scenario:
-    """The scenario ``base`` with ``overrides``, one number for a per-joint field meaning every
-    joint (``broadcast``)."""
-    return load_scenario(base, {k: broadcast(k, v) for k, v in overrides.items()})
+    """The scenario ``base`` with ``overrides`` (one number for a per-joint field means every
+    joint of the plant's model: the schema's own rule)."""
+    return load_scenario(base, overrides)
 
 
 def _head(job: Job) -> dict[str, Any]:
@@ -358,12 +359,14 @@ def _cell(v: Any) -> Any:
     return json.dumps(v) if isinstance(v, (list, dict)) else v
 
 
-def columns(sweep_axes: list[str]) -> list[str]:
+def columns(sweep_axes: list[str], joints: int = JOINTS) -> list[str]:
+    """The CSV header: the run, its axis values, its outcome and the metrics, the per-joint
+    ones one column per joint of the base scenario's arm."""
     per_joint = {"tracking_rms_rad", "tracking_max_rad", "qdot_hat_rms_error_rad_s",
                  "tau_peak_nm", "tau_peak_time_s"}
     cols = ["run", *sweep_axes, "outcome", "diverged_at_s", "reason", "wall_s"]
     for key in METRIC_COLUMNS:
-        cols += [f"{key}[{j}]" for j in range(JOINTS)] if key in per_joint else [key]
+        cols += [f"{key}[{j}]" for j in range(joints)] if key in per_joint else [key]
     return cols
 
 
@@ -485,7 +488,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
     jobs = [Job(k, str(sweep.base), sweep.overrides, values,
                 str(recordings / f"{sweep.name}_{k:05d}.rrd") if recordings else None)
             for k, values in enumerate(runs)]
-    cols = columns(list(sweep.axes))
+    cols = columns(list(sweep.axes), len(_build(sweep.base, sweep.overrides).plant.q0))
     rows: list[dict] = []
     part = PartialFile(out, "the sweep's CSV", mkdir=True)   # locked: one writer of out
     try:

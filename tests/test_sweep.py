@@ -142,8 +142,7 @@ def test_every_sweep_file_is_valid(path):
     runs = spec.runs()
     assert len(runs) >= 200
     for values in (runs[0], runs[-1]):
-        overrides = {k: sw.broadcast(k, v) for k, v in {**spec.overrides, **values}.items()}
-        robobs.load_scenario(spec.base, overrides)
+        robobs.load_scenario(spec.base, {**spec.overrides, **values})   # numbers as they are
 
 
 def test_boundary_tolerances_are_checked_and_the_search_ends():
@@ -615,3 +614,19 @@ def test_sweep_help_describes_the_file_and_every_option():
         assert key in text, key
     assert ", ".join(sw.BOUNDARY_METRICS) in " ".join(text.split())
     assert all(a.help for a in sub._actions), [a.dest for a in sub._actions if not a.help]
+
+
+def test_a_sweep_of_a_three_link_arm_takes_one_number_per_joint_axis_and_has_three_columns(
+        tmp_path):
+    """One number for a per-joint axis means every joint of the base scenario's arm (three
+    here, not the paper's two), and the per-joint metrics get one column per joint."""
+    f = tmp_path / "three.yaml"
+    f.write_text(f"base: {ROOT / 'scenarios' / 'planar_3link.yaml'}\nset: {{duration: 0.5}}\n"
+                 f"axes:\n  sensor.noise_std: [0.0, 0.001]\n")
+    p = _cli("sweep", str(f), "-o", str(tmp_path / "three.csv"), "--workers", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    rows = _rows(tmp_path / "three.csv")
+    assert [r["outcome"] for r in rows] == ["completed", "completed"]
+    assert [k for k in rows[0] if k.startswith("tracking_rms_rad[")] == \
+        ["tracking_rms_rad[0]", "tracking_rms_rad[1]", "tracking_rms_rad[2]"]
+    assert all(rows[0][k] != "" for k in rows[0] if k.startswith("tau_peak_nm["))
