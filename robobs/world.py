@@ -1,8 +1,10 @@
 """The arm in 3D for the recording: MuJoCo's own geometry and body poses, as Rerun entities.
 
 ``world/arm/<body>`` carries the pose of each body with a joint at every control step (a
-``Transform3D``), with its geoms as static children; a body without joints (the point masses
-``tip1`` and ``payload``) is a static child of its parent's entity at its fixed offset.
+``Transform3D``), with its geoms as static children (every type but height fields and SDFs:
+meshes from the compiled model, planes as flat boxes, each in its MJCF colour; the world
+body's own geoms are not drawn); a body without joints (the point masses ``tip1`` and
+``payload``) is a static child of its parent's entity at its fixed offset.
 ``world/ghost/...`` is the same for the desired pose q_d, drawn faint; ``world/trail`` the
 payload's position (the blueprint shows its last seconds as a trail). Poses are MuJoCo's
 forward kinematics at the recorded joint angles (``poses``, checked against ``mj_kinematics``):
@@ -16,9 +18,9 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-_ARM_RGBA = [140, 150, 180, 255]
-_MASS_RGBA = [217, 115, 51, 255]
 _GHOST_RGBA = [120, 200, 255, 60]
+_DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)   # MuJoCo's geom rgba
+_PLANE_HALF = 5.0      # m, half the side drawn for an infinite plane
 
 
 def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
@@ -73,7 +75,7 @@ class ArmScene:
             r = self._payload_radius[g] * np.cbrt(mass / self._ref_mass)
             out[f"world/arm/{self.path[self.payload_body]}/{m.geom(g).name or g}"] = (
                 rr.Ellipsoids3D(centers=[m.geom_pos[g]], half_sizes=[[r, r, r]],
-                                colors=[_MASS_RGBA], fill_mode="solid"))
+                                colors=[self._rgba(g)], fill_mode="solid"))
         return out
 
     def poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,11 +119,21 @@ class ArmScene:
             pos[i], quat[i] = xpos, xquat
         return pos[:, 1:], wxyz_to_xyzw(quat[:, 1:])
 
+    def _rgba(self, g: int) -> np.ndarray:
+        """The geom's colour in the MJCF as 0-255: its material's when it has one and no rgba
+        of its own (MuJoCo's rule: a geom rgba other than the default wins over the material)."""
+        m = self.model
+        rgba = m.geom_rgba[g]
+        if m.geom_matid[g] >= 0 and np.array_equal(rgba, _DEFAULT_RGBA):
+            rgba = m.mat_rgba[m.geom_matid[g]]
+        return np.round(255 * np.clip(rgba, 0, 1)).astype(np.uint8)
+
     def _shape(self, g: int, rgba):
+        """The geom ``g`` in its body's frame, coloured ``rgba`` or else as in the MJCF."""
         m = self.model
         size, pos, quat = m.geom_size[g], m.geom_pos[g], wxyz_to_xyzw(m.geom_quat[g])
         kind = m.geom_type[g]
-        color = rgba or (_MASS_RGBA if kind == mujoco.mjtGeom.mjGEOM_SPHERE else _ARM_RGBA)
+        color = self._rgba(g) if rgba is None else rgba
         if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
             # MuJoCo: centred, along the geom's z; Rerun: starts at the translation, along +z
             axis = _rotate_vector(m.geom_quat[g], np.array([0.0, 0.0, 1.0]))
@@ -138,10 +150,31 @@ class ArmScene:
         if kind == mujoco.mjtGeom.mjGEOM_BOX:
             return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[quat],
                               colors=[color], fill_mode="solid")
+        if kind == mujoco.mjtGeom.mjGEOM_PLANE:
+            # the z = 0 plane of the geom frame, half sizes x, y (0: infinite, drawn 5 m)
+            half = [size[0] or _PLANE_HALF, size[1] or _PLANE_HALF, 0.0]
+            return rr.Boxes3D(half_sizes=[half], centers=[pos], quaternions=[quat],
+                              colors=[color], fill_mode="solid")
         if kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
             return rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[quat],
                                    colors=[color], fill_mode="solid")
-        return None                     # planes, meshes, ...: not drawn
+        if kind == mujoco.mjtGeom.mjGEOM_MESH:
+            vertices, faces = self._mesh(g)
+            return rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces,
+                             albedo_factor=color)
+        return None                     # height fields, SDFs: not drawn
+
+    def _mesh(self, g: int) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled mesh of geom ``g``: its vertices in the body's frame (MuJoCo stores
+        them in the mesh's own frame, placed by the geom's pos and quat) and its triangles."""
+        m = self.model
+        k = m.geom_dataid[g]
+        v0, f0 = m.mesh_vertadr[k], m.mesh_faceadr[k]
+        local = m.mesh_vert[v0:v0 + m.mesh_vertnum[k]].astype(float)
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, m.geom_quat[g])
+        vertices = local @ rotation.reshape(3, 3).T + m.geom_pos[g]
+        return vertices, m.mesh_face[f0:f0 + m.mesh_facenum[k]]
 
 
 # Quaternions (w, x, y, z) and vectors below are tuples of per-step component arrays (or of

@@ -347,3 +347,111 @@ def test_a_controller_model_that_does_not_match_the_plant_is_refused_in_one_line
     with pytest.raises(ScenarioError, match=r"controller.model: MuJoCo cannot load .*bad.xml: "
                                             r"XML parse error"):
         robobs.load_scenario(PLANAR, {"controller.model": str(bad)})
+
+
+SHAPES = """<mujoco>
+  <asset>
+    <mesh name="tetra" vertex="0 0 0  0.3 0 0  0 0.2 0  0 0 0.1"/>
+    <material name="red" rgba="0.8 0.2 0 1"/>
+  </asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" rgba="0 1 0 1"/>
+    <body name="base" pos="0 0 -1">
+      <geom name="plate" type="plane" size="0.3 0.4 0.1" rgba="1 0.4 0 1"/>
+    </body>
+    <body name="a">
+      <joint type="hinge" axis="0 1 0"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
+      <geom name="box" type="box" size="0.1 0.2 0.3" pos="1 0 0" rgba="0.2 0.4 0.6 1"/>
+      <geom name="capsule" type="capsule" size="0.05 0.4" material="red"/>
+      <geom name="cylinder" type="cylinder" size="0.06 0.5" pos="0 1 0" material="red"
+            rgba="0.4 0.6 0.8 1"/>
+      <geom name="ellipsoid" type="ellipsoid" size="0.1 0.2 0.3" pos="0 0 1" rgba="1 1 0 0.6"/>
+      <geom name="sphere" type="sphere" size="0.07" pos="0 0 2" rgba="0 1 1 1"/>
+      <geom name="mesh" type="mesh" mesh="tetra" pos="0.5 0.5 0" quat="0.9 0.3 0.2 0.1"
+            rgba="0.6 0 0.6 1"/>
+      <body name="payload" pos="1 0 0">
+        <geom name="mass" type="sphere" size="0.05" rgba="0.8 0.4 0.2 1"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def _static_geoms(path):
+    """{entity: {column: value}} of the recording's static geometry below world/arm and
+    world/ghost (colours as 0-255 r, g, b, a)."""
+    import rerun as rr
+
+    out = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if ":" in n and not n.startswith("Transform3D")]
+        if not chunk.entity_path.startswith(("/world/arm/", "/world/ghost/")) or not names:
+            continue
+        if "step" in batch.schema.names:
+            continue                                    # the payload, logged per step
+        row = {n: batch.column(n).to_pylist()[-1] for n in names}
+        for n in names:
+            if n.endswith((":colors", ":albedo_factor")):
+                packed = np.ravel(row[n])[0]
+                row[n] = [(int(packed) >> s) & 255 for s in (24, 16, 8, 0)]
+        out[chunk.entity_path] = row
+    return out
+
+
+def test_the_scene_draws_every_geom_type_in_its_mjcf_colour(tmp_path):
+    """One archetype per geom of the right kind, size and MJCF colour (a material's when the
+    geom has no rgba of its own), for the arm and, faint, its ghost; the tetrahedron's
+    vertices are the MJCF's, placed by the geom's pos and quat (scipy's rotation)."""
+    import rerun as rr
+    from scipy.spatial.transform import Rotation
+
+    from robobs.world import _GHOST_RGBA, ArmScene
+
+    model = tmp_path / "shapes.xml"
+    model.write_text(SHAPES)
+    out = tmp_path / "s.rrd"
+    rec = rr.RecordingStream("test")
+    rec.save(out)
+    ArmScene(model).log_static(rec)
+    rec.flush()
+    del rec
+    geoms = _static_geoms(out)
+    arm = {k[len("/world/arm/"):]: v for k, v in geoms.items() if k.startswith("/world/arm/")}
+    ghost = {k[len("/world/ghost/"):]: v for k, v in geoms.items()
+             if k.startswith("/world/ghost/")}
+    # the world body's floor is not drawn; the arm's payload is drawn per step, at its mass
+    assert set(arm) == {"base/plate", "a/box", "a/capsule", "a/cylinder", "a/ellipsoid",
+                        "a/sphere", "a/mesh"}
+    assert set(ghost) == set(arm) | {"a/payload/mass"}
+    kinds = {"base/plate": "Boxes3D", "a/box": "Boxes3D", "a/capsule": "Capsules3D",
+             "a/cylinder": "Cylinders3D", "a/ellipsoid": "Ellipsoids3D",
+             "a/sphere": "Ellipsoids3D", "a/mesh": "Mesh3D"}
+    colours = {"base/plate": [255, 102, 0, 255], "a/box": [51, 102, 153, 255],
+               "a/capsule": [204, 51, 0, 255], "a/cylinder": [102, 153, 204, 255],
+               "a/ellipsoid": [255, 255, 0, 153], "a/sphere": [0, 255, 255, 255],
+               "a/mesh": [153, 0, 153, 255]}
+    for name, kind in kinds.items():
+        assert {n.split(":")[0] for n in arm[name]} == {kind}, name
+        colour = "Mesh3D:albedo_factor" if kind == "Mesh3D" else f"{kind}:colors"
+        assert arm[name][colour] == colours[name], name
+        assert ghost[name][colour] == _GHOST_RGBA, name
+    sizes = {("base/plate", "Boxes3D:half_sizes"): [[0.3, 0.4, 0]],
+             ("a/box", "Boxes3D:half_sizes"): [[0.1, 0.2, 0.3]],
+             ("a/capsule", "Capsules3D:radii"): [0.05],
+             ("a/capsule", "Capsules3D:lengths"): [0.8],
+             ("a/cylinder", "Cylinders3D:radii"): [0.06],
+             ("a/cylinder", "Cylinders3D:lengths"): [1.0],
+             ("a/ellipsoid", "Ellipsoids3D:half_sizes"): [[0.1, 0.2, 0.3]],
+             ("a/sphere", "Ellipsoids3D:half_sizes"): [[0.07] * 3]}
+    for (name, column), size in sizes.items():
+        np.testing.assert_allclose(arm[name][column], size, rtol=1e-6, err_msg=name)
+    tetra = np.array([[0, 0, 0], [0.3, 0, 0], [0, 0.2, 0], [0, 0, 0.1]])
+    quat = np.array([0.9, 0.3, 0.2, 0.1])
+    expected = Rotation.from_quat(quat[[1, 2, 3, 0]]).apply(tetra) + [0.5, 0.5, 0]
+    vertices = np.array(arm["a/mesh"]["Mesh3D:vertex_positions"])
+    assert len(vertices) == 4
+    np.testing.assert_allclose(vertices[np.lexsort(vertices.T)],
+                               expected[np.lexsort(expected.T)], atol=1e-6)
+    triangles = np.array(arm["a/mesh"]["Mesh3D:triangle_indices"])
+    assert triangles.shape == (4, 3) and set(np.ravel(triangles)) == {0, 1, 2, 3}

@@ -44,3 +44,35 @@ def test_a_panda_recording_has_seven_columns(tmp_path):
     rec = robobs.read_recording(out)
     for path in ("truth/q", "sensor/q", "reference/q", "observer/qdot_hat", "control/tau"):
         assert rec[path].shape == (51, 7), path
+
+
+def test_a_panda_recording_draws_every_geom_in_its_mjcf_colour(tmp_path):
+    """A static entity per geom of mjcf/panda/panda.xml below its body, in the geom's rgba
+    (the payload's, drawn per step at its mass, only in the ghost)."""
+    from test_any_arm import _static_geoms
+
+    from robobs.world import _GHOST_RGBA, ArmScene
+
+    out = tmp_path / "panda.rrd"
+    robobs.run(robobs.load_scenario(SCENARIOS / "panda.yaml", {"duration": 0.1}), out)
+    geoms = _static_geoms(out)
+    scene = ArmScene(SCENARIOS.parent / "mjcf" / "panda" / "panda.xml")
+    m = scene.model
+    drawn = 0
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        assert b != 0 and m.geom_matid[g] < 0
+        entity = f"{scene.path[b]}/{m.geom(g).name or g}"
+        ghost = geoms.pop(f"/world/ghost/{entity}")
+        assert _colour(ghost) == _GHOST_RGBA, entity
+        if b == scene.payload_body:
+            continue
+        drawn += 1
+        assert _colour(geoms.pop(f"/world/arm/{entity}")) == [
+            round(255 * c) for c in m.geom_rgba[g]], entity
+    assert drawn == m.ngeom - 1 and geoms == {}
+
+
+def _colour(row):
+    (colour,) = [row[n] for n in row if n.endswith(":colors")]
+    return colour
