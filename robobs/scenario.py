@@ -408,14 +408,19 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     label = str(path)
     raw = read_yaml_mapping(path, "the file must be a mapping of scenario fields")
     raw = _with_base(raw, path, label, seen=(path.resolve(),))
-    set_keys = set()
+    set_keys, indexed = set(), {}
     for key, value in (overrides or {}).items():
         if not isinstance(key, str):
             raise ScenarioError(f"{label}: override key {excerpt(key, quoted=True)}: expected a "
                                 f"dotted field name such as 'sensor.delay_steps'")
-        _apply_override(raw, key, _plain_value(value), label)
-        set_keys.add(key)
+        if _INDEX.fullmatch(key):          # one joint's entry: once the model's n is known
+            indexed[key] = value
+        else:
+            _apply_override(raw, key, _plain_value(value), label)
+        set_keys |= {key, key.split("[", 1)[0]}
     arm = _plant_arm(raw, path.parent, label)
+    for key, value in indexed.items():
+        _apply_override(raw, key, _plain_value(value), label, arm[:2])
     parser = _Parser(label, path.parent, set_keys, arm[:2])
     scenario = parser.build(Scenario, raw, "")
     scenario = dataclasses.replace(scenario, source=path)
@@ -656,7 +661,19 @@ def _merge(base: dict, top: dict, key: str = "") -> dict:
     return out
 
 
-def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
+#: an override of one entry of a per-joint list, ``controller.K[3]``: (field, index text)
+_INDEX = re.compile(r"(.+)\[([^\[\]]*)\]")
+#: the hints of a list of numbers (``torque_limit`` may also be none)
+_NUMBERS = (tuple[float, ...], Optional[tuple[float, ...]])
+
+
+def _apply_override(raw: dict, key: str, value: Any, label: str,
+                    arm: tuple[int, str] = (JOINTS, "")) -> None:
+    """``raw[key] = value`` for a dotted ``key``; ``FIELD[i]`` sets entry i of the per-joint
+    list FIELD and keeps the others as ``raw`` has them (one number: every entry), ``arm``
+    being the plant model's (n, file name)."""
+    indexed = _INDEX.fullmatch(key)
+    key, index = indexed.groups() if indexed else (key, None)
     parts = key.split(".")
     if not key or any(not p for p in parts):
         raise ScenarioError(f"{label}: --set {excerpt(key, quoted=True)}: expected a dotted "
@@ -668,7 +685,40 @@ def _apply_override(raw: dict, key: str, value: Any, label: str) -> None:
             raise ScenarioError(f"{label}: {excerpt('.'.join(parts[:i + 1]))}: is not a "
                                 f"section, cannot --set {excerpt(key)}")
         node = child
+    if index is not None:
+        value = _with_entry(node.get(parts[-1]), key, index, value, label, arm)
     node[parts[-1]] = value
+
+
+def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
+                arm: tuple[int, str]) -> Any:
+    """The per-joint list ``old`` of the field ``key`` (one number: every entry, expanded to
+    the model's n joints) with entry ``index`` set to ``value``; ``ScenarioError`` for an index
+    that is not 0 to the list's length - 1, or a field that is not a per-joint list."""
+    n, model = arm
+    of = f" of the model {model}" if model else ""
+    where = f"{label}: {excerpt(key)}[{excerpt(index)}]"
+    try:
+        hint, meta = field_info(key)
+    except KeyError:
+        raise ScenarioError(f"{where}: no such scenario field") from None
+    if hint not in _NUMBERS or not meta["per_joint"]:
+        raise ScenarioError(f"{where}: {excerpt(key)} is not a per-joint list, so it takes no "
+                            f"index (a per-joint list takes one per joint, 0 to {n - 1} for "
+                            f"the n = {n} joints{of})")
+    length = meta["length"] // JOINTS * n
+    if not re.fullmatch(r"[+-]?\d+", index.strip()) or not 0 <= int(index) < length:
+        raise ScenarioError(f"{where}: the index must be an integer from 0 to {length - 1} "
+                            f"(the list holds {length} entries for the n = {n} joints{of}), "
+                            f"got {excerpt(index, quoted=True)}")
+    if old is None:
+        raise ScenarioError(f"{where}: {excerpt(key)} is not given, so there are no other "
+                            f"entries to keep; give the whole list")
+    if _every_entry(meta, old):
+        old = [old] * length
+    if not isinstance(old, list) or int(index) >= len(old):
+        return old                        # not a list of n: the schema's check reports it
+    return [*old[:int(index)], value, *old[int(index) + 1:]]
 
 
 class _Parser:
@@ -888,7 +938,14 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
 
 def field_info(dotted: str) -> tuple[Any, Any]:
     """(type hint, metadata) of a dotted scenario field, e.g. ``sensor.noise_std``; KeyError if
-    there is no such field (for the controller: in any controller type)."""
+    there is no such field (for the controller: in any controller type). ``FIELD[i]``, one
+    entry of the list of numbers FIELD, holds a number (``_with_entry`` checks i)."""
+    indexed = _INDEX.fullmatch(dotted)
+    if indexed:
+        hint, meta = field_info(indexed.group(1))
+        if hint in _NUMBERS:
+            return float, {**meta, "length": None, "per_joint": False}
+        return hint, meta
     def walk(cls: Any, parts: list[str]) -> tuple[Any, Any]:
         if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
             raise KeyError(dotted)

@@ -146,6 +146,10 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
             field_info(str(key))
         except KeyError:
             fail(f"axes.{key}", "no such scenario field")
+        other = next((a for a in axes if a != key and _overlap(str(key), str(a))), None)
+        if other is not None:
+            fail(f"axes.{key}", f"overlaps the axis {other} (one sets what the other does); "
+                                f"give it one way")
         if mode == "grid":
             if not isinstance(spec, list) or not spec:
                 fail(f"axes.{key}", "must be a non-empty list of values in grid mode")
@@ -254,8 +258,9 @@ def _field(exc: ScenarioError, base: Path) -> tuple[str, str]:
 
 
 def _overlap(a: str, b: str) -> bool:
-    """Whether the dotted fields ``a`` and ``b`` are the same field or one holds the other."""
-    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+    """Whether the dotted fields ``a`` and ``b`` are the same field or one holds the other
+    (``controller.K`` holds ``controller.K[3]``)."""
+    return a == b or a.startswith((b + ".", b + "[")) or b.startswith((a + ".", a + "["))
 
 
 def _numbers(spec: dict) -> bool:

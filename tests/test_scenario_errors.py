@@ -456,3 +456,52 @@ def test_a_broken_xml_gives_the_whole_first_line_of_mujocos_message(tmp_path):
                             f"Error=XML_ERROR_MISMATCHED_ELEMENT ErrorID=14 (0xe) Line number=1: "
                             f"XMLElement name=body"), message
 
+
+
+def test_an_override_may_set_one_joint_of_a_per_joint_field():
+    """``FIELD[i]`` sets entry i and keeps the others as the base gives them (one number:
+    every joint of the model, expanded first); Python overrides too, numpy included."""
+    import numpy as np
+
+    s = robobs.load_scenario(PAPER, {"controller.K[1]": np.float64(3), "controller.d[3]": 7})
+    assert s.controller.K == (5.0, 3.0) and s.controller.d == (1.0, 1.0, 1.0, 7.0)
+    three = ROOT / "scenarios" / "planar_3link.yaml"                  # K: 5, every joint
+    assert robobs.load_scenario(three, {"controller.K[2]": 2}).controller.K == (5.0, 5.0, 2.0)
+    assert robobs.load_scenario(three, {"controller.K[2]": 2}) == \
+        robobs.load_scenario(three, {"controller.K": [5, 5, 2]})
+    with pytest.raises(ScenarioError, match=r"controller.K\[1\] \(from --set\): must be a "
+                                            r"number > 0, got -1.0$"):
+        robobs.load_scenario(PAPER, {"controller.K[1]": -1})
+
+
+@pytest.mark.parametrize("key, message", [
+    ("controller.K[2]", "controller.K[2]: the index must be an integer from 0 to 1 (the list "
+                        "holds 2 entries for the n = 2 joints of the model two_link_arm.xml), "
+                        "got '2'"),
+    ("controller.K[-1]", "controller.K[-1]: the index must be an integer from 0 to 1 (the list "
+                         "holds 2 entries for the n = 2 joints of the model two_link_arm.xml), "
+                         "got '-1'"),
+    ("controller.K[0.5]", "controller.K[0.5]: the index must be an integer from 0 to 1 (the "
+                          "list holds 2 entries for the n = 2 joints of the model "
+                          "two_link_arm.xml), got '0.5'"),
+    ("sensor.delay_steps[0]", "sensor.delay_steps[0]: sensor.delay_steps is not a per-joint "
+                              "list, so it takes no index (a per-joint list takes one per "
+                              "joint, 0 to 1 for the n = 2 joints of the model "
+                              "two_link_arm.xml)"),
+    ("controller.Kx[0]", "controller.Kx[0]: no such scenario field"),
+    ("plant.torque_limit[0]", "plant.torque_limit[0]: plant.torque_limit is not given, so "
+                              "there are no other entries to keep; give the whole list"),
+])
+def test_a_bad_index_is_refused_in_one_line_with_exit_2(tmp_path, key, message):
+    p = _cli("run", str(PAPER), "--set", f"{key}=2", cwd=tmp_path)
+    assert p.returncode == 2 and p.stdout == "" and p.stderr == \
+        f"robobs: error: {PAPER}: {message}\n"
+    assert not (tmp_path / "runs").exists()
+
+
+def test_the_index_range_is_the_plant_models_joint_count():
+    three = ROOT / "scenarios" / "planar_3link.yaml"
+    with pytest.raises(ScenarioError, match=r"controller.K\[3\]: the index must be an integer "
+                                            r"from 0 to 2 \(the list holds 3 entries for the "
+                                            r"n = 3 joints of the model planar_3link.xml\)"):
+        robobs.load_scenario(three, {"controller.K[3]": 2})

@@ -630,3 +630,68 @@ def test_a_sweep_of_a_three_link_arm_takes_one_number_per_joint_axis_and_has_thr
     assert [k for k in rows[0] if k.startswith("tracking_rms_rad[")] == \
         ["tracking_rms_rad[0]", "tracking_rms_rad[1]", "tracking_rms_rad[2]"]
     assert all(rows[0][k] != "" for k in rows[0] if k.startswith("tau_peak_nm["))
+
+
+@pytest.mark.parametrize("base, index, full", [
+    ("paper.yaml", 1, lambda v: [5.0, v]),                    # base K: [5, 5]
+    ("planar_3link.yaml", 2, lambda v: [5.0, 5.0, v]),        # base K: 5, every joint
+])
+def test_an_axis_on_one_joint_of_a_per_joint_field_keeps_the_other_entries(tmp_path, base,
+                                                                          index, full):
+    """``controller.K[i]`` sets entry i of the base's K (a number expanded to the model's n
+    first); each run's numbers are those of the same sweep given the whole list."""
+    base = ROOT / "scenarios" / base
+    values = [2.0, 8.0]
+    one, whole = tmp_path / "one.yaml", tmp_path / "whole.yaml"
+    one.write_text(f"base: {base}\nset: {{duration: 0.5}}\naxes:\n"
+                   f"  controller.K[{index}]: {values}\n")
+    whole.write_text(f"base: {base}\nset: {{duration: 0.5}}\naxes:\n"
+                     f"  controller.K: {[full(v) for v in values]}\n")
+    spec = sw.load_sweep(one)
+    assert [sw._build(base, {**spec.overrides, **run}).controller.K for run in spec.runs()] \
+        == [tuple(full(v)) for v in values]
+    for f in (one, whole):
+        p = _cli("sweep", str(f), "-o", str(tmp_path / f"{f.stem}.csv"), "--workers", "1",
+                 cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+    rows, ref = _rows(tmp_path / "one.csv"), _rows(tmp_path / "whole.csv")
+    assert [r[f"controller.K[{index}]"] for r in rows] == [str(v) for v in values]
+    assert [r["outcome"] for r in rows] == ["completed"] * 2
+    metrics = [k for k in rows[0] if k not in ("run", f"controller.K[{index}]", "wall_s")]
+    assert "tracking_rms_rad[0]" in metrics
+    for r, q in zip(rows, ref):
+        assert {k: r[k] for k in metrics} == {k: q[k] for k in metrics}
+
+
+def test_the_boundary_search_on_one_joint_of_k():
+    """K[0] alone (K[1] kept at the base's 5): the bracket's ends, run with the whole list,
+    complete and diverge."""
+    import robobs
+
+    b = sw.find_boundary(sw.load_sweep(PAPER, {"duration": 3.0}), "controller.K[0]", 5.0,
+                         20.0, workers=2, tol=1.0)
+    assert b.found and 5.0 <= b.passing < b.failing <= 20.0 and b.failing - b.passing <= 1.0
+    for value, diverged in ((b.passing, False), (b.failing, True)):
+        s = robobs.load_scenario(PAPER, {"duration": 3.0, "controller.K": [value, 5.0]})
+        assert (robobs.run(s).outcome.value == "diverged") is diverged
+
+
+def test_an_axis_on_a_field_and_one_on_its_entry_are_refused_together(tmp_path):
+    f = tmp_path / "both.yaml"
+    f.write_text(f"base: {PAPER}\naxes:\n  controller.K: [[1, 1]]\n  controller.K[1]: [2]\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.strip() == (
+        f"robobs: error: {f}: axes.controller.K: overlaps the axis controller.K[1] (one sets "
+        f"what the other does); give it one way")
+    f.write_text(f"base: {PAPER}\naxes:\n  controller.K[1]: [2]\n")
+    p = _cli("sweep", str(f), "--set", "controller.K=[1, 1]", cwd=tmp_path)
+    assert p.returncode == 2 and "--set controller.K: is also the axis controller.K[1]" in p.stderr
+    f.write_text(f"base: {PAPER}\naxes:\n  controller.K[0]: [2]\n  controller.K[1]: [2]\n")
+    assert sw.load_sweep(f).runs() == [{"controller.K[0]": 2, "controller.K[1]": 2}]
+    f.write_text(f"base: {PAPER}\naxes:\n  controller.K[2]: [2]\n")
+    p = _cli("sweep", str(f), cwd=tmp_path)
+    assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and p.stderr.strip() == (
+        f"robobs: error: {f}: axes.controller.K[2]: 2 is invalid (the index must be an "
+        f"integer from 0 to 1 (the list holds 2 entries for the n = 2 joints of the model "
+        f"two_link_arm.xml), got '2')")
+    assert not (tmp_path / "runs").exists()
