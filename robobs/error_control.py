@@ -1,28 +1,47 @@
-"""Step-doubling control of the MuJoCo plant's integration error (``physics_substeps: auto``).
+"""Control of the MuJoCo plant's integration error by step doubling (``physics_substeps: auto``).
 
-The plant holds each torque over one control period Delta with n RK4 substeps of Delta / n.
-On a sample of the periods (below) it also integrates the period with n substeps from the same
-state on a scratch ``MjData`` and keeps the 2n-substep result as the real step. RK4's error
-over a period falls as n^-4, so Richardson's estimate of the n-substep error is
+The plant holds each torque over one control period Delta with n RK4 substeps of Delta / n,
+n chosen anew for every period. On a sample of the periods (below) the period is also
+integrated with m = n // 2 substeps, from the same state, on a scratch ``MjData``. RK4's error
+over a period falls as n^-4, so Richardson's estimate of the error of the n-substep result is
 
-.. math::  \\hat e = \\tfrac{16}{15} \\max\\big(\\|q_n - q_{2n}\\|_\\infty,
-           \\; \\Delta \\, \\|\\dot q_n - \\dot q_{2n}\\|_\\infty\\big)  \\quad \\text{(rad)}
+.. math::  \\hat e = \\frac{\\max\\big(\\|q_m - q_n\\|_\\infty,\\;
+           \\Delta \\, \\|\\dot q_m - \\dot q_n\\|_\\infty\\big)}{(n/m)^4 - 1}  \\quad \\text{(rad)}
 
-(the velocity error counted by the position error it adds over one more period).
-``plant.tolerance`` bounds it: when :math:`\\hat e` exceeds the tolerance, n becomes
-:math:`\\lceil 1.2\\, n (\\hat e / \\mathrm{tol})^{1/4} \\rceil` for the rest of the run (n only
-grows) and the period is integrated again from its start, until the estimate is within the
-tolerance. It is a bound on the LOCAL error, per control period; the closed loop can amplify
-local errors (by about 10 in strong scenarios: README, "Accuracy").
+(the velocity error counted by the position error it adds over one more period). The result
+kept is always the n-substep one, so a check leaves the run's numbers as they were unless it
+rejects. ``plant.tolerance`` bounds the estimate:
 
-Which periods are checked: the first ``FIRST`` periods, every ``EVERY``-th period, any period
-whose torque is larger (max norm) than on every period checked before, and the period after
-a check whose estimate exceeded ``DENSE`` x tolerance (a transient is followed period by period
-while it lasts). The checks cost substeps: counted, never timed. A check is made only while
-the substeps spent on checking stay within ``BUDGET`` of the substeps the run will take at
-least (those taken so far plus the rest of the periods at the current n), so a run that
-completes spends at most that fraction extra. n is capped at ``MAX_AUTO_SUBSTEPS``. Everything
-depends on the run's own numbers only: the same scenario gives the same choice.
+* above it, the period is integrated again from its start with
+  :math:`n' = \\lceil 1.2\\, n (\\hat e / \\mathrm{tol})^{1/4} \\rceil` substeps (at most 8 n at
+  a time), until the estimate is within the tolerance;
+* within it, the next periods take :math:`\\lceil 1.2\\, n (\\hat e / \\mathrm{tol})^{1/4}
+  \\rceil` substeps, at least 2, and at least n / 2 (n falls by half per check at most, and
+  only as far as the budget below allows).
+
+It is a bound on the LOCAL error, per control period. The closed loop carries local errors
+into the later q and theta_hat and can amplify them by 1e5 and more (README, "Accuracy"); the
+plant cannot see that amplification (the controller is not its business), which is why the
+default tolerance is far below the 1e-6 bar.
+
+Which periods are checked: the first ``FIRST``, every ``EVERY``-th, the period after a payload
+change, any period whose held torque moved by more than ``MOVED`` times the torque of the last
+checked period, any whose speed (largest joint velocity) rose by more than ``FASTER`` times, or
+whose velocity change over the previous period by more than ``SHARPER`` times, since the last
+check, and the period after a check whose estimate was above ``DENSE`` x tolerance and whose
+error constant :math:`\\hat e\\, n^4` grew by more than ``GROWING`` times since the check before
+(a transient building up is followed period by period). The checks cost substeps: counted,
+never timed. Checking (the m-substep integrations and the rejected passes) stays within
+``BUDGET`` of the substeps taken so far plus those the next ``AHEAD`` periods (at most the
+periods left) take at the current n: a check, or a rejection at the n it asks for, is made
+only if it keeps to that, and n falls only as far as keeps to it. Since an unchecked period
+never lowers that bound, it holds to the end, when no period is left: a run that completes
+spends at most ``BUDGET`` of its substeps on checking. Checks for any reason but the regular
+every-``EVERY``-th leave enough of the budget for the regular ones of the ``AHEAD`` periods.
+When the budget cannot pay for a rejection, the pass is kept and the next periods take the n
+it asked for (the recorded largest estimate then exceeds the tolerance). n is capped at
+``MAX_AUTO_SUBSTEPS``. Everything depends on the run's own numbers only: the same scenario
+gives the same choice.
 """
 
 from __future__ import annotations
@@ -35,10 +54,16 @@ import numpy as np
 from .scenario import MIN_AUTO_SUBSTEPS
 
 FIRST = 10                  # periods checked at the start of every run
-EVERY = 8                   # then every EVERY-th period
-DENSE = 1 / 16              # an estimate above DENSE * tolerance: check the next period too
-BUDGET = 0.2                # checking substeps / the run's substeps, at most
-SAFETY = 1.2                # n is raised to SAFETY times what the estimate asks for
+EVERY = 16                  # then every EVERY-th period
+MOVED = 1.0                 # a torque change beyond MOVED x the last checked torque: check
+FASTER = 1.25               # a speed beyond FASTER x the last checked speed: check
+SHARPER = 2.0               # a velocity change per period beyond SHARPER x the last checked one
+DENSE = 1 / 16              # an estimate above DENSE x tolerance ...
+GROWING = 1.5               # ... whose error constant grew GROWING x: check the next period too
+BUDGET = 0.24               # checking substeps / the run's substeps, at most
+SAFETY = 1.2                # n is set to SAFETY times what the estimate asks for
+GROW = 8                    # a rejected pass raises n by this factor at most
+AHEAD = 100                 # periods of the run ahead that checking may borrow from
 MAX_AUTO_SUBSTEPS = 1000    # n never goes beyond (a run that wants more is flying apart)
 
 
@@ -52,75 +77,128 @@ class StepDoubling:
                  tolerance: float, periods: int):
         self.model, self.data = model, data
         self.control_period, self.tolerance, self.periods = control_period, tolerance, periods
-        self.substeps = MIN_AUTO_SUBSTEPS
+        self.substeps = MIN_AUTO_SUBSTEPS   # n for the next period
+        self.largest = MIN_AUTO_SUBSTEPS    # the largest n any period took
         self.taken = 0              # substeps whose results the run kept
-        self.checking = 0           # substeps spent on estimates only
+        self.checking = 0           # substeps spent on estimates and rejected passes only
         self.checks = 0             # periods checked
+        self.rejected = 0           # passes integrated again with more substeps
         self.error_estimate = 0.0   # rad, largest accepted estimate (at the n then in force)
         self._start = mujoco.MjData(model)
         self._coarse = mujoco.MjData(model)
         self._period = 0
+        self._changed = False       # the payload changed since the last period
         self._dense = False
-        self._torque = -1.0         # largest |tau| of the periods checked so far
+        self._constant = 0.0        # error constant e n^4 of the last check
+        # what the last check saw: held torque, its max norm, speed, velocity change
+        self._torque, self._torque_norm, self._speed, self._sharp = None, 0.0, 0.0, 0.0
+        self._previous_qvel = None
 
     def _advance(self, d: mujoco.MjData, n: int) -> None:
         self.model.opt.timestep = self.control_period / n
         mujoco.mj_step(self.model, d, n)
 
-    def _affords(self, cost: int) -> bool:
-        least = self.taken + (self.periods - self._period) * self.substeps
-        return self.checking + cost <= BUDGET * least
+    def _affords(self, cost: float, n: int | None = None, regular: bool = True) -> bool:
+        """Whether ``cost`` more checking substeps keep checking within ``BUDGET`` of the
+        substeps taken so far and of those the next ``AHEAD`` periods (at most the periods left)
+        take at n each (default: the current n); for a check that is not a regular one, with
+        the regular ones of those periods paid for."""
+        n = self.substeps if n is None else n
+        ahead = min(AHEAD, self.periods - self._period)
+        reserve = 0.0 if regular else ahead / EVERY * max(1, n // 2)
+        return self.checking + cost + reserve <= BUDGET * (self.taken + ahead * n)
 
-    def _estimate(self) -> float:
-        """Richardson's estimate of the n-substep error: ``_coarse`` (n) against ``data``
-        (2n), both from the period's start."""
+    def _estimate(self, n: int, m: int) -> float:
+        """Richardson's estimate of the n-substep error: ``data`` (n) against ``_coarse``
+        (m), both from the period's start."""
         d, c = self.data, self._coarse
         dq = float(np.max(np.abs(d.qpos - c.qpos)))
         dv = float(np.max(np.abs(d.qvel - c.qvel)))
-        err = 16.0 / 15.0 * max(dq, self.control_period * dv)
+        err = max(dq, self.control_period * dv) / ((n / m) ** 4 - 1)
         return err if math.isfinite(err) else math.inf
 
-    def step(self, torque: float) -> None:
-        """One control period (``data.ctrl`` already holds the torque; ``torque``: its max
-        norm, Nm)."""
+    def _wanted(self, n: int, err: float) -> int:
+        """The substeps that bring an error ``err`` at n substeps to about tolerance / 2."""
+        if not err < math.inf:
+            return GROW * n
+        return math.ceil(SAFETY * n * (err / self.tolerance) ** 0.25)
+
+    def _due(self, tau) -> tuple[bool, bool]:
+        """(regular, other): whether this period is due a regular check, or one for another
+        reason (see the module docstring)."""
+        qvel = self.data.qvel
+        speed = float(np.max(np.abs(qvel)))
+        sharp = 0.0 if self._previous_qvel is None else \
+            float(np.max(np.abs(qvel - self._previous_qvel)))
+        self._previous_qvel = qvel.copy()
+        self._now = tuple(tau), float(np.max(np.abs(tau))), speed, sharp
+        regular = self._period % EVERY == 0
+        moved = self._torque is not None and \
+            float(np.max(np.abs(np.subtract(tau, self._torque)))) > MOVED * self._torque_norm
+        other = (self._period < FIRST or self._changed or self._dense or moved
+                 or speed > FASTER * self._speed or sharp > SHARPER * self._sharp)
+        return regular, other
+
+    def changed(self) -> None:
+        """The model changed (the payload): check the next period."""
+        self._changed = True
+
+    def step(self, tau) -> None:
+        """One control period (``data.ctrl`` already holds the torque ``tau``, Nm)."""
         n = self.substeps
-        due = (self._period < FIRST or self._period % EVERY == 0 or self._dense
-               or torque > self._torque)
-        if not (due and self._affords(n)):
+        regular, other = self._due(tau)
+        m = max(1, n // 2)
+        if not ((regular and self._affords(m)) or (other and self._affords(m, regular=False))):
             self._advance(self.data, n)
             self.taken += n
             self._period += 1
             return
-        m, d = self.model, self.data
+        mm, d = self.model, self.data
         self.checks += 1
-        self._torque = max(self._torque, torque)
-        mujoco.mj_copyData(self._start, m, d)
+        self._torque, self._torque_norm, self._speed, self._sharp = self._now
+        self._changed = False
+        mujoco.mj_copyData(self._start, mm, d)
         while True:
-            mujoco.mj_copyData(self._coarse, m, self._start)
-            self._advance(self._coarse, n)
-            self._advance(d, 2 * n)
-            err = self._estimate()
+            m = max(1, n // 2)
+            mujoco.mj_copyData(self._coarse, mm, self._start)
+            self._advance(self._coarse, m)
+            self._advance(d, n)
+            self.checking += m
+            err = self._estimate(n, m)
             if err <= self.tolerance or n >= MAX_AUTO_SUBSTEPS:
                 break
-            wanted = SAFETY * n * (err / self.tolerance) ** 0.25 if err < math.inf else 4 * n
-            self.substeps = min(MAX_AUTO_SUBSTEPS, max(n + 1, math.ceil(wanted)))
-            if not self._affords(3 * n + self.substeps):
-                break                       # keep this pass; later periods use the new n
-            self.checking += 3 * n          # this pass is thrown away
-            n = self.substeps
-            mujoco.mj_copyData(d, m, self._start)
-        self.checking += n
-        self.taken += 2 * n
-        self.error_estimate = max(self.error_estimate, err)
-        self._dense = not err <= DENSE * self.tolerance
+            wanted = min(MAX_AUTO_SUBSTEPS, GROW * n, max(n + 1, self._wanted(n, err)))
+            if not self._affords(n + wanted // 2, n=wanted):
+                self.substeps = wanted      # keep this pass; later periods use the new n
+                break
+            self.checking += n              # this pass is thrown away
+            self.rejected += 1
+            n = self.substeps = wanted
+            mujoco.mj_copyData(d, mm, self._start)
+        self.taken += n
         self._period += 1
+        self.largest = max(self.largest, n)
+        self.error_estimate = max(self.error_estimate, err)
+        constant = err * n ** 4
+        self._dense = err > DENSE * self.tolerance and constant > GROWING * self._constant
+        self._constant = constant
+        if err <= self.tolerance:
+            wanted = min(MAX_AUTO_SUBSTEPS, max(MIN_AUTO_SUBSTEPS, self._wanted(n, err)))
+            if wanted >= n:
+                self.substeps = wanted
+            else:
+                lower = max(wanted, math.ceil(n / 2))
+                if self._affords(0, n=lower, regular=False):
+                    self.substeps = lower
         self.model.opt.timestep = self.control_period / self.substeps
 
     def properties(self) -> dict:
         """The choice, for the run's recorded properties."""
         return {"physics_substeps_final": self.substeps,
+                "physics_substeps_max": self.largest,
                 "physics_error_estimate": self.error_estimate,
                 "physics_checks": self.checks,
+                "physics_checks_rejected": self.rejected,
                 "physics_substeps_taken": self.taken,
                 "physics_substeps_checking": self.checking,
                 "physics_check_cost": self.checking / self.taken if self.taken else 0.0}

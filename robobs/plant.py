@@ -132,6 +132,7 @@ class MujocoPlant:
                                 f"set plant.integrator: RK4 or give a number of substeps")
         self.substeps = scenario.physics_substeps     # for auto: the current choice (below)
         self._unmodelled(spec, m)
+        self.error_control = None       # (set below, after the payload)
         self.data = d = mujoco.MjData(m)
         self._scratch = d               # mj_setConst may overwrite it: qpos is set below
         self.set_payload_mass(spec.payload_mass)
@@ -183,6 +184,8 @@ class MujocoPlant:
         # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
         # overwrite the plant's qpos with qpos0.
         mujoco.mj_setConst(m, self._scratch if self._scratch is not None else mujoco.MjData(m))
+        if self.error_control is not None:
+            self.error_control.changed()   # the dynamics jump: check the next period
 
     def measure(self) -> tuple[float, float]:
         """Joint positions, rad: what the position sensors see now."""
@@ -217,7 +220,7 @@ class MujocoPlant:
         if self.error_control is None:
             mujoco.mj_step(self.model, self.data, self.substeps)
         else:
-            self.error_control.step(max(abs(tau[0]), abs(tau[1])))
+            self.error_control.step(tau)
             self.substeps = self.error_control.substeps
         counts = self._warning_counts.tolist()
         if counts != self._warnings:

@@ -121,7 +121,7 @@ class Plant:
     tolerance: float = _field("rad, for physics_substeps: auto: the bound on the estimated "
                               "error one control period adds (the larger of the position error "
                               "and the velocity error times the control period); see "
-                              "robobs.error_control", check="positive", default=1e-7)
+                              "robobs.error_control", check="positive", default=3e-12)
 
 
 @dataclass(frozen=True)

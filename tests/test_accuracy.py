@@ -5,6 +5,8 @@ A family of scenarios made from scenarios/paper.yaml by changing only gains, pay
 estimates, events or the reference, several of which a fixed 2 substeps integrates to 1e-5 rad
 or worse, must agree with the reference to 1e-6 rad in q and 1e-6 kg in theta_hat at every
 step with the default settings. Durations are cut to the part with the strongest transients.
+Besides it, seeded random scenarios of the same kind (tests/random_scenarios.py), at the
+paper's full 20 s.
 """
 
 import dataclasses
@@ -18,17 +20,18 @@ import pytest
 import robobs
 from robobs import lockstep
 from robobs import sweep as sw
-from robobs.error_control import BUDGET
+from robobs.error_control import BUDGET, StepDoubling
 from robobs.ode_plant import ODEPlant
 from robobs.plant import MujocoPlant
 from robobs.runner import _run_info
 
 from conftest import PAPER, ROOT
+from random_scenarios import BAR, random_overrides, verdict
 
-BAR = 1e-6   # rad in q and kg in theta_hat, at every step
+TOLERANCE = 3e-12   # rad, the default plant.tolerance
 
 #: name: (overrides of paper.yaml, duration s). Measured with the default settings (auto,
-#: tolerance 1e-7): every member within 2.1e-7 of the reference; at a fixed 2 substeps 10 of
+#: tolerance 3e-12): every member within 1e-9 of the reference; at a fixed 2 substeps 10 of
 #: them miss the bar, by up to 140x (the comments: the fixed-2 error, and the largest torque)
 FAMILY = {
     "observer_gain_2x": ({"controller.K": [10.0, 10.0]}, 10.0),                 # 5.7e-5, 4679 Nm
@@ -89,12 +92,12 @@ def _family_reference(name: str):
 @pytest.mark.parametrize("name", FAMILY)
 def test_the_family_meets_the_bar_with_the_default_settings(name):
     scenario = _scenario(name)
-    assert scenario.physics_substeps == "auto" and scenario.plant.tolerance == 1e-7
+    assert scenario.physics_substeps == "auto" and scenario.plant.tolerance == TOLERANCE
     plant = MujocoPlant(scenario)
     q_err, theta_err = _errors(robobs.run(scenario, plant=plant), _family_reference(name))
     assert q_err < BAR and theta_err < BAR
     info = plant.physics_properties()
-    assert info["physics_error_estimate"] <= 1e-7
+    assert info["physics_error_estimate"] <= TOLERANCE
     assert info["physics_check_cost"] < 0.25
 
 
@@ -118,59 +121,144 @@ def test_the_reference_is_converged_on_the_strongest_member():
     assert max(_errors(loose, _family_reference("estimate_far_high"))) < 1e-8
 
 
-def _one_period(scenario, q, qdot, tau) -> MujocoPlant:
+#: seeds of tests/random_scenarios.py: 21 of the 60 scenarios complete, the others diverge
+RANDOM_SEEDS = range(60)
+_RANDOM_REFERENCES: dict = {}
+
+
+def _random_reference(seed: int):
+    if seed not in _RANDOM_REFERENCES:
+        _RANDOM_REFERENCES[seed] = _reference(robobs.load_scenario(PAPER, random_overrides(seed)))
+    return _RANDOM_REFERENCES[seed]
+
+
+@pytest.mark.slow
+def test_random_paper_scenarios_meet_the_bar_with_the_default_settings():
+    """Seeded random scenarios made from paper.yaml by changing only gains (0.3-3x per joint,
+    Gamma 0.1-10x), payload (0.2-20 kg), estimates (0-20 kg), events and the reference (sines
+    and squares of periods >= 0.5 s): every completed run within the bar at every step of its
+    20 s, and every run that diverges does so on both plants within 2 steps, within the bar up
+    to 2 steps before (random_scenarios.verdict)."""
+    completed = 0
+    for seed in RANDOM_SEEDS:
+        scenario = robobs.load_scenario(PAPER, random_overrides(seed))
+        assert scenario.physics_substeps == "auto" and scenario.plant.tolerance == TOLERANCE
+        plant = MujocoPlant(scenario)
+        judged = verdict(robobs.run(scenario, plant=plant), _random_reference(seed))
+        assert judged["ok"], (seed, judged)
+        if judged["kind"] == "completed":
+            completed += 1
+            assert plant.physics_properties()["physics_check_cost"] <= BUDGET, seed
+    assert completed >= 20
+
+
+@pytest.mark.slow
+def test_random_paper_scenarios_fail_the_bar_at_a_fixed_two_substeps():
+    """The random family has teeth: a fixed 2 substeps misses the bar on most of its
+    completed runs (measured: 19 of 21; the error control as it was before, at its default
+    tolerance 1e-7, missed on 4 of them and parted ways on 4 of the diverging ones)."""
+    missed, completed = [], 0
+    for seed in RANDOM_SEEDS:
+        ref = _random_reference(seed)
+        if ref.outcome is not robobs.Outcome.COMPLETED:
+            continue
+        judged = verdict(robobs.run(robobs.load_scenario(
+            PAPER, {**random_overrides(seed), "physics_substeps": 2})), ref)
+        completed += judged["kind"] == "completed"
+        missed += [seed] if not judged["ok"] else []
+    assert completed >= 20 and len(missed) >= completed / 2, missed
+
+
+def _one_period(scenario, q, qdot, tau, substeps: int | None = None) -> MujocoPlant:
+    """A plant of ``scenario`` after one period from (q, qdot) under ``tau``; for auto, from
+    ``substeps`` (default: where auto starts)."""
     plant = MujocoPlant(scenario)
     plant.data.qpos[:], plant.data.qvel[:] = q, qdot
     mujoco.mj_forward(plant.model, plant.data)
+    if substeps is not None:
+        plant.error_control.substeps = substeps
     plant.step(tau)
     return plant
 
 
 def test_the_estimate_is_the_local_error_of_the_period():
-    """From states of a violent start (7000 Nm), the step-doubling estimate of one period's
-    error at 2 substeps equals its true error (against scipy) within 20 %, and the step kept
-    is the 4-substep one, bit for bit."""
+    """From states of a violent start (7000 Nm) and of its end, the estimate (n // 2 against
+    n substeps) of one period's error at n = 2..32 substeps equals its true error (against
+    scipy at rtol 1e-13) within 10 % wherever that error is below 1e-8, where the tolerance
+    is decided (measured: within 4 %), and within a factor 2 everywhere (measured: 0.77 to
+    1.66, at errors of 1e-6 to 3e-5); and the step kept is the n-substep one, bit for bit."""
     base = _scenario("estimate_far_high", duration=0.5)
     ref = _reference(base)
     dt = base.control_period
     for k in (0, 2, 5, 10, 30):
         q, qdot, tau = ref["truth/q"][k], ref["truth/qdot"][k], tuple(ref["control/tau"][k])
-        exact = ODEPlant(base, m1=1.0, l1=1.0, l2=1.0)
+        exact = ODEPlant(base, m1=1.0, l1=1.0, l2=1.0, rtol=1e-13, atol=1e-15)
         exact.x = np.concatenate([q, qdot])
         exact.step(tau)
-
-        def error(plant):
-            q_, qdot_ = (np.array(x) for x in plant.truth_state())
-            return max(np.max(np.abs(q_ - exact.x[:2])), dt * np.max(np.abs(qdot_ - exact.x[2:])))
-
-        true = error(_one_period(robobs.load_scenario(PAPER, {**FAMILY["estimate_far_high"][0],
-                                                              "physics_substeps": 2}),
-                                 q, qdot, tau))
-        auto = _one_period(_scenario("estimate_far_high", **{"plant.tolerance": 1.0}),
-                           q, qdot, tau)               # a tolerance that never raises n
-        assert auto.substeps == 2
-        assert 0.8 < auto.error_control.error_estimate / true < 1.25, k
-        fine = _one_period(_scenario("estimate_far_high", physics_substeps=4), q, qdot, tau)
-        assert auto.truth_state() == fine.truth_state()
-        assert error(fine) < true / 8
+        for n in (2, 4, 8, 16, 32):
+            fixed = _one_period(_scenario("estimate_far_high", physics_substeps=n), q, qdot, tau)
+            q_, qdot_ = (np.array(x) for x in fixed.truth_state())
+            true = max(np.max(np.abs(q_ - exact.x[:2])), dt * np.max(np.abs(qdot_ - exact.x[2:])))
+            auto = _one_period(_scenario("estimate_far_high", **{"plant.tolerance": 1.0}),
+                               q, qdot, tau, substeps=n)    # a tolerance that never rejects
+            assert auto.error_control.checks == 1 and auto.error_control.taken == n
+            assert auto.truth_state() == fixed.truth_state(), (k, n)
+            ratio = auto.error_control.error_estimate / true
+            assert (0.9 < ratio < 1.1) if true < 1e-8 else (0.5 < ratio < 2), (k, n, true, ratio)
 
 
 def test_the_tolerance_sets_the_error_of_q_and_theta_hat():
-    """Each 100x tighter tolerance: about 100^(1/4) times the substeps, and errors in q and
-    in theta_hat at least 20x smaller, below the tolerance (measured: 4.7e-7 / 5.3e-7,
-    8.3e-9 / 9.0e-9, 1.0e-10 / 1.1e-10 at 1e-5, 1e-7, 1e-9)."""
+    """Each 100x tighter tolerance: at most 100^(1/4) x 1.5 times the substeps, and errors in
+    q and in theta_hat at least 20x smaller, within 10 times the tolerance (measured:
+    5.6e-8 / 5.7e-8, 3.3e-10 / 3.3e-10, 5.5e-12 / 2.6e-12 at 1e-8, 1e-10, 1e-12)."""
     ref = _family_reference("estimate_far_high")
     previous = None
-    for tol in (1e-5, 1e-7, 1e-9):
+    for tol in (1e-8, 1e-10, 1e-12):
         scenario = _scenario("estimate_far_high", **{"plant.tolerance": tol})
         plant = MujocoPlant(scenario)
         errs = _errors(robobs.run(scenario, plant=plant), ref)
-        assert max(errs) < tol
-        assert plant.physics_properties()["physics_error_estimate"] <= tol
+        info = plant.physics_properties()
+        assert max(errs) < 10 * tol and info["physics_error_estimate"] <= tol
         if previous is not None:
-            assert 2 <= plant.substeps / previous[0] <= 4
+            assert info["physics_substeps_taken"] <= 1.5 * 100 ** 0.25 * previous[0]
             assert errs[0] < previous[1][0] / 20 and errs[1] < previous[1][1] / 20
-        previous = plant.substeps, errs
+        previous = info["physics_substeps_taken"], errs
+
+
+def test_n_follows_the_error_down_as_well_as_up():
+    """n rises in the violent start and falls back to 2 once the transient is over: the run
+    takes a tenth of the substeps its largest n would at every period (measured: 6975 of 72000)."""
+    scenario = _scenario("estimate_far_high")
+    plant = MujocoPlant(scenario)
+    robobs.run(scenario, plant=plant)
+    info = plant.physics_properties()
+    assert info["physics_substeps_max"] > 100 and info["physics_substeps_final"] == 2
+    assert info["physics_substeps_taken"] < info["physics_substeps_max"] * (scenario.steps - 1) / 5
+
+
+def test_a_payload_change_is_checked_at_the_next_period():
+    """The dynamics jump when the payload does: the period after a change is checked, whatever
+    else would check it. Two plants step alike; the second is told of a payload change (to the
+    same mass, so that the physics stays the same) before a period the first does not check:
+    the second checks it, and the period ends in the same state."""
+    scenario = _scenario("payload_events")
+
+    def checked(change_at=None) -> tuple[list[bool], list]:
+        plant, done, states = MujocoPlant(scenario), [], []
+        for k in range(60):
+            if k == change_at:
+                plant.set_payload_mass(scenario.plant.payload_mass)
+            before = plant.error_control.checks
+            plant.step((10.0, 2.0))
+            done.append(plant.error_control.checks > before)
+            states.append(plant.truth_state())
+        return done, states
+
+    plain, plain_states = checked()
+    at = next(k for k in range(20, 60) if not plain[k])
+    told, told_states = checked(change_at=at)
+    assert told[:at] == plain[:at] and told[at] and not plain[at]
+    assert told_states[:at + 1] == plain_states[:at + 1]   # the check changed nothing
 
 
 def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
@@ -181,7 +269,7 @@ def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
     plant = MujocoPlant(scenario)
     robobs.run(scenario, plant=plant)
     info = robobs.read_recording(out).run_info
-    assert info["physics_error_control"] == "auto" and info["physics_tolerance"] == 1e-7
+    assert info["physics_error_control"] == "auto" and info["physics_tolerance"] == TOLERANCE
     assert info["physics_substeps"] == 2                  # where auto starts
     fixed_info = robobs.read_recording(fixed).run_info
     assert fixed_info["physics_substeps"] == 3 and fixed_info["physics_error_control"] == "off"
@@ -189,7 +277,8 @@ def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
     expected = plant.physics_properties()
     for key, value in expected.items():
         assert info[key] == value, key
-    assert info["physics_substeps_final"] == 11 and info["physics_error_estimate"] <= 1e-7
+    assert info["physics_substeps_max"] == 144 and info["physics_substeps_final"] == 36
+    assert info["physics_error_estimate"] <= TOLERANCE and info["physics_checks_rejected"] > 0
     assert info["physics_substeps_checking"] / info["physics_substeps_taken"] == \
         info["physics_check_cost"] < 0.25
 
@@ -221,7 +310,7 @@ def test_the_choice_is_deterministic_and_lockstep_keeps_it():
         runs = [robobs.run(scenario, plant=p) for p in plants]
         assert plants[0].physics_properties() == plants[1].physics_properties()
         if scenario is strong:
-            assert plants[0].substeps == 11           # raised during the run, from 2
+            assert plants[0].error_control.largest == 144     # raised during the run, from 2
         for a in (runs[1], b):
             assert a.events == runs[0].events
             for path in runs[0].keys():
@@ -232,7 +321,7 @@ def test_checking_costs_under_a_quarter_on_every_shipped_scenario():
     """Counted in substeps: those spent on estimates over those the run kept, on every
     scenario in scenarios/ and on a tolerance so tight that every period wants a check."""
     scenarios = [robobs.load_scenario(p) for p in sorted((ROOT / "scenarios").glob("*.yaml"))]
-    scenarios.append(_scenario("estimate_far_high", **{"plant.tolerance": 1e-12}))
+    scenarios.append(_scenario("estimate_far_high", **{"plant.tolerance": 1e-13}))
     for scenario in scenarios:
         assert scenario.physics_substeps == "auto", scenario.name    # shipped: error control
         plant = MujocoPlant(scenario)
