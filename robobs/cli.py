@@ -242,6 +242,14 @@ def describe(data: RecordingData, after: float) -> dict:
         "integrator": info.get("integrator"),
         "physics_timestep_s": info.get("physics_timestep"),
         "control_period_s": info.get("control_period"),
+        # physics_substeps: auto (robobs.error_control): what it chose, found and spent
+        "physics_error_control": info.get("physics_error_control"),
+        "physics_substeps": info.get("physics_substeps"),
+        "physics_tolerance_rad": info.get("physics_tolerance"),
+        "physics_substeps_final": info.get("physics_substeps_final"),
+        "physics_substeps_max": info.get("physics_substeps_max"),
+        "physics_error_estimate_rad": info.get("physics_error_estimate"),
+        "physics_check_cost": info.get("physics_check_cost"),
         "overrides": json.loads(info.get("overrides") or "{}"),
         "versions": {k.removesuffix("_version"): v for k, v in info.items()
                      if k.endswith("_version")},
@@ -280,6 +288,14 @@ def cmd_inspect(args) -> int:
     print(f"  {d['steps']} steps, t = 0 .. {_num(d['last_time_s'], '.2f')} s; integrator "
           f"{d['integrator']}, physics timestep {d['physics_timestep_s']} s, control period "
           f"{d['control_period_s']} s, seed {d['seed']}")
+    if d["physics_error_control"] == "auto":
+        print(f"  physics_substeps: auto, tolerance {_num(d['physics_tolerance_rad'], 'g')} rad: "
+              f"{_num(d['physics_substeps_final'], 'd')} substeps at the end (at most "
+              f"{_num(d['physics_substeps_max'], 'd')}), largest error estimate "
+              f"{_num(d['physics_error_estimate_rad'], '.2g')} rad, checks cost "
+              f"{_num(d['physics_check_cost'], '.1%')} of the substeps taken")
+    elif d["physics_error_control"] == "off":
+        print(f"  physics_substeps: {d['physics_substeps']} per control period (no error control)")
     print("  versions: " + ", ".join(f"{k} {v}" for k, v in d["versions"].items()))
     print("  channels: " + ", ".join(f"{p} ({c['samples']} x {c['width']})"
                                      for p, c in d["channels"].items()))

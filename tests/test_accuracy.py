@@ -10,6 +10,7 @@ paper's full 20 s.
 """
 
 import dataclasses
+import json
 import subprocess
 import sys
 
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 import robobs
-from robobs import lockstep
+from robobs import cli, lockstep
 from robobs import sweep as sw
 from robobs.error_control import BUDGET, StepDoubling
 from robobs.ode_plant import ODEPlant
@@ -281,6 +282,36 @@ def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
     assert info["physics_error_estimate"] <= TOLERANCE and info["physics_checks_rejected"] > 0
     assert info["physics_substeps_checking"] / info["physics_substeps_taken"] == \
         info["physics_check_cost"] < 0.25
+
+
+def test_inspect_shows_what_the_error_control_chose(tmp_path, capsys):
+    """``inspect`` of an auto run: the substeps at the end and at most, the largest estimate
+    and what the checks cost, as recorded; of a fixed run: its substeps, and no error control."""
+    scenario = _scenario("estimate_far_high", duration=1.0)
+    auto, fixed = tmp_path / "auto.rrd", tmp_path / "fixed.rrd"
+    robobs.run(scenario, recording=auto)
+    robobs.run(dataclasses.replace(scenario, physics_substeps=3), recording=fixed)
+    info = robobs.read_recording(auto).run_info
+    assert cli.main(["inspect", str(auto)]) == 0
+    assert (f"  physics_substeps: auto, tolerance 3e-12 rad: 36 substeps at the end (at most "
+            f"144), largest error estimate {info['physics_error_estimate']:.2g} rad, checks "
+            f"cost {info['physics_check_cost']:.1%} of the substeps taken\n"
+            in capsys.readouterr().out)
+    assert cli.main(["inspect", str(auto), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert (d["physics_error_control"], d["physics_substeps"], d["physics_tolerance_rad"],
+            d["physics_substeps_final"], d["physics_substeps_max"]) == ("auto", 2, TOLERANCE,
+                                                                         36, 144)
+    assert d["physics_error_estimate_rad"] == info["physics_error_estimate"] <= TOLERANCE
+    assert d["physics_check_cost"] == info["physics_check_cost"] < 0.25
+    assert cli.main(["inspect", str(fixed)]) == 0
+    assert "  physics_substeps: 3 per control period (no error control)\n" in \
+        capsys.readouterr().out
+    assert cli.main(["inspect", str(fixed), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert (d["physics_error_control"], d["physics_substeps"], d["physics_substeps_final"],
+            d["physics_error_estimate_rad"], d["physics_check_cost"]) == ("off", 3, None,
+                                                                          None, None)
 
 
 def test_a_number_of_substeps_works_as_before():
