@@ -511,6 +511,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
             run_jobs(jobs, workers, on_row)
     except BaseException:
         rows.sort(key=lambda r: r["run"])
+        if progress:               # an interrupt between a row's append and its progress
+            progress.done = len(rows)  # update: the count said is the count the file holds
         try:
             _write_sorted(part.path, cols, rows)
         except OSError:            # the unsorted rows stay: the first error is the one to see

@@ -357,6 +357,24 @@ def test_ctrl_c_stops_the_running_batches_instead_of_waiting_for_them(tmp_path):
     assert not out.exists() and "Traceback" not in p.stderr
 
 
+def test_an_interrupt_between_a_rows_append_and_its_progress_update_still_counts_it(tmp_path):
+    """Ctrl-C can land after a row is kept and before the progress bar hears of it: the count
+    the sweep then reports (``progress.done``) must be the count the partial file holds. (It
+    used to be one short, and the line above asserting the message failed by chance in CI.)"""
+
+    class InterruptedProgress(sw.Progress):
+        def update(self, done, row):
+            if done == 2:
+                raise KeyboardInterrupt       # as if SIGINT arrived just before this update
+            super().update(done, row)
+
+    out = tmp_path / "out.csv"
+    progress = InterruptedProgress(3, stream=open(os.devnull, "w"))
+    with pytest.raises(KeyboardInterrupt):
+        sw.run_sweep(sw.load_sweep(_seeds(tmp_path, 3, duration=0.1)), out, 1, None, progress)
+    assert len(_rows(tmp_path / "out.csv.partial")) == progress.done == 2 and not out.exists()
+
+
 def test_ctrl_c_at_a_terminal_reaches_the_workers_too_and_none_prints_a_traceback(tmp_path):
     """The group's SIGINT reaches the idle worker too: it ignores it (it used to print a
     KeyboardInterrupt traceback) and the sweep's process stops it."""
