@@ -13,7 +13,7 @@ Observer Backstepping", IEEE/RSJ IROS 2002, pp. 2091-2096, doi:10.1109/IRDS.2002
 __version__ = "0.1.0"
 
 from . import export  # noqa: E402,F401  (robobs.export.write_csv)
-from . import lockstep, ode_plant  # noqa: E402,F401  (as the README names them)
+from . import lockstep, ode_plant  # noqa: E402,F401  (as docs/api.md names them)
 from .readback import RecordingData, RecordingError, read_recording  # noqa: E402
 from .runner import Event, Outcome, Result, run  # noqa: E402
 from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402

@@ -20,7 +20,7 @@ rejects. ``plant.tolerance`` bounds the estimate:
   only as far as the budget below allows).
 
 It is a bound on the LOCAL error, per control period. The closed loop carries local errors
-into the later q and theta_hat and can amplify them by 1e5 and more (README, "Accuracy"); the
+into the later q and theta_hat and can amplify them by 1e5 and more (docs/accuracy.md); the
 plant cannot see that amplification (the controller is not its business), which is why the
 default tolerance is far below the 1e-6 bar.
 

@@ -1,7 +1,7 @@
 """Figures of merit, computed from the recorded signals (a run's result or a file read back).
 
 ``summarize`` gives the set that ``robobs inspect`` prints and ``--json`` emits; every key is
-documented in the README. All of them are recomputed from the per-step signals, never cached.
+documented in docs/recording.md and docs/cli.md. All of them are recomputed from the per-step signals, never cached.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
 
 
 def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0) -> dict:
-    """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
+    """The metrics of ``robobs inspect`` as plain data (JSON keys documented in docs/cli.md)."""
     # the first unknown body (the payload by default; a recording without truth/theta has it)
     theta = signals["observer/theta_hat"][:, 0]
     true = signals.get("truth/theta", signals["truth/payload_mass"])[:, 0]

@@ -7,7 +7,7 @@ the scenario's true payload m2 (the theorem is about the plant):
   so the minimum is over q2 in [-pi, pi] (a dense grid, then a golden-section refinement);
 - C_M of Property 3, ||C(q, qdot)|| <= C_M ||qdot||, for the Christoffel factorisation
   C(q, qdot) = h [[-qdot2, -(qdot1 + qdot2)], [qdot1, 0]], h = m2 l1 l2 sin q2 (derived in the
-  README; Mdot - 2C is skew for it): C_M = m2 l1 l2 max_{|v| = 1} ||A(v)||_2 with
+  docs/stability.md; Mdot - 2C is skew for it): C_M = m2 l1 l2 max_{|v| = 1} ||A(v)||_2 with
   A(v) = [[-v2, -(v1 + v2)], [v1, 0]];
 - omega_max of (2): the reference's largest speed ||qdot_d|| over the run times (1 + margin),
   or given;

@@ -46,7 +46,7 @@ def test_erlic_lu_pd_adapts_the_payload_too(runs):
 
 
 def test_the_pd_baseline_degrades_with_noise(runs):
-    """As the README says: its tracking error hardly moves, but its velocity estimate and its
+    """As docs/baselines.md says: its tracking error hardly moves, but its velocity estimate and its
     torque chatter (RMS step-to-step change) grow with the noise, in proportion."""
     clean = runs["pd"]
     noisy = _run(ORACLE_FREE["pd_gravity"], **{"sensor.noise_std": [0.01, 0.01]})
@@ -61,7 +61,7 @@ def test_the_pd_baseline_degrades_with_noise(runs):
 
 def test_v_of_30_decreases_along_the_paper_run(runs):
     """V falls monotonically from the first step to the command flip at 10 s (by 8 orders);
-    each later flip kicks it up (see README; at most 4.1e-3) but it stays below 1e-3 of its
+    each later flip kicks it up (see docs/stability.md; at most 4.1e-3) but it stays below 1e-3 of its
     start (11.45)."""
     r = runs["paper"]
     V, t = r["analysis/lyapunov"][:, 0], r.time

@@ -1,7 +1,7 @@
-"""The robustness claims of the README, one scenario each (run on their own: pytest -m robustness).
+"""The robustness claims of docs/robustness.md, one scenario each (run on their own: pytest -m robustness).
 
 Each bound states the measured value and the margin it leaves; the measured values are those
-of the README (MuJoCo 4.0.1, RK4 at 5 ms).
+of docs/robustness.md (MuJoCo 4.0.1, RK4 at 5 ms).
 """
 
 import numpy as np
