@@ -1,0 +1,188 @@
+"""Every figure of docs/ and every number block the README and docs/ quote, from fresh runs.
+
+    python docs/make.py            rewrite the blocks and redraw the figures (needs matplotlib)
+    python docs/make.py --check    recompute the blocks only; exit 1 naming any that is stale
+
+A block is the text between ``<!-- make.py: NAME -->`` and ``<!-- /make.py -->`` in a page;
+``BLOCKS`` says how each is made. ``tests/test_docs.py`` runs the check, so a change that moves
+a quoted number fails the suite until this script is rerun. The real-time factor in the
+``robobs run`` output is wall-clock time: it is written as measured and not compared.
+Numbers in the prose around the blocks are asserted, with their margins, by the tests named
+there (``tests/test_paper.py``, ``tests/test_robustness.py``, ``tests/test_panda.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import robobs
+from robobs import metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+
+#: the scenario table of docs/robustness.md: file -> what it changes from its base
+CHANGES = {
+    "paper": "none",
+    "sine": "1 rad sine, period 5 s",
+    "paper_noise": "1 mrad white noise per joint",
+    "noise_high": "10 mrad noise, 60 s",
+    "noise_high_projection": "the same, theta_hat projected onto [0.5, 5] kg",
+    "quantization": "1024-count encoder (6.1 mrad steps)",
+    "paper_delay": "measurements 2 periods (20 ms) late",
+    "payload_step": "payload 1.5 -> 3 kg at 6 s, 3 -> 0.75 kg at 18 s, 30 s",
+    "heavy_payload": "unknown 10 kg payload",
+    "saturation": "motors limited to 50 Nm",
+    "friction": "0.5 Nm Coulomb + 0.2 N m s/rad viscous friction per joint",
+    "planar_3link": "three links (`mjcf/planar_3link`), the controller's model from MuJoCo",
+    "planar_3link_payload_step": "the same, payload 1.5 -> 2.5 kg at 20 s, 40 s",
+    "planar_3link_two_masses": "`planar_3link`, two unknown masses: tip2 (1 kg) and the "
+                               "payload, from 0.5 and 0.7 kg",
+    "panda": "the seven-joint Panda (`mjcf/panda`), unknown 2 kg payload, 0.3 rad square about "
+             "home on every joint, Gamma 1, within the Panda's torque limits",
+    "panda_payload_step": "the same, payload 2 -> 3 kg at 10 s",
+}
+#: figures: scenario -> the PNG drawn from its recording
+FIGURES = {"paper": "paper.png", "noise_high": "noise_high.png",
+           "noise_high_projection": "noise_high_projection.png",
+           "payload_step": "payload_step.png", "planar_3link": "planar_3link.png",
+           "panda": "panda.png"}
+MARK = re.compile(r"(<!-- make\.py: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /make\.py -->)",
+                  re.S)
+RATE = re.compile(r"real-time factor \S+")
+
+
+def _run(name: str, recording: Path | None = None) -> robobs.Result:
+    return robobs.run(robobs.load_scenario(ROOT / "scenarios" / f"{name}.yaml"), recording)
+
+
+def _joints(x, digits: int) -> str:
+    """Per joint values, or their range for more than three joints."""
+    x = np.asarray(x, dtype=float)
+    if len(x) > 3:
+        return f"{x.min():.{digits}f}-{x.max():.{digits}f}"
+    return ", ".join(f"{v:.{digits}f}" for v in x)
+
+
+def _seconds(t) -> str:
+    return "never" if t is None else f"{t:.2f} s"
+
+
+def scenario_table() -> str:
+    """docs/robustness.md's table: real runs, RMS and max of q - q_d over t >= 2 s, theta_hat
+    at the end against the truth, when it enters and stays within 2 % of it (per body)."""
+    rows = ["| scenario | change | RMS error (rad) | max error (rad) | theta_hat at the end (kg) "
+            "| within 2 % from |", "|---|---|---|---|---|---|"]
+    for name, change in CHANGES.items():
+        r = _run(name)
+        m = metrics.summarize(r.time, r.signals)
+        final = ", ".join(f"{v:.5f}" for v in m["theta_hat_final_per_body_kg"])
+        true = ", ".join(f"{v:g}" for v in m["theta_true_per_body_kg"])
+        settle = ", ".join(map(_seconds, m["theta_hat_settle_per_body_s"]))
+        rows.append(f"| `{name}.yaml` | {change} | {_joints(m['tracking_rms_rad'], 3)} | "
+                    f"{_joints(m['tracking_max_rad'], 3)} | {final} (true {true}) | {settle} |")
+    return "\n".join(rows) + "\n"
+
+
+def paper_run() -> str:
+    """What ``robobs run scenarios/paper.yaml`` prints (the recording written to a scratch
+    directory; shown as runs/paper.rrd)."""
+    from robobs import cli
+
+    with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()) as out:
+        rec = Path(tmp) / "paper.rrd"
+        cli.main(["run", str(ROOT / "scenarios" / "paper.yaml"), "-o", str(rec)])
+    text = out.getvalue().replace(str(rec), "runs/paper.rrd")
+    return f"```\n$ robobs run scenarios/paper.yaml\n{text}```\n"
+
+
+def arm_numbers() -> str:
+    """docs/arms.md's results: the two main arm scenarios, per joint."""
+    lines = []
+    for name in ("planar_3link", "panda"):
+        r = _run(name)
+        m = metrics.summarize(r.time, r.signals)
+        s = r.signals
+        fmt = lambda x, f="{:.4f}": ", ".join(f.format(v) for v in x)   # noqa: E731
+        saturated = bool((s["control/tau"] != s["control/tau_applied"]).any())
+        lines += [f"{name}: {s['truth/q'].shape[1]} joints, {r.outcome.value}, "
+                  f"{len(r.time)} steps",
+                  f"  theta_hat at {r.time[-1]:g} s: {m['theta_hat_final_kg']:.5f} kg (true "
+                  f"{m['payload_true_kg']:g} kg); within 2 % from "
+                  f"{_seconds(m['theta_hat_settle_s'])}",
+                  f"  q - q_d over t >= 2 s, RMS (rad): {fmt(m['tracking_rms_rad'])}",
+                  f"  q - q_d over t >= 2 s, max (rad): {fmt(m['tracking_max_rad'])}",
+                  f"  peak |tau| (Nm): {fmt(m['tau_peak_nm'], '{:.2f}')}; saturated: "
+                  f"{'yes' if saturated else 'no'}"]
+    return "```\n" + "\n".join(lines) + "\n```\n"
+
+
+#: block name -> (the pages that hold it, how it is made)
+BLOCKS = {
+    "paper-run": (("README.md", "docs/paper.md"), paper_run),
+    "scenario-table": (("docs/robustness.md",), scenario_table),
+    "arm-numbers": (("docs/arms.md",), arm_numbers),
+}
+
+
+def stale(names=None) -> list[str]:
+    """The (page, block) pairs whose text differs from a fresh computation (the real-time
+    factor aside)."""
+    out = []
+    for name, (pages, make) in BLOCKS.items():
+        if names and name not in names:
+            continue
+        fresh = make()
+        for page in pages:
+            held = {m["name"]: m["body"] for m in MARK.finditer((ROOT / page).read_text())}
+            if name not in held:
+                out.append(f"{page}: no block {name}")
+            elif RATE.sub("", held[name]) != RATE.sub("", fresh):
+                out.append(f"{page}: block {name} is stale")
+    return out
+
+
+def write_blocks() -> None:
+    fresh = {name: make() for name, (_, make) in BLOCKS.items()}
+    for page in sorted({p for pages, _ in BLOCKS.values() for p in pages}):
+        path = ROOT / page
+        text = MARK.sub(lambda m: m[1] + fresh[m["name"]] + m[4], path.read_text())
+        path.write_text(text)
+
+
+def draw_figures() -> None:
+    from robobs.plot import plot_run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, png in FIGURES.items():
+            rec = Path(tmp) / f"{name}.rrd"
+            _run(name, rec)
+            plot_run(robobs.read_recording(rec), DOCS / png,
+                     title=f"{name} (scenarios/{name}.yaml)")
+            print(f"docs/{png}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--check", action="store_true", help="recompute the blocks only; exit 1 "
+                    "naming each stale one")
+    args = ap.parse_args(argv)
+    if args.check:
+        problems = stale()
+        print("\n".join(problems) or "every block is current")
+        return 1 if problems else 0
+    write_blocks()
+    draw_figures()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
