@@ -21,7 +21,10 @@ its derivative there under the command r(i). Time is i * Delta, from the integer
 
 from __future__ import annotations
 
+import csv
+import functools
 import math
+import os
 
 import numpy as np
 
@@ -36,10 +39,15 @@ def command(spec: Reference, t: np.ndarray) -> np.ndarray:
     """The command r(t) fed to the filter, rad, shape (len(t), joints).
 
     step: offset + amplitude for t >= 0; square: offset + amplitude, sign flipping every half
-    period, + first; sine: offset + amplitude sin(2 pi t / period).
+    period, + first; sine: offset + amplitude sin(2 pi t / period); file: offset + the file's
+    samples (``read_command``), each held until the next (``held``).
     """
     t = np.asarray(t, dtype=float)[:, None]
-    amp, off = np.asarray(spec.amplitude), np.asarray(spec.offset)
+    off = np.asarray(spec.offset)
+    if spec.type == "file":
+        times, values = read_command(spec.path, len(spec.offset))
+        return off + values[held(times, t[:, 0])]
+    amp = np.asarray(spec.amplitude)
     if spec.type == "step":
         return off + amp * np.ones_like(t)
     if spec.type == "square":
@@ -48,6 +56,60 @@ def command(spec: Reference, t: np.ndarray) -> np.ndarray:
     if spec.type == "sine":
         return off + amp * np.sin(2.0 * math.pi * t / spec.period)
     raise ValueError(f"unknown reference type {spec.type!r}")
+
+
+def held(times: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Index of the sample in force at each t: the last one at or before t (a zero-order hold;
+    t = i * Delta counts as at a sample time it equals up to rounding), the first before it."""
+    k = np.searchsorted(times, t + 1e-9 * np.maximum(1.0, np.abs(t)), side="right") - 1
+    return np.maximum(k, 0)
+
+
+def read_command(path, joints: int) -> tuple[np.ndarray, np.ndarray]:
+    """(times (s), commands (rad), (samples, joints)) of a command file: CSV rows
+    ``t, r_1, ..., r_n``, an optional header row first, t strictly increasing, every value a
+    finite number. ValueError naming the file's line otherwise. Read once per file version."""
+    st = os.stat(path)
+    return _read_command(str(path), st.st_mtime_ns, st.st_size, joints)
+
+
+@functools.lru_cache(maxsize=16)
+def _read_command(path: str, mtime_ns: int, size: int, joints: int):
+    name = os.path.basename(path)
+    times: list[float] = []
+    rows: list[list[float]] = []
+    try:
+        with open(path, newline="") as f:
+            lines = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{name}: cannot be read as CSV ({exc})") from None
+    for line, cells in enumerate(lines, 1):
+        if not cells or not "".join(cells).strip():
+            continue                                        # a blank line
+        try:
+            numbers = [float(c) for c in cells]
+        except ValueError:
+            if line == 1 and not times:
+                continue                                    # the header row
+            raise ValueError(f"{name} line {line}: not a row of numbers: "
+                             f"{','.join(cells)[:60]!r}") from None
+        if len(numbers) != joints + 1:
+            raise ValueError(f"{name} line {line}: {len(numbers)} columns; expected "
+                             f"{joints + 1} (t, then one command per joint)")
+        if not all(map(math.isfinite, numbers)):
+            raise ValueError(f"{name} line {line}: values must be finite numbers, got "
+                             f"{','.join(cells)[:60]}")
+        if times and not numbers[0] > times[-1]:
+            raise ValueError(f"{name} line {line}: t = {numbers[0]:g} s is not after the "
+                             f"previous row's {times[-1]:g} s (times must increase)")
+        times.append(numbers[0])
+        rows.append(numbers[1:])
+    if not times:
+        raise ValueError(f"{name}: no samples (rows t, then one command per joint)")
+    out = np.array(times), np.array(rows)
+    for x in out:
+        x.flags.writeable = False
+    return out
 
 
 def filter_matrices(a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +127,8 @@ def trajectory(spec: Reference, dt: float, steps: int) -> tuple[np.ndarray, ...]
     command held over that step. Remembered per (spec, dt, steps), compared by ``repr`` (so
     -0.0 is not 0.0): the runs of a sweep mostly share their reference.
     """
-    key = (repr(spec), repr(dt), steps)
+    key = (repr(spec), repr(dt), steps,
+           os.stat(spec.path).st_mtime_ns if spec.path is not None else None)
     out = _REMEMBERED.pop(key, None)
     if out is None:
         out = _trajectory(spec, dt, steps)

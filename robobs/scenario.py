@@ -328,10 +328,15 @@ ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOr
 class Reference:
     """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
 
-    type: Literal["step", "square", "sine"] = _field("command shape")
-    amplitude: Vector = _field("rad, per joint", length=JOINTS, per_joint=True)
+    type: Literal["step", "square", "sine", "file"] = _field("command shape")
     filter_pole: float = _field("1/s, the filter pole a of (44)", check="positive")
+    amplitude: Optional[Vector] = _field("rad, per joint (step, square, sine)", length=JOINTS,
+                                         per_joint=True, default=None)
     period: Optional[float] = _field("s, for square and sine", check="positive", default=None)
+    path: Optional[Path] = _field("for file: a CSV of samples held between them, relative to "
+                                  "the scenario file, rows "
+                                  "t (s), then one command per joint (rad); an optional header "
+                                  "row; t increasing", default=None)
     offset: Vector = _field("rad, added to the command", length=JOINTS, per_joint=True,
                             default=(0.0, 0.0))
     start: Vector = _field("rad, filter state at t = 0 (at rest)", length=JOINTS,
@@ -914,8 +919,7 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
         parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
                                              "sensor.counts_per_rev, not both")
-    if s.reference.type in ("square", "sine") and s.reference.period is None:
-        parser.fail("reference.period", f"required for a {s.reference.type} command (s)")
+    _check_command(s.reference, parser)
     dt = s.control_period
     # sampled every dt, a square needs at least two samples a period and a sine more than two
     # (at exactly two it is sampled at its zeros: a constant command)
@@ -934,6 +938,30 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
         if e.time > last:
             parser.fail(f"events[{k}].time", f"must be at most the duration ({s.duration:g} s): "
                                              f"the run ends before it, got {e.time:g} s")
+
+
+def _check_command(r: Reference, parser: _Parser) -> None:
+    """The fields each command type needs, and none it would ignore; a file command's file is
+    read and checked here (``reference.read_command``), so a bad row stops the load."""
+    if r.type == "file":
+        for name in ("amplitude", "period"):
+            if getattr(r, name) is not None:
+                parser.fail(f"reference.{name}", "not used by a file command (the file gives "
+                                                 "it); remove it (null if it comes from base:)")
+        if r.path is None:
+            parser.fail("reference.path", "required for a file command (a CSV file)")
+        from .reference import read_command
+        try:
+            read_command(r.path, parser.joints)
+        except ValueError as exc:
+            parser.fail("reference.path", str(exc))
+        return
+    if r.amplitude is None:
+        parser.fail("reference.amplitude", f"required for a {r.type} command (rad, per joint)")
+    if r.path is not None:
+        parser.fail("reference.path", f"only for a file command, not {r.type}")
+    if r.type in ("square", "sine") and r.period is None:
+        parser.fail("reference.period", f"required for a {r.type} command (s)")
 
 
 def field_info(dotted: str) -> tuple[Any, Any]:

@@ -101,7 +101,7 @@ CASES = {
                                 "controller.type: must be one of observer_backstepping, pd_gravity, "
                                 "erlic_lu_pd, computed_torque_true_velocity, got 'pid'"),
     "unknown reference type": (_with("reference.type", "ramp"),
-                               "reference.type: must be one of step, square, sine, got 'ramp'"),
+                               "reference.type: must be one of step, square, sine, file, got 'ramp'"),
     "unknown integrator": (_with("plant.integrator", "rk4"),
                            "plant.integrator: must be one of Euler, RK4, implicit, implicitfast, discrete, "
                            "got 'rk4'"),

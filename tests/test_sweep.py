@@ -456,7 +456,7 @@ def test_a_field_both_set_and_an_axis_is_refused(tmp_path, small_sweep):
      "axes.sensor.noise_std: [0.1, -0.1] is invalid (sensor.noise_std[1]: must be a number "
      ">= 0, got -0.1)"),
     ("reference.type: [square, ramp]",
-     "axes.reference.type: ramp is invalid (must be one of step, square, sine, got 'ramp')"),
+     "axes.reference.type: ramp is invalid (must be one of step, square, sine, file, got 'ramp')"),
 ])
 def test_a_grid_axis_value_invalid_for_its_field_is_refused_before_the_sweep(tmp_path, axes,
                                                                             message):
@@ -473,7 +473,7 @@ def test_a_grid_axis_value_invalid_for_its_field_is_refused_before_the_sweep(tmp
     ("sensor.delay_steps: {low: 0, high: 3}",          # drawn as floats without integer: true
      "axes.sensor.delay_steps: 0.0 is invalid (must be an integer, got float 0.0)"),
     ("reference.type: {choices: [sine, ramp]}",
-     "axes.reference.type: ramp is invalid (must be one of step, square, sine, got 'ramp')"),
+     "axes.reference.type: ramp is invalid (must be one of step, square, sine, file, got 'ramp')"),
 ])
 def test_a_random_axis_bound_invalid_for_its_field_is_refused(tmp_path, axis, message):
     f = tmp_path / "bad.yaml"
