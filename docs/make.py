@@ -125,11 +125,98 @@ def arm_numbers() -> str:
     return "```\n" + "\n".join(lines) + "\n```\n"
 
 
+def scenario_reference() -> str:
+    """docs/scenarios.md's field tables, from the schema's own metadata (robobs/scenario.py):
+    every field of every section and controller type, its type, default and unit."""
+    import dataclasses
+    import typing
+
+    from robobs import scenario as sc
+
+    def kind(hint, meta) -> str:
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if typing.get_origin(hint) is typing.Literal:
+            return " \\| ".join(f"`{a}`" for a in typing.get_args(hint))
+        if typing.get_origin(hint) is typing.Union and len(args) == 1:
+            return kind(args[0], meta) + " or null"
+        if typing.get_origin(hint) is typing.Union:
+            return " or ".join(kind(a, meta) for a in args)
+        if meta.get("per_joint"):
+            per = "per joint" if meta["length"] == sc.JOINTS else \
+                f"{meta['length'] // sc.JOINTS} per joint"
+            return f"numbers, {per} (one number: all)"
+        if typing.get_origin(hint) is tuple and meta.get("length"):
+            return f"{meta['length']} numbers"
+        if typing.get_origin(hint) is tuple:
+            return "list"
+        return {float: "number", int: "integer", bool: "true/false", str: "text",
+                sc.Path: "file path"}.get(hint, getattr(hint, "__name__", str(hint)))
+
+    def default(f) -> str:
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            return "required"
+        value = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if dataclasses.is_dataclass(value):
+            return "(section)"
+        if isinstance(value, tuple) and f.metadata.get("per_joint") and len(set(value)) == 1:
+            return f"`{value[0]:g}` every joint"
+        if isinstance(value, tuple):
+            return f"`{list(value)}`"
+        if isinstance(value, (bool, type(None))):
+            return {None: "`null`", False: "`false`", True: "`true`"}[value]
+        return f"`{value:g}`" if isinstance(value, float) else f"`{value}`"
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    def table(cls, prefix: str) -> list[str]:
+        hints = typing.get_type_hints(cls)
+        kinds = typing.get_args(hints.get("type")) if "type" in hints else ()
+        title = (f"`{prefix.rstrip('.')}`" if prefix else "the top level") + \
+            (f", type `{kinds[0]}`" if len(kinds) == 1 else "")
+        rows = [f"### {title}",
+                "", (cls.__doc__ or "").strip().split("\n\n")[0].replace("\n", " "), "",
+                "| field | value | default | unit and meaning |", "|---|---|---|---|"]
+        nested = []
+        for f in dataclasses.fields(cls):
+            if f.name == "source":
+                continue
+            hint = hints[f.name]
+            inner = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+            if f.name == "type" and typing.get_origin(hint) is typing.Literal:
+                rows.append(f"| `type` | {kind(hint, f.metadata)} | required | "
+                            f"{f.metadata.get('unit', '')} |")
+                continue
+            if all(dataclasses.is_dataclass(a) for a in inner) and typing.get_origin(hint) \
+                    is not tuple:
+                nested += [(a, f"{prefix}{f.name}") for a in inner]
+                rows.append(f"| `{f.name}` | section, below | {default(f)} | "
+                            f"{f.metadata.get('unit', '')} |")
+                continue
+            if typing.get_origin(hint) is tuple and dataclasses.is_dataclass(typing.get_args(hint)[0]):
+                nested.append((typing.get_args(hint)[0], f"{prefix}{f.name}[]"))
+                rows.append(f"| `{f.name}` | list of mappings, below | {default(f)} | "
+                            f"{f.metadata.get('unit', '')} |")
+                continue
+            rows.append(f"| `{f.name}` | {kind(hint, f.metadata)} | {default(f)} | "
+                        f"{cell(f.metadata.get('unit', ''))} |")
+        out = rows + [""]
+        for sub, name in nested:
+            if sub not in seen:               # a section several types share: once
+                seen.add(sub)
+                out += table(sub, name + ".")
+        return out
+
+    seen: set = set()
+    return "\n".join(table(sc.Scenario, "")).rstrip() + "\n"
+
+
 #: block name -> (the pages that hold it, how it is made)
 BLOCKS = {
     "paper-run": (("README.md", "docs/paper.md"), paper_run),
     "scenario-table": (("docs/robustness.md",), scenario_table),
     "arm-numbers": (("docs/arms.md",), arm_numbers),
+    "scenario-reference": (("docs/scenarios.md",), scenario_reference),
 }
 
 

@@ -44,7 +44,8 @@ def _make():
 
 
 def test_the_numbers_the_docs_quote_are_those_of_a_fresh_run():
-    """Every generated block (the paper run's output, the scenario table, the arms' numbers)
+    """Every generated block (the paper run's output, the scenario table, the arms' numbers,
+    the scenario field reference from the schema)
     equals what `python docs/make.py` computes now: rerun it when a change moves a number."""
     assert _make().stale() == []
 
