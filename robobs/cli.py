@@ -109,6 +109,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="worker processes (default: all cores)")
     w.add_argument("--save-recordings", type=Path, default=None, metavar="DIR",
                    help="also write every run's recording into DIR")
+    w.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where the batches run: local, this machine's process pool (default); "
+                        "ray, as Ray tasks (pip install 'robobs[ray]')")
+    w.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --executor ray: a running Ray cluster (host:port, or auto); "
+                        "default: a local Ray started for the sweep, --workers CPUs")
     w.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field of every run (not one of the sweep's axes)")
     w.add_argument("--find-boundary", metavar="FIELD", default=None,
@@ -407,13 +413,21 @@ def cmd_sweep(args) -> int:
     spec = sw.load_sweep(args.sweep, parse_overrides(args.overrides, label))
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    if args.address is not None and args.executor != "ray":
+        raise ScenarioError("--address: only with --executor ray")
     if args.find_boundary:
+        if args.executor != "local":
+            raise ScenarioError("--executor ray: not for --find-boundary (its rounds are a few "
+                                "runs each; it runs on the local pool)")
         return _boundary(args, spec)
     if not spec.axes:
         raise ScenarioError(f"{label}: axes: required for a sweep (a scenario file is only "
                             f"accepted with --find-boundary)")
     out = args.output or Path("runs") / f"{spec.name}.csv"
     check_output(out, ".csv", "the sweep's CSV", (args.sweep, spec.base))
+    if args.executor == "ray":
+        from . import ray_executor
+        ray_executor.require()
     runs = spec.runs()
     progress = sw.Progress(len(runs))
     workers = args.workers or os.cpu_count() or 1
@@ -429,7 +443,8 @@ def cmd_sweep(args) -> int:
     print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out} "
           f"(rows in {partial.name} until the end)", file=sys.stderr)
     try:
-        rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress)
+        rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress,
+                            executor=args.executor, address=args.address)
     except BrokenPipeError:        # our reader left (`| head`): main ends quietly
         raise
     except OSError as exc:

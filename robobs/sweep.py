@@ -480,8 +480,11 @@ def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
 
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
-              recordings: Path | None = None, progress: "Progress | None" = None) -> list[dict]:
-    """Run every run of ``sweep`` into the CSV ``out``: rows are appended to
+              recordings: Path | None = None, progress: "Progress | None" = None, *,
+              executor: str = "local", address: str | None = None) -> list[dict]:
+    """Run every run of ``sweep`` into the CSV ``out``, on ``executor``: ``local``
+    (``run_jobs``, this machine's process pool) or ``ray`` (``ray_executor.run_jobs``, Ray
+    tasks; ``address``, a running cluster). Rows are appended to
     ``outputs.partial_path(out)`` as they finish (locked: a second sweep given the same
     output is refused); at the end they are sorted by run and written onto ``out`` in one
     step. On an exception (``KeyboardInterrupt`` included) the rows finished so far are left
@@ -508,7 +511,11 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None,
                 if progress:
                     progress.update(len(rows), row)
 
-            run_jobs(jobs, workers, on_row)
+            if executor == "ray":
+                from . import ray_executor
+                ray_executor.run_jobs(jobs, workers, on_row, address)
+            else:
+                run_jobs(jobs, workers, on_row)
     except BaseException:
         rows.sort(key=lambda r: r["run"])
         if progress:               # an interrupt between a row's append and its progress
