@@ -33,10 +33,13 @@ path and this class's independent check (tests/test_model_controller.py).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from .arm import SingularMatrixError
 from .backstepping import BacksteppingGains
-from .nominal import NominalModel, solve
+from .nominal import NominalModel, determinant, matvec, solve_many
 from .scenario import ControllerSpec
 
 
@@ -56,16 +59,23 @@ def desired_acceleration(a, b, z1, z2, qddot_d):
 def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
     vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p);
-    ``Gamma`` (p,), the diagonal of Gamma; ``bounds`` None or (lo, hi), each (p,)."""
-    step = Gamma * np.einsum("...jk,...j->...k", phi, e)                          # (65)
+    ``Gamma`` (..., p), the diagonal of Gamma; ``dt``, ``sigma`` and ``dead_zone`` numbers or
+    (..., 1) (one per run); ``bounds`` None or (lo, hi), each (..., p) (+-inf: unbounded)."""
+    step = Gamma * matvec(np.swapaxes(phi, -1, -2), e)                           # (65)
     moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)              # dead zone
     out = theta + np.where(moving, step, 0.0)
-    if sigma:
-        out = out - dt * sigma * (theta - theta0)                                # sigma-mod.
+    if np.any(sigma):                                                            # sigma-mod.
+        out = np.where(np.asarray(sigma) != 0, out - dt * sigma * (theta - theta0), out)
     if bounds is not None:                                                       # projection
         out = np.where(bounds[0] > out, bounds[0], out)
         out = np.where(bounds[1] < out, bounds[1], out)
     return out
+
+
+def _per_run(values, shape) -> np.ndarray:
+    """Each run's value (a number or one per entry) broadcast to ``shape``, stacked: (runs,
+    *shape)."""
+    return np.array([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values])
 
 
 class ModelObserver:
@@ -73,24 +83,54 @@ class ModelObserver:
     per unknown body of the model (p = ``model.p``; ``Gamma``, ``theta_hat0`` and the bounds a
     number or one per body).
 
+    One run (every argument as the scenario gives it: v_hat (n,), theta_hat (p,)), or a batch
+    of runs: ``adaptation`` a sequence of one spec per run and every other argument a sequence
+    of one value per run (v_hat (R, n), theta_hat (R, p)); the arithmetic is the same,
+    element-wise per run.
+
     Shared by ``ModelObserverBackstepping`` and ``baselines.ModelErlicLuPD``: per step,
     ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
-    ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step.
+    ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step. One run raises
+    ``arm.SingularMatrixError`` where M_hat(y) is numerically singular; a batch marks those
+    runs in ``singular`` (with ``det`` and ``scale`` for the message) and goes on.
     """
 
-    def __init__(self, model: NominalModel, K, Gamma, dt: float, qdot_hat0, theta_hat0,
-                 adaptation):
+    def __init__(self, model: NominalModel, K, Gamma, dt, qdot_hat0, theta_hat0, adaptation):
         n, p = model.n, model.p
         self.model = model
-        self.K, self.dt = np.asarray(K, dtype=float), float(dt)
-        self.Gamma = np.broadcast_to(np.asarray(Gamma, dtype=float), (p,))      # diag, (65)
-        self.sigma, self.dead_zone = adaptation.sigma, adaptation.dead_zone
-        self.bounds = None if adaptation.theta_bounds is None else \
-            tuple(np.asarray(adaptation.theta_bounds, dtype=float).reshape(p, 2).T)  # lo, hi
-        self.v = np.array(qdot_hat0, dtype=float)                          # v_hat = x1_hat
-        self.theta = self.theta0 = np.array(theta_hat0, dtype=float).reshape(p)
+        batched = isinstance(adaptation, Sequence)
+        specs = adaptation if batched else [adaptation]
+        if not batched:
+            K, Gamma, dt, qdot_hat0, theta_hat0 = ([x] for x in (K, Gamma, dt, qdot_hat0,
+                                                                 theta_hat0))
+        one = (lambda x: x) if batched else (lambda x: x[0])    # one run: no run axis
+        self.K, self.dt = one(_per_run(K, (n,))), one(_per_run(dt, (1,)))
+        self.Gamma = one(_per_run(Gamma, (p,)))                             # diag, (65)
+        self.sigma = one(_per_run([a.sigma for a in specs], (1,)))
+        self.dead_zone = one(_per_run([a.dead_zone for a in specs], (1,)))
+        if all(a.theta_bounds is None for a in specs):
+            self.bounds = None
+        else:                                   # lo, hi; a run without bounds: +-inf
+            b = [np.reshape(a.theta_bounds, (p, 2)) if a.theta_bounds is not None else
+                 np.tile([-np.inf, np.inf], (p, 1)) for a in specs]
+            self.bounds = (one(_per_run([x[:, 0] for x in b], (p,))),
+                           one(_per_run([x[:, 1] for x in b], (p,))))
+        self.v = one(_per_run(qdot_hat0, (n,)))                            # v_hat = x1_hat
+        self.theta = self.theta0 = one(_per_run(theta_hat0, (p,)))
         self._y = None                                                     # y(i-1)
-        self._psi, self._phi = np.zeros(n), np.zeros((n, p))               # psi, phi (i-1)
+        self._psi, self._phi = np.zeros(self.v.shape), np.zeros(self.v.shape + (p,))
+        self.singular = np.zeros(self.v.shape[:-1], dtype=bool)
+        self.det = self.scale = np.zeros(self.v.shape[:-1])
+
+    @property
+    def qdot_hat(self) -> np.ndarray:
+        """v_hat, rad/s: (n,), or (R, n) for a batch."""
+        return self.v
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """theta_hat, kg: (p,), or (R, p) for a batch."""
+        return self.theta
 
     def update(self, y: np.ndarray) -> None:
         """v_hat(i) by (64) and theta_hat(i) by (65), from y(i) and step i-1's terms."""
@@ -109,41 +149,98 @@ class ModelObserver:
 
     def remember(self, dyn, mass: np.ndarray, bias: np.ndarray, tau: np.ndarray) -> None:
         """psi(i) = M_hat^-1 (tau - C_hat v_hat - G_hat) of (64), phi(i) of (65)."""
-        self._psi = solve(mass, tau - bias)
+        self._psi, self.singular, self.scale = solve_many(mass, tau - bias)
+        if self.singular.any():
+            self.det = np.where(self.singular, determinant(mass), np.nan)
+            if not self.singular.shape:                                    # one run
+                raise SingularMatrixError(float(self.det), float(self.scale))
         self._phi = dyn.regressor(self._psi)
 
 
-def definite(mass: np.ndarray) -> bool:
-    """Whether the symmetric matrix ``mass`` is positive definite (Cholesky)."""
+def definite(mass: np.ndarray) -> np.ndarray:
+    """Whether the symmetric matrix ``mass`` (or each of a stack, (..., n, n)) is positive
+    definite (Cholesky, per matrix)."""
+    if mass.ndim == 2:
+        try:
+            np.linalg.cholesky(mass)
+        except np.linalg.LinAlgError:
+            return False
+        return True
     try:
         np.linalg.cholesky(mass)
+        return np.ones(mass.shape[:-2], dtype=bool)
     except np.linalg.LinAlgError:
-        return False
-    return True
+        pass
+    flat = mass.reshape(-1, *mass.shape[-2:])
+    out = np.ones(len(flat), dtype=bool)
+    for k, m in enumerate(flat):
+        try:
+            np.linalg.cholesky(m)
+        except np.linalg.LinAlgError:
+            out[k] = False
+    return out.reshape(mass.shape[:-2])
 
 
-class ModelObserverBackstepping:
-    """The observer (64)-(65) feeding the law (21), the controller's model from MuJoCo.
+class BatchModelObserverBackstepping:
+    """The observer (64)-(65) feeding the law (21) for R runs at once, the controller's model
+    from MuJoCo: ``ModelObserverBackstepping`` over a batch, each run's numbers bit-identical to
+    that run alone (the single-run controller IS this class with R = 1).
 
-    Built from the scenario's ``controller`` block and the control period only, like
-    ``controller.ObserverBackstepping``; its ``NominalModel`` is compiled from
-    ``spec.model`` here, its own copy.
+    Interface (every array has the run axis first; n joints, p unknown masses):
+
+    - ``BatchModelObserverBackstepping(specs, dts, nthread=1)``: ``specs`` the runs'
+      ``controller`` blocks (observer-backstepping with a ``model``), ``dts`` their control
+      periods. Every field may differ per run (gains C1, C2, d, K per joint, Gamma,
+      qdot_hat0, theta_hat0, adaptation: theta_bounds, sigma, dead_zone) but the model: all
+      runs share ``model`` and ``unknown_bodies`` (``payload_body``), else ValueError (group
+      runs by model). ``nthread``: threads of the nominal model's ``mujoco.batch.Batch`` (the
+      numbers do not depend on it).
+    - ``step(t, y, ref) -> tau``: y (R, n) measured positions at this step; ``ref`` a
+      ``ReferenceSample`` whose q, qdot, qddot are (R, n) (or (n,), the same for every run);
+      tau (R, n), N m. ``t`` is unused. Every run steps at every call; a run that has ended
+      may be fed anything finite or not (its lane fills with NaN; other lanes never mix).
+    - ``singular`` (R,) bool, after ``step``: M_hat(y) was numerically singular for that run
+      (``nominal.solve``'s test), its tau stands but its next psi, phi, v_hat and theta_hat
+      are meaningless: stop the run. ``observer.det`` and ``observer.scale`` (R,) give
+      ``arm.SingularMatrixError(det, scale)`` for its message. (The single run raises it.)
+    - ``observer.theta_hat`` (R, p) kg, ``observer.qdot_hat`` (R, n) rad/s, ``z1``, ``z2``
+      (R, n) rad and rad/s: this step's, as ``signals()`` of the single run.
+    - ``inertia_definite()`` (R,) bool: M_hat(y) at this step's y and theta_hat positive
+      definite (Cholesky).
+
+    For ``lockstep._run_batch``'s convention (a tuple of per-joint (R,) arrays), pass
+    ``np.stack(y, axis=-1)`` and ``np.stack(ref.q, axis=-1)``..., and read tau.T.
+    Per step: one ``Batch.forward`` of R (p + 1) simulations, then numpy on (R, n) and
+    (R, n, n) stacks whose sums run in a fixed order (``nominal.matvec``) and whose inverses
+    are LAPACK's per matrix.
     """
 
     oracle = False
 
-    def __init__(self, spec: ControllerSpec, dt: float):
-        self.model = NominalModel(spec.model, spec.unknown_bodies or (spec.payload_body,),
-                                  where=f"controller.model {spec.model}")
-        n, p = self.model.n, self.model.p
-        g = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
-        self._a, self._b = g.C1 + g.D1, g.C2 + g.D2
-        self.observer = ModelObserver(self.model, spec.K, spec.Gamma, dt, spec.qdot_hat0,
-                                      spec.theta_hat0, spec.adaptation)
-        self.z1 = self.z2 = np.zeros(n)
-        self._mass = np.eye(n)
+    def __init__(self, specs: Sequence[ControllerSpec], dts: Sequence[float],
+                 nthread: int = 1):
+        spec = specs[0]
+        bodies = spec.unknown_bodies or (spec.payload_body,)
+        for s in specs[1:]:
+            if (s.model, s.unknown_bodies or (s.payload_body,)) != (spec.model, bodies):
+                raise ValueError(f"one batch takes one controller model: {s.model} "
+                                 f"{s.unknown_bodies or (s.payload_body,)} is not {spec.model} "
+                                 f"{bodies}")
+        self.model = NominalModel(spec.model, bodies, where=f"controller.model {spec.model}",
+                                  runs=len(specs), nthread=nthread)
+        n = self.model.n
+        gains = [BacksteppingGains.from_design(s.C1, s.C2, s.d, s.K) for s in specs]
+        self._a = _per_run([g.C1 + g.D1 for g in gains], (n,))
+        self._b = _per_run([g.C2 + g.D2 for g in gains], (n,))
+        self.observer = ModelObserver(self.model, [s.K for s in specs],
+                                      [s.Gamma for s in specs], list(dts),
+                                      [s.qdot_hat0 for s in specs],
+                                      [s.theta_hat0 for s in specs],
+                                      [s.adaptation for s in specs])
+        self.z1 = self.z2 = np.zeros((len(specs), n))
+        self._mass = np.broadcast_to(np.eye(n), (len(specs), n, n))
 
-    def step(self, t: float, y, ref) -> tuple[float, ...]:
+    def step(self, t, y, ref) -> np.ndarray:
         y = np.asarray(y, dtype=float)
         obs = self.observer
         obs.update(y)                                                      # (64)-(65)
@@ -151,16 +248,47 @@ class ModelObserverBackstepping:
         self.z1, self.z2 = errors(self._a, y, obs.v, qd, qdot_d)
         w = desired_acceleration(self._a, self._b, self.z1, self.z2, qddot_d)
         dyn, self._mass, bias = obs.terms(y)                               # (40)-(42)
-        tau = self._mass @ w + bias                                        # (21)
+        tau = matvec(self._mass, w) + bias                                 # (21)
         obs.remember(dyn, self._mass, bias, tau)                           # psi, phi (i)
-        return tuple(tau.tolist())
+        return tau
+
+    @property
+    def singular(self) -> np.ndarray:
+        return self.observer.singular
+
+    def inertia_definite(self) -> np.ndarray:
+        """Whether M_hat(y) at this step's y and theta_hat is positive definite, per run."""
+        return definite(self._mass)
+
+
+class ModelObserverBackstepping(BatchModelObserverBackstepping):
+    """The observer (64)-(65) feeding the law (21), the controller's model from MuJoCo: one run,
+    ``BatchModelObserverBackstepping`` with R = 1 (one code path).
+
+    Built from the scenario's ``controller`` block and the control period only, like
+    ``controller.ObserverBackstepping``; its ``NominalModel`` is compiled from
+    ``spec.model`` here, its own copy. ``step`` raises ``arm.SingularMatrixError`` where
+    M_hat(y) is numerically singular.
+    """
+
+    def __init__(self, spec: ControllerSpec, dt: float):
+        super().__init__([spec], [dt])
+
+    def step(self, t: float, y, ref) -> tuple[float, ...]:
+        tau = super().step(t, np.asarray(y, dtype=float)[None],
+                           [np.asarray(x, dtype=float)[None] for x in ref])
+        obs = self.observer
+        if obs.singular[0]:
+            raise SingularMatrixError(float(obs.det[0]), float(obs.scale[0]))
+        return tuple(tau[0].tolist())
 
     def signals(self) -> dict[str, tuple[float, ...]]:
         obs = self.observer
-        return {"observer/qdot_hat": tuple(obs.v.tolist()),
-                "observer/theta_hat": tuple(obs.theta.tolist()),
-                "control/z1": tuple(self.z1.tolist()), "control/z2": tuple(self.z2.tolist())}
+        return {"observer/qdot_hat": tuple(obs.v[0].tolist()),
+                "observer/theta_hat": tuple(obs.theta[0].tolist()),
+                "control/z1": tuple(self.z1[0].tolist()),
+                "control/z2": tuple(self.z2[0].tolist())}
 
     def inertia_definite(self) -> bool:
         """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
-        return definite(self._mass)
+        return bool(super().inertia_definite()[0])

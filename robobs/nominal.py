@@ -25,8 +25,9 @@ the hat-quantities of (40)-(42) and what the law (21) needs. MuJoCo is never eva
 theta_hat itself: theta_hat passes through zero in the paper scenario, where M is singular and
 MuJoCo's forward dynamics warns and returns accelerations near 1e41; psi is solved in numpy.
 
-The model compiles its own MjModel (p + 1 copies, one per parameter point) and MjData from the
-file: it never shares the plant's, so nothing done to the plant reaches it.
+The model compiles its own MjModel (p + 1 copies, one per parameter point) from the file and
+evaluates them in its own ``mujoco.batch.Batch`` (p + 1 simulations per state, several states at
+once for a batch of runs): it never shares the plant's, so nothing done to the plant reaches it.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from typing import NamedTuple, Sequence
 
 import mujoco
 import numpy as np
+from mujoco import batch
 
 from .arm import SINGULAR_RCOND, SingularMatrixError
 from .scenario import ScenarioError
@@ -50,45 +52,90 @@ BASE_MASS = 1.0
 IDENTIFIABLE_TOL = 1e-9
 
 
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), summed in the order j = 0..m-1,
+    element-wise, so that each run's sum is the same whatever the number of runs beside it
+    (numpy's matmul and einsum pick BLAS or their own loops, and so their summation order, by
+    the stack's size and layout)."""
+    out = A[..., 0] * x[..., None, 0]
+    for j in range(1, A.shape[-1]):
+        out = out + A[..., j] * x[..., None, j]
+    return out
+
+
+def solve_many(M: np.ndarray, r: np.ndarray):
+    """x = M^-1 r for a stack, M (..., n, n) and r (..., n): (x, singular, scale), ``singular``
+    (...) marking where M is numerically singular (``solve``'s test; x is meaningless there)
+    and ``scale`` = ||M||_F^2. LAPACK inverts each matrix on its own, so each run's numbers do
+    not depend on the others."""
+    n = M.shape[-1]
+    lead = M.shape[:-2]
+    flat = M.reshape(-1, n, n)
+    try:
+        inv = np.linalg.inv(flat)
+    except np.linalg.LinAlgError:                # one M exactly singular: each on its own
+        inv = np.empty_like(flat)
+        for k, m in enumerate(flat):
+            try:
+                inv[k] = np.linalg.inv(m)
+            except np.linalg.LinAlgError:
+                inv[k] = np.inf
+    # sums over each run's own contiguous row of n^2 squares: the same order at any count
+    scale = np.add.reduce((flat * flat).reshape(len(flat), n * n), axis=-1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        inv_sq = np.add.reduce((inv * inv).reshape(len(flat), n * n), axis=-1)
+        singular = ~(scale * inv_sq * SINGULAR_RCOND ** 2 < 1.0)     # NaN: singular
+        x = matvec(inv, r.reshape(-1, n))
+    return x.reshape(r.shape), singular.reshape(lead), scale.reshape(lead)
+
+
+def determinant(M: np.ndarray) -> np.ndarray:
+    """det M for a stack (..., n, n), NaN-tolerant (LAPACK per matrix); for messages."""
+    with np.errstate(invalid="ignore"):
+        return np.linalg.det(M)
+
+
 def solve(M: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """x = M^-1 r for an n x n M; raises ``arm.SingularMatrixError`` where M is numerically
-    singular.
+    """x = M^-1 r for an n x n M (or a stack, ``solve_many``); raises
+    ``arm.SingularMatrixError`` where M is numerically singular.
 
     The test is ``arm.solve2``'s for any n: M counts as singular unless its Frobenius condition
     number ||M||_F ||M^-1||_F is below 1 / SINGULAR_RCOND. For n = 2 that is exactly
     |det M| > SINGULAR_RCOND ||M||_F^2 (the adjugate of a 2 x 2 matrix has its Frobenius norm).
     """
-    try:
-        inv = np.linalg.inv(M)
-    except np.linalg.LinAlgError:
-        inv = np.full_like(M, np.inf)
-    scale = float(np.vdot(M, M))                                 # ||M||_F^2
-    if not scale * float(np.vdot(inv, inv)) * SINGULAR_RCOND ** 2 < 1.0:   # NaN: singular
-        with np.errstate(invalid="ignore"):
-            det = float(np.linalg.det(M))
-        raise SingularMatrixError(det, scale)
-    return inv @ r
+    M, r = np.asarray(M, dtype=float), np.asarray(r, dtype=float)
+    x, singular, scale = solve_many(M, r)
+    if singular.any():
+        k = np.unravel_index(np.argmax(singular), singular.shape)
+        raise SingularMatrixError(float(determinant(M[k])), float(scale[k]))
+    return x
 
 
 class AffineDynamics(NamedTuple):
-    """The nominal dynamics at one state (q, v), affine in theta (Property 5).
+    """The nominal dynamics at one state (q, v), or at one state per run, affine in theta
+    (Property 5).
 
-    ``terms[0]`` = [M(q); C(q, v) v + G(q)] with every unknown mass at BASE_MASS, and
-    ``terms[k]`` = [M_k(q); b_k(q, v)], what unknown body k adds per kg (k = 1..p): each an
-    (n + 1) x n array, the n x n matrix with the bias vector as its last row. The part that
-    does not scale with theta, M_0 and b_0, is terms[0] - BASE_MASS sum_k terms[k].
+    ``terms[..., 0, :, :]`` = [M(q); C(q, v) v + G(q)] with every unknown mass at BASE_MASS,
+    and ``terms[..., k, :, :]`` = [M_k(q); b_k(q, v)], what unknown body k adds per kg (k =
+    1..p): each an (n + 1) x n array, the n x n matrix with the bias vector as its last row.
+    The part that does not scale with theta, M_0 and b_0, is terms[0] - BASE_MASS sum_k
+    terms[k]. Leading axes (``...``) are runs; every method takes and returns them, and its
+    arithmetic is element-wise per run (sums in a fixed order), so each run's numbers are the
+    same whatever the number of runs.
     """
 
-    terms: np.ndarray       # (p + 1, n + 1, n): kg m^2 and N m (kg and N for slide joints)
+    terms: np.ndarray       # (..., p + 1, n + 1, n): kg m^2 and N m (kg and N for slide joints)
 
     def at(self, theta) -> tuple[np.ndarray, np.ndarray]:
-        """(M_hat(q), C_hat(q, v) v + G_hat(q)): M(q) and the bias at theta, [M_0; b_0] +
-        sum_k theta_k [M_k; b_k]; (40) and (41) + (42) at theta_hat."""
+        """(M_hat(q), C_hat(q, v) v + G_hat(q)): M(q) and the bias at theta (..., p), [M_0; b_0]
+        + sum_k theta_k [M_k; b_k]; (40) and (41) + (42) at theta_hat."""
         T = self.terms
-        p, n = len(T) - 1, T.shape[2]
+        n = T.shape[-1]
         dtheta = np.asarray(theta, dtype=float) - BASE_MASS
-        H = T[0] + (dtheta @ T[1:].reshape(p, (n + 1) * n)).reshape(n + 1, n)
-        return H[:n], H[n]
+        H = T[..., 0, :, :]
+        for k in range(T.shape[-3] - 1):                      # k = 0..p-1, in order
+            H = H + dtheta[..., k, None, None] * T[..., k + 1, :, :]
+        return H[..., :n, :], H[..., n, :]
 
     def inertia(self, theta) -> np.ndarray:
         """M_hat(q) at theta."""
@@ -107,10 +154,16 @@ class AffineDynamics(NamedTuple):
         return solve(M, np.asarray(tau, dtype=float) - bias)
 
     def regressor(self, a) -> np.ndarray:
-        """phi(q, v, a) of Property 5, n x p: column k is M_k a + b_k, what body k adds per kg
-        to M(q) a + C(q, v) v + G(q); phi of (65) at a = psi."""
-        # [a, 1] @ [M_k; b_k] = a^T M_k + b_k^T = (M_k a + b_k)^T: M_k is symmetric
-        return (np.append(np.asarray(a, dtype=float), 1.0) @ self.terms[1:]).T
+        """phi(q, v, a) of Property 5, (..., n, p): column k is M_k a + b_k, what body k adds
+        per kg to M(q) a + C(q, v) v + G(q); phi of (65) at a = psi."""
+        T = self.terms[..., 1:, :, :]                          # (..., p, n + 1, n)
+        n = T.shape[-1]
+        # sum_j a_j M_k[j, :] + b_k = (M_k a + b_k)^T: M_k is symmetric
+        a = np.asarray(a, dtype=float)[..., None, :]           # (..., 1, n): one per body
+        rows = a[..., 0, None] * T[..., 0, :]
+        for j in range(1, n):
+            rows = rows + a[..., j, None] * T[..., j, :]
+        return np.swapaxes(rows + T[..., n, :], -1, -2)
 
 
 class NominalModel:
@@ -124,6 +177,9 @@ class NominalModel:
         inertia scales with its mass (its inertia per kg is the file's; a body of zero mass in
         the file is a point mass).
     where : prefix of error messages (default: the file's path).
+    runs : the most states ``dynamics`` evaluates at once (one per run of a batch); the p + 1
+        parameter points of each are simulations of one ``mujoco.batch.Batch``.
+    nthread : the Batch's threads (its results are bit-identical at any count).
 
     Raises ``ScenarioError`` (one line) for a file MuJoCo cannot load, a joint other than hinge
     or slide, and unknown bodies that are not bodies, are listed twice, or cannot be told apart
@@ -131,7 +187,7 @@ class NominalModel:
     """
 
     def __init__(self, mjcf: str | os.PathLike, unknown_bodies: Sequence[str] = ("payload",),
-                 where: str | None = None):
+                 where: str | None = None, runs: int = 1, nthread: int = 1):
         self.path = str(mjcf)
         where = self.path if where is None else where
         try:
@@ -163,7 +219,7 @@ class NominalModel:
         # Only M and qfrc_bias are read: skip collision detection and constraints.
         model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
                                    | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-        self._sims = []
+        models = []
         for point in range(self.p + 1):
             m = copy.copy(model)
             for k, b in enumerate(self.bodies):
@@ -173,24 +229,48 @@ class NominalModel:
             # dof_M0 (the inertia of "simple" bodies), subtree masses, ...: mj_setConst
             # overwrites its data's qpos, so it gets scratch data
             mujoco.mj_setConst(m, mujoco.MjData(m))
-            d = mujoco.MjData(m)
-            self._sims.append((m, d, d.qpos, d.qvel, d.qfrc_bias))
+            models.append(m)
+        # Simulation r (p + 1) + k evaluates run r at parameter point k, on models[k]; bit-
+        # identical to one MjData per simulation (mj_fwdPosition + mj_fwdVelocity, as
+        # ``forward(stage=mjSTAGE_VEL)``), at any thread count.
+        self.runs = int(runs)
+        self._batch = batch.Batch(models[0], nsim=self.runs * (self.p + 1), nthread=nthread)
+        self._batch.set_models(models * self.runs)
+        self._qpos, self._qvel, self._M, self._bias = (
+            self._batch.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias"))
+        #: the MuJoCo objects this model holds: each point's MjModel and the batch's data
+        self._sims = [(m, self._batch._data) for m in models]
+        # dense M from the batch's sparse (CSR, nM entries) M, as mj_fullM: an index per
+        # element into [0, M...] (0 where M has a structural zero)
+        where_in = np.zeros((self.n, self.n))
+        mujoco.mju_sym2dense(where_in, np.arange(1.0, model.nM + 1.0), model.M_rownnz,
+                             model.M_rowadr, model.M_colind)
+        self._dense = where_in.astype(int)
         _check_identifiable(self, where)
 
     def dynamics(self, q, v) -> AffineDynamics:
         """The terms at joint positions q and velocities v (``AffineDynamics``): everything
-        (21), (64) and (65) need at one control step, from p + 1 MuJoCo evaluations."""
-        n, p = self.n, self.p
-        T = np.empty((p + 1, n + 1, n))
-        for k, (m, d, qpos, qvel, qfrc_bias) in enumerate(self._sims):
-            qpos[:] = q
-            qvel[:] = v
-            mujoco.mj_fwdPosition(m, d)             # M(q), armature included
-            mujoco.mj_fwdVelocity(m, d)             # qfrc_bias = C(q, v) v + G(q)
-            mujoco.mj_fullM(m, d, T[k, :n])
-            T[k, n] = qfrc_bias
-        T[1:] -= T[0]                               # per kg: point k is body k 1 kg heavier
-        return AffineDynamics(T)
+        (21), (64) and (65) need at one control step, from p + 1 MuJoCo evaluations per state.
+        ``q`` and ``v``: (n,), or (r, n) for r <= ``runs`` states at once (one per run); the
+        terms are then (r, p + 1, n + 1, n)."""
+        n, P = self.n, self.p + 1
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        states = q.reshape(-1, n)
+        r = len(states)
+        if r > self.runs:
+            raise ValueError(f"{r} states at once; this model evaluates at most {self.runs}")
+        sims = r * P
+        self._qpos[:sims] = np.repeat(states, P, axis=0)
+        self._qvel[:sims] = np.repeat(v.reshape(-1, n), P, axis=0)
+        self._batch.forward(None if r == self.runs else np.arange(sims),
+                            stage=mujoco.mjtStage.mjSTAGE_VEL)  # M(q), armature in; C v + G
+        T = np.empty((r, P, n + 1, n))
+        sparse = self._M[:sims]
+        T[:, :, :n] = np.concatenate([np.zeros((sims, 1)), sparse], axis=1)[
+            :, self._dense].reshape(r, P, n, n)
+        T[:, :, n] = self._bias[:sims].reshape(r, P, n)
+        T[:, 1:] -= T[:, :1]                        # per kg: point k is body k 1 kg heavier
+        return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
 
     def christoffel(self, q, v, w, theta) -> np.ndarray:
         """C(q, v) w for the Christoffel factorisation (Property 3's C, with C(q, v) v the
