@@ -39,7 +39,7 @@ import numpy as np
 
 from .arm import SingularMatrixError
 from .backstepping import BacksteppingGains
-from .nominal import NominalModel, determinant, matvec, solve_many
+from .nominal import NominalModel, determinant, matvec, per_matrix, solve_many
 from .scenario import ControllerSpec
 
 
@@ -157,28 +157,13 @@ class ModelObserver:
         self._phi = dyn.regressor(self._psi)
 
 
-def definite(mass: np.ndarray) -> np.ndarray:
-    """Whether the symmetric matrix ``mass`` (or each of a stack, (..., n, n)) is positive
-    definite (Cholesky, per matrix)."""
-    if mass.ndim == 2:
-        try:
-            np.linalg.cholesky(mass)
-        except np.linalg.LinAlgError:
-            return False
-        return True
-    try:
-        np.linalg.cholesky(mass)
-        return np.ones(mass.shape[:-2], dtype=bool)
-    except np.linalg.LinAlgError:
-        pass
-    flat = mass.reshape(-1, *mass.shape[-2:])
-    out = np.ones(len(flat), dtype=bool)
-    for k, m in enumerate(flat):
-        try:
-            np.linalg.cholesky(m)
-        except np.linalg.LinAlgError:
-            out[k] = False
-    return out.reshape(mass.shape[:-2])
+def definite(mass: np.ndarray):
+    """Whether the symmetric matrix ``mass`` is positive definite: LAPACK's Cholesky of it
+    succeeds with a finite diagonal (a matrix with NaN on it is not); a bool, or (...) bools
+    for a stack (..., n, n), each matrix factorised alone."""
+    L = per_matrix("cholesky", np.asarray(mass, dtype=float))
+    ok = ~np.isnan(np.diagonal(L, axis1=-2, axis2=-1)).any(axis=-1)
+    return bool(ok) if ok.ndim == 0 else ok
 
 
 class BatchModelObserverBackstepping:

@@ -40,6 +40,8 @@ import mujoco
 import numpy as np
 from mujoco import batch
 
+from numpy.linalg import _umath_linalg     # numpy.linalg's own gufuncs (``per_matrix``)
+
 from .arm import SINGULAR_RCOND, SingularMatrixError
 from .scenario import ScenarioError
 
@@ -63,6 +65,16 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def per_matrix(routine: str, M: np.ndarray) -> np.ndarray:
+    """numpy.linalg's ``inv`` or ``cholesky`` (lower) of each matrix of a stack (..., n, n),
+    LAPACK on each matrix alone, with NaN for a matrix it fails on (singular, not positive
+    definite) instead of raising for the whole stack: numpy's own gufunc, called as
+    numpy.linalg calls it but with the error left as NaN."""
+    gufunc = _umath_linalg.inv if routine == "inv" else _umath_linalg.cholesky_lo
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+        return gufunc(M, signature="d->d")
+
+
 def solve_many(M: np.ndarray, r: np.ndarray):
     """x = M^-1 r for a stack, M (..., n, n) and r (..., n): (x, singular, scale), ``singular``
     (...) marking where M is numerically singular (``solve``'s test; x is meaningless there)
@@ -71,15 +83,7 @@ def solve_many(M: np.ndarray, r: np.ndarray):
     n = M.shape[-1]
     lead = M.shape[:-2]
     flat = M.reshape(-1, n, n)
-    try:
-        inv = np.linalg.inv(flat)
-    except np.linalg.LinAlgError:                # one M exactly singular: each on its own
-        inv = np.empty_like(flat)
-        for k, m in enumerate(flat):
-            try:
-                inv[k] = np.linalg.inv(m)
-            except np.linalg.LinAlgError:
-                inv[k] = np.inf
+    inv = per_matrix("inv", flat)                  # NaN where M is exactly singular
     # sums over each run's own contiguous row of n^2 squares: the same order at any count
     scale = np.add.reduce((flat * flat).reshape(len(flat), n * n), axis=-1)
     with np.errstate(over="ignore", invalid="ignore"):

@@ -155,6 +155,9 @@ def test_a_stopped_run_does_not_reach_the_others(paper_alone):
                                     for f in ("q", "qdot", "qddot")))
             tau = c.step(None, y, ref)
             assert c.singular.tolist() == [False, i >= 30, False]
+            definite = c.inertia_definite()
+            assert definite[1] == (i < 30)                  # a NaN M_hat is not definite
+            assert definite[[0, 2]].tolist() == [_definite(r)[i] for r in chosen[::2]]
             for lane in (0, 2):
                 np.testing.assert_array_equal(tau[lane], chosen[lane]["control/tau"][i])
                 np.testing.assert_array_equal(c.observer.theta_hat[lane],
