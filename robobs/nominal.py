@@ -59,9 +59,10 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     element-wise, so that each run's sum is the same whatever the number of runs beside it
     (numpy's matmul and einsum pick BLAS or their own loops, and so their summation order, by
     the stack's size and layout)."""
-    out = A[..., 0] * x[..., None, 0]
-    for j in range(1, A.shape[-1]):
-        out = out + A[..., j] * x[..., None, j]
+    terms = A * x[..., None, :]
+    out = terms[..., 0]
+    for j in range(1, terms.shape[-1]):
+        out = out + terms[..., j]
     return out
 
 
@@ -163,10 +164,10 @@ class AffineDynamics(NamedTuple):
         T = self.terms[..., 1:, :, :]                          # (..., p, n + 1, n)
         n = T.shape[-1]
         # sum_j a_j M_k[j, :] + b_k = (M_k a + b_k)^T: M_k is symmetric
-        a = np.asarray(a, dtype=float)[..., None, :]           # (..., 1, n): one per body
-        rows = a[..., 0, None] * T[..., 0, :]
+        terms = np.asarray(a, dtype=float)[..., None, :, None] * T[..., :n, :]   # a_j M_k[j]
+        rows = terms[..., 0, :]
         for j in range(1, n):
-            rows = rows + a[..., j, None] * T[..., j, :]
+            rows = rows + terms[..., j, :]
         return np.swapaxes(rows + T[..., n, :], -1, -2)
 
 
@@ -240,16 +241,22 @@ class NominalModel:
         self.runs = int(runs)
         self._batch = batch.Batch(models[0], nsim=self.runs * (self.p + 1), nthread=nthread)
         self._batch.set_models(models * self.runs)
-        self._qpos, self._qvel, self._M, self._bias = (
-            self._batch.bind(f) for f in ("qpos", "qvel", "M", "qfrc_bias"))
+        P = self.p + 1
+        qpos, qvel, self._M, bias = (self._batch.bind(f)
+                                     for f in ("qpos", "qvel", "M", "qfrc_bias"))
+        # (runs, p + 1, n) views: run r's state written once to its p + 1 simulations
+        self._qpos, self._qvel, self._bias = (x.reshape(self.runs, P, self.n)
+                                              for x in (qpos, qvel, bias))
         #: the MuJoCo objects this model holds: each point's MjModel and the batch's data
         self._sims = [(m, self._batch._data) for m in models]
-        # dense M from the batch's sparse (CSR, nM entries) M, as mj_fullM: an index per
-        # element into [0, M...] (0 where M has a structural zero)
+        # dense M from the batch's sparse M (CSR, nC entries: d.M), as mj_fullM: an index
+        # per element into [0, M...] (0 where M has a structural zero)
         where_in = np.zeros((self.n, self.n))
-        mujoco.mju_sym2dense(where_in, np.arange(1.0, model.nM + 1.0), model.M_rownnz,
+        mujoco.mju_sym2dense(where_in, np.arange(1.0, model.nC + 1.0), model.M_rownnz,
                              model.M_rowadr, model.M_colind)
         self._dense = where_in.astype(int)
+        self._padded = np.zeros((self.runs * P, model.nC + 1))
+        self._ids = [None] * self.runs                 # the simulations of r states, per r
         _check_identifiable(self, where)
 
     def dynamics(self, q, v) -> AffineDynamics:
@@ -263,16 +270,17 @@ class NominalModel:
         r = len(states)
         if r > self.runs:
             raise ValueError(f"{r} states at once; this model evaluates at most {self.runs}")
-        sims = r * P
-        self._qpos[:sims] = np.repeat(states, P, axis=0)
-        self._qvel[:sims] = np.repeat(v.reshape(-1, n), P, axis=0)
-        self._batch.forward(None if r == self.runs else np.arange(sims),
+        self._qpos[:r] = states[:, None]
+        self._qvel[:r] = v.reshape(-1, 1, n)
+        if r < self.runs and self._ids[r] is None:
+            self._ids[r] = np.arange(r * P)
+        self._batch.forward(None if r == self.runs else self._ids[r],
                             stage=mujoco.mjtStage.mjSTAGE_VEL)  # M(q), armature in; C v + G
         T = np.empty((r, P, n + 1, n))
-        sparse = self._M[:sims]
-        T[:, :, :n] = np.concatenate([np.zeros((sims, 1)), sparse], axis=1)[
-            :, self._dense].reshape(r, P, n, n)
-        T[:, :, n] = self._bias[:sims].reshape(r, P, n)
+        padded = self._padded[:r * P]
+        padded[:, 1:] = self._M[:r * P]
+        T[:, :, :n] = padded[:, self._dense].reshape(r, P, n, n)
+        T[:, :, n] = self._bias[:r]
         T[:, 1:] -= T[:, :1]                        # per kg: point k is body k 1 kg heavier
         return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
 
