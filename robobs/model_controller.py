@@ -27,6 +27,10 @@ sigma-modification, dead zone), with the same semantics, per unknown body: each 
 projected onto its own [lo_k, hi_k] and leaks towards its own theta_hat0_k; the dead zone is
 on the innovation, shared.
 
+``BatchModelObserverBackstepping`` advances R runs at once on (R, n) arrays, the nominal model's
+evaluations of all of them in one ``mujoco.batch.Batch``; each run's numbers equal that run
+alone bit for bit, and ``ModelObserverBackstepping`` (one run) is it with R = 1.
+
 ``controller.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
 path and this class's independent check (tests/test_model_controller.py).
 """
@@ -92,7 +96,8 @@ class ModelObserver:
     ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
     ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step. One run raises
     ``arm.SingularMatrixError`` where M_hat(y) is numerically singular; a batch marks those
-    runs in ``singular`` (with ``det`` and ``scale`` for the message) and goes on.
+    runs in ``singular`` (with ``det`` and ``scale`` for the message, meaningful where
+    ``singular`` holds) and goes on.
     """
 
     def __init__(self, model: NominalModel, K, Gamma, dt, qdot_hat0, theta_hat0, adaptation):
