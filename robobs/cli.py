@@ -4,11 +4,12 @@
   robobs inspect RUN.rrd [--json] [--after S]
   robobs export RUN.rrd -o OUT.csv
   robobs compare A.rrd B.rrd [--json] [--after S]
-  robobs plot RUN.rrd -o FIG.png
+  robobs plot RUN.rrd [MORE.rrd ...] -o FIG.png
   robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR] [--set k=v ...]
   robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
                [--range LO HI] [--tol T] [--set k=v ...]
-  robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR] [--set k=v ...]
+  robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR] [--plot FIG.png]
+               [--set k=v ...]
   robobs check SCENARIO.yaml [--omega-max W] [--margin F] [--set k=v ...]
 
 Exit status: 0 success; 1 the run diverged (run; the recording up to then is written), a
@@ -20,6 +21,7 @@ and left at OUT.rrd.partial)."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -90,8 +92,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="one JSON object on stdout")
     c.add_argument("--after", type=float, default=None, metavar="S",
                    help="settling time excluded from the error metrics (default 2 s)")
-    f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG (needs matplotlib)")
-    f.add_argument("recording", type=Path, help="robobs recording (.rrd) to plot")
+    f = sub.add_parser("plot", help="the paper's figures 1-3 as one PNG, or several runs "
+                                    "overlaid (needs matplotlib)")
+    f.add_argument("recording", type=Path, nargs="+",
+                   help="robobs recording (.rrd) to plot; several: overlaid, one colour per run")
     f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
     from .sweep import BOUNDARY_METRICS, FILE_FORMAT
 
@@ -140,6 +144,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a field of the scenario, value in YAML (as for run)")
     cc.add_argument("--after", type=float, default=None, metavar="S",
                     help="settling time excluded from the error metrics (default 2 s)")
+    cc.add_argument("--plot", type=Path, default=None, metavar="FIG.png",
+                    help="the runs overlaid, one colour per controller (default: "
+                         "DIR/<name>_controllers.png beside the recordings, when matplotlib "
+                         "is installed)")
     ck = sub.add_parser("check", help="Theorem 1 and condition (37) for a scenario")
     ck.add_argument("scenario", type=Path, help="scenario YAML file (observer_backstepping)")
     ck.add_argument("--omega-max", type=float, default=None, metavar="W",
@@ -221,7 +229,7 @@ def cmd_run(args) -> int:
 
 def _scenario_of(data: RecordingData) -> dict:
     """The resolved scenario a recording holds, as plain data."""
-    return yaml.safe_load(data.properties["scenario"].get("yaml", "")) or {}
+    return data.scenario
 
 
 def _duration(data: RecordingData):
@@ -263,7 +271,7 @@ def describe(data: RecordingData, after: float) -> dict:
                      if k.endswith("_version")},
         "channels": {path: {"samples": int(v.shape[0]), "width": int(v.shape[1])}
                      for path, v in data.signals.items()},
-        "metrics": metrics.summarize(data.time, data.signals, after),
+        "metrics": metrics.summarize(data.time, data.signals, after, scenario.get("reference")),
     }
 
 
@@ -329,7 +337,21 @@ def _metric_lines(m: dict) -> list[str]:
         f"RMS velocity-estimate error (t >= {m['after_s']:g} s): "
         f"{_vec(m['qdot_hat_rms_error_rad_s'], 'rad/s')}",
         f"peak |tau|: {_vec(m['tau_peak_nm'], 'Nm')} at t = {_vec(m['tau_peak_time_s'], 's', '.2f')}",
+        f"RMS tau: {_vec(m['tau_rms_nm'], 'Nm')}, total variation "
+        f"{_vec(m['tau_total_variation_nm'], 'Nm')}",
+        *_step_lines(m),
     ]
+
+
+def _step_lines(m: dict) -> list[str]:
+    """The step response of ``_metric_lines``: worst over the command's steps, per joint."""
+    if not m["step_flips"]:
+        return ["step response: n/a (the command has no step: sine or file)"]
+    settle = ", ".join(format(v, ".2f") if v is not None else "n/a" if o is None else "never"
+                       for v, o in zip(m["step_settling_s"], m["step_overshoot_pct"]))
+    return [f"step response (worst of {m['step_flips']} command steps): overshoot "
+            f"{_vec(m['step_overshoot_pct'], '%', '.3g')}, settling time "
+            f"({metrics.STEP_BAND:.0%} band) [{settle}] s"]
 
 
 def cmd_export(args) -> int:
@@ -374,22 +396,32 @@ def cmd_compare(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .plot import plot_run
+    check_output(args.output, ".png", "the figure", tuple(args.recording))
+    runs = [read_recording(path) for path in args.recording]
+    for data in runs:
+        data.require_steps("plot")
+    _write_plot(runs, args.output)
+    what = (f"figures 1-3 of {runs[0].path}" if len(runs) == 1 else
+            f"{len(runs)} runs overlaid ({', '.join(str(d.path) for d in runs)})")
+    unfinished = [(f"the run was {d.unfinished}" if len(runs) == 1 else
+                   f"{d.path}: the run was {d.unfinished}") for d in runs if d.unfinished]
+    print(f"{args.output}: {what}" + (f" ({'; '.join(unfinished)})" if unfinished else ""))
+    return EXIT_OK
 
-    check_output(args.output, ".png", "the figure", (args.recording,))
-    data = read_recording(args.recording)
-    data.require_steps("plot")
+
+def _write_plot(runs: list[RecordingData], out: Path, labels: list[str] | None = None) -> None:
+    """``plot.plot_runs`` with its failures as one-line ``RecordingError``."""
+    from .plot import plot_runs
+
     try:
-        name = _scenario_of(data).get("name")
-        plot_run(data, args.output, title=f"{name} ({data.path})")
+        plot_runs(runs, out, labels=labels)
     except ImportError as exc:
         raise RecordingError(str(exc)) from None
+    except RecordingError:
+        raise
     except (OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
-        raise RecordingError(f"{args.output}: cannot write the figure ({reason})") from None
-    print(f"{args.output}: figures 1-3 of {data.path}"
-          + (f" (the run was {data.unfinished})" if data.unfinished else ""))
-    return EXIT_OK
+        raise RecordingError(f"{out}: cannot write the figure ({reason})") from None
 
 
 _SWEEP_EXIT = """
@@ -521,6 +553,8 @@ def cmd_compare_controllers(args) -> int:
         raise ScenarioError(f"--controllers {args.controllers!r}: give each controller type "
                             f"once, separated by commas")
     out_dir = args.output or Path("runs")
+    figure = args.plot or default_output(out_dir, f"{base.name}_controllers", overrides, ".png")
+    check_output(figure, ".png", "the figure", (args.scenario,))
     own = base.to_dict()["controller"]
     shared = {key: own[key] for key in ("known", "model", "payload_body", "K", "Gamma",
                                         "qdot_hat0", "theta_hat0", "adaptation") if key in own}
@@ -545,7 +579,7 @@ def cmd_compare_controllers(args) -> int:
     for kind, scenario in scenarios:
         out = default_output(out_dir, f"{base.name}_{kind}", overrides, ".rrd")
         result = run(scenario, recording=out, overrides=overrides)
-        m = metrics.summarize(result.time, result.signals, args.after)
+        m = metrics.summarize(result.time, result.signals, args.after, scenario.reference)
         rows.append((kind, result, m, out))
     rows.sort(key=lambda r: max(r[2]["tracking_rms_rad"]) if r[1].outcome is Outcome.COMPLETED
               and None not in r[2]["tracking_rms_rad"] else math.inf)
@@ -559,6 +593,11 @@ def cmd_compare_controllers(args) -> int:
               f"{_pair(m['tracking_max_rad']):18s} {_num(m['theta_hat_final_kg'], '.4f'):14s} "
               f"{_pair(m['tau_peak_nm'], '.1f'):16s}")
     print("  recordings: " + ", ".join(str(r[3]) for r in rows))
+    if args.plot is None and importlib.util.find_spec("matplotlib") is None:
+        print("  overlay: not drawn (no matplotlib: pip install 'robobs[plot]', or give --plot)")
+    else:
+        _write_plot([read_recording(r[3]) for r in rows], figure, [r[0] for r in rows])
+        print(f"  overlay: {figure}")
     if any(k in ORACLES for k in kinds):
         print("  ORACLE: given the true velocity and payload; a bound, not a competitor")
     return EXIT_OK

@@ -2,6 +2,14 @@
 
 ``summarize`` gives the set that ``robobs inspect`` prints and ``--json`` emits; every key is
 documented in the README. All of them are recomputed from the per-step signals, never cached.
+
+Step response (``step_response``): the response of the TRUE angle ``truth/q`` to each jump of
+the command r(t) (the square's flips, and the jump at t = 0 from the filter's start q_d(0) to
+r(0) of a step or square command), measured against r itself, not the filtered reference q_d
+(F(s) of (44) is critically damped: q_d never overshoots, so q - q_d hides nothing of the
+filter and measures the tracking, while q against r is the step response a user asks for).
+Effort (``torque_rms``, ``torque_total_variation``): of the commanded torque ``control/tau``
+over the whole run.
 """
 
 from __future__ import annotations
@@ -12,6 +20,20 @@ import numpy as np
 
 #: theta_hat counts as settled inside this relative band around the true payload
 SETTLE_BAND = 0.02
+
+#: a joint's step response counts as settled inside this band around the command, relative to
+#: the command step |J| (the 2 % band)
+STEP_BAND = 0.02
+
+#: command types whose steps ``step_response`` measures (others, sine and file: null)
+STEP_COMMANDS = ("step", "square")
+
+#: the step-response and effort keys of ``summarize`` that the sweep CSV holds, and which of
+#: them have one value per joint
+SWEEP_KEYS = ("payload_true_kg", "step_flips", "step_overshoot_pct", "step_settling_s",
+              "tau_rms_nm", "tau_total_variation_nm")
+PER_JOINT_KEYS = frozenset({"step_overshoot_pct", "step_settling_s", "tau_rms_nm",
+                            "tau_total_variation_nm"})
 
 
 def _window(time: np.ndarray, after: float) -> np.ndarray:
@@ -43,6 +65,95 @@ def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):
     return tau[k, np.arange(tau.shape[1])], time[k]
 
 
+def torque_rms(signals: Mapping[str, np.ndarray]) -> np.ndarray:
+    """sqrt(mean_i tau_i^2) per joint of the commanded torque over every step (Nm)."""
+    return _rms(signals["control/tau"], slice(None))
+
+
+def torque_total_variation(signals: Mapping[str, np.ndarray]) -> np.ndarray:
+    """sum_i |tau_{i+1} - tau_i| per joint of the commanded torque over the run (Nm): how much
+    the controller moves its torque (chatter from noise, a jump at a flip), 0 for one step."""
+    tau = signals["control/tau"]
+    return np.abs(np.diff(tau, axis=0)).sum(axis=0)
+
+
+def command_jumps(time: np.ndarray, command: np.ndarray, start: np.ndarray):
+    """The command's steps: [(i, jump)] with i the step index where r changes and jump the
+    change r(t_i) - r(t_{i-1}) per joint, rad; the first is at i = 0 from ``start`` = q_d(0)
+    (the filter's rest state) to r(0), kept if some joint jumps."""
+    before = np.vstack([np.asarray(start, dtype=float)[None, :], command[:-1]])
+    jumps = command - before
+    return [(int(i), jumps[i]) for i in np.nonzero((jumps != 0).any(axis=1))[0]]
+
+
+def step_response(time: np.ndarray, signals: Mapping[str, np.ndarray], command: np.ndarray | None,
+                  band: float = STEP_BAND) -> dict:
+    """Overshoot and settling time of ``truth/q`` per joint, the worst over the command's steps.
+
+    For each step at t_k (``command_jumps``) with jump J = r(t_k) - r(t_k^-) of a joint (steps
+    where that joint's J = 0 do not count for it), over its segment t_k <= t < t_{k+1} (the next
+    step, or the end of the recording; the last step is left out if the recording holds fewer
+    samples after it than between the two steps before it: the run ended, or diverged, before
+    its segment did, e.g. the flip at t = 20 s that ends a 20 s run of the paper's square):
+
+    - overshoot = max(0, max_t sign(J) (q(t) - r(t_k))) / |J|, in percent;
+    - settling time = t_s - t_k, with t_s the first sample time from which
+      |q - r(t_k)| <= ``band`` |J| holds to the end of the segment; None if the last sample of
+      the segment is outside the band (it did not settle before the next step or the end).
+
+    Per joint: the largest overshoot, and the largest settling time (None if any step did not
+    settle) over the steps; None for a joint without a step. ``command`` is r at each sample,
+    shape (steps, joints); None (a sine or file command: no step to measure) gives None for
+    every joint and ``step_flips`` 0.
+    """
+    joints = signals["truth/q"].shape[1]
+    none = {"step_flips": 0, "step_overshoot_pct": [None] * joints,
+            "step_settling_s": [None] * joints}
+    if command is None or not len(time):
+        return none
+    q = signals["truth/q"]
+    steps = command_jumps(time, command, signals["reference/q"][0])
+    ends = [i for i, _ in steps[1:]] + [len(time)]
+    if len(steps) > 1 and ends[-1] - steps[-1][0] < steps[-1][0] - steps[-2][0]:
+        steps, ends = steps[:-1], ends[:-1]          # its segment cut short by the end
+    over: list[list[float]] = [[] for _ in range(joints)]
+    settle: list[list[float | None]] = [[] for _ in range(joints)]
+    for (i, jump), end in zip(steps, ends):
+        for j in np.nonzero(jump)[0]:
+            err = q[i:end, j] - command[i, j]
+            over[j].append(max(0.0, float(np.max(np.sign(jump[j]) * err))) / abs(jump[j]) * 100)
+            outside = ~(np.abs(err) <= band * abs(jump[j]))           # NaN: outside
+            if outside[-1]:
+                settle[j].append(None)
+            else:
+                last = np.nonzero(outside)[0]
+                first_in = i + (last[-1] + 1 if len(last) else 0)
+                settle[j].append(round(float(time[first_in] - time[i]), 9))
+    return {
+        "step_flips": len(steps),
+        "step_overshoot_pct": [_number(max(o)) if o else None for o in over],
+        "step_settling_s": [None if not s or None in s else max(s) for s in settle],
+    }
+
+
+def step_command(time: np.ndarray, reference: Mapping | None) -> np.ndarray | None:
+    """r at each of ``time`` for a step or square ``reference`` (the scenario's reference block
+    as plain data, ``Scenario.to_dict()["reference"]``, or the ``Reference`` itself), through
+    ``reference.command``; None for any other command type (sine, file) or no reference."""
+    from . import reference as ref
+    from .scenario import Reference
+
+    kind = reference.get("type") if isinstance(reference, Mapping) else getattr(reference,
+                                                                                "type", None)
+    if kind not in STEP_COMMANDS:
+        return None
+    spec = reference
+    if isinstance(reference, Mapping):
+        spec = Reference(**{k: tuple(v) if isinstance(v, list) else v
+                            for k, v in reference.items()})
+    return ref.command(spec, time)
+
+
 def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
     """First time from which |estimate - truth| <= band |truth| holds to the end, or None."""
     outside = ~(np.abs(estimate - truth) <= band * np.abs(truth))   # NaN: not settled
@@ -53,8 +164,11 @@ def settle_time(time, estimate, truth, band: float = SETTLE_BAND):
     return round(float(t), 9)            # t = i * Delta without its rounding noise
 
 
-def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0) -> dict:
-    """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README)."""
+def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0,
+              reference: Mapping | None = None) -> dict:
+    """The metrics of ``robobs inspect`` as plain data (JSON keys documented in the README);
+    ``reference``: the scenario's reference block (``step_command``), for the step response
+    (without it, or for a sine or file command, its keys are null)."""
     # the first unknown body (the payload by default; a recording without truth/theta has it)
     theta = signals["observer/theta_hat"][:, 0]
     true = signals.get("truth/theta", signals["truth/payload_mass"])[:, 0]
@@ -71,6 +185,9 @@ def summarize(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float 
         "qdot_hat_rms_error_rad_s": _list(velocity_estimate_rms(time, signals, after)),
         "tau_peak_nm": _list(peak),
         "tau_peak_time_s": _list(when),
+        "tau_rms_nm": _list(torque_rms(signals)),
+        "tau_total_variation_nm": _list(torque_total_variation(signals)),
+        **step_response(time, signals, step_command(time, reference)),
         **per_body(time, signals),
     }
 

@@ -1,21 +1,43 @@
-"""The paper's figures 1-3 from a recording, as one PNG (needs matplotlib, the ``plot`` extra).
+"""The paper's figures 1-3 from a recording, or several runs overlaid, as one PNG (needs
+matplotlib, the ``plot`` extra).
 
-Columns: link 1 (figure 1), link 2 (figure 2), ... one per joint: position q and reference
-q_d, true velocity and the observer's estimate, torque. Bottom row (figure 3): theta_hat
-against the true payload.
+One row per joint (link 1 is figure 1, link 2 figure 2, ...; the Panda has 7 rows), four
+panels a row: position (the true q, the measured, noisy q the controller received, the
+reference q_d), tracking error q - q_d, velocity (true and the observer's estimate) and
+torque (commanded, and applied where a limit cut it). Bottom row (figure 3): theta_hat of each
+unknown body against its true mass, with the projection bounds ``adaptation.theta_bounds``
+when projection is on. Events are vertical lines: a payload change (every panel) and the start
+of a joint's torque saturation (its row). The title says "diverged at t = ..." for a run that
+diverged. The legend is outside the axes, below them, so it never covers a curve.
+
+Overlaid runs (``figure`` with several recordings): one colour per run, labelled by its name
+and overrides; each panel holds exactly one line per run (the true q, the error, the true
+velocity, the commanded torque, each theta_hat), no reference or events.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-from .outputs import write_replacing
+import numpy as np
+from .outputs import RecordingError, write_replacing
 from .readback import RecordingData
 
+#: the panels of a joint's row: (y label, (path, label, colour, style) of a single run's
+#: curves); the first curve of each is the one an overlay draws per run
+PANELS = (
+    ("q (rad)", (("truth/q", "q (true)", "C0", "-"), ("sensor/q", "q (measured)", "C7", "-"),
+                 ("reference/q", "q_d", "k", "--"))),
+    ("q - q_d (rad)", (("error", "tracking error q - q_d", "C3", "-"),)),
+    ("qdot (rad/s)", (("truth/qdot", "qdot (true)", "C0", "-"),
+                      ("observer/qdot_hat", "qdot_hat (observer)", "C3", "--"))),
+    ("tau (Nm)", (("control/tau", "tau (commanded)", "C2", "-"),
+                  ("control/tau_applied", "tau (applied)", "k", ":"))),
+)
 
-def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) -> None:
-    """Draw the figures into ``out`` (its suffix names the format), written beside it and
-    renamed onto it when whole (``outputs.write_replacing``)."""
+
+def _pyplot():
     try:
         import matplotlib
     except ImportError:
@@ -23,41 +45,160 @@ def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t, s = data.time, data.signals
-    joints = s["truth/q"].shape[1]
-    fig = plt.figure(figsize=(max(11.0, 3.6 * joints), 11), layout="constrained")
-    grid = fig.add_gridspec(4, joints)
-    rows = [
-        ("q (rad)", [("truth/q", "q", "C0", "-"), ("reference/q", "q_d", "k", "--")]),
-        ("qdot (rad/s)", [("truth/qdot", "qdot (true)", "C0", "-"),
-                          ("observer/qdot_hat", "qdot_hat (observer)", "C3", "--")]),
-        ("tau (Nm)", [("control/tau", "tau (commanded)", "C2", "-"),
-                      ("control/tau_applied", "tau (applied)", "k", ":")]),
-    ]
-    for j in range(joints):
-        for r, (label, series) in enumerate(rows):
-            ax = fig.add_subplot(grid[r, j])
-            for path, name, color, style in series:
-                if path == "control/tau_applied" and (path not in s or
-                                                      (s[path] == s["control/tau"]).all()):
-                    continue                  # no torque limit reached: nothing to tell apart
-                ax.plot(t, s[path][:, j], style, color=color, lw=1.2, label=name)
-            ax.set_ylabel(label)
+    return plt
+
+
+def run_label(data: RecordingData) -> str:
+    """A run's name and its ``--set`` overrides, e.g. ``paper sensor.delay_steps=2``."""
+    name = data.scenario.get("name") or data.path.stem
+    overrides = json.loads(data.run_info.get("overrides") or "{}")
+    return " ".join([name, *(f"{k}={json.dumps(v)}" for k, v in overrides.items())])
+
+
+def title_of(data: RecordingData) -> str:
+    """``name (file)``, with ``diverged at t = ... s`` for a run that diverged."""
+    info = data.run_info
+    text = f"{data.scenario.get('name')} ({data.path})"
+    if info.get("outcome") == "diverged":
+        text += f": diverged at t = {info.get('diverged_at', 0):.2f} s ({info.get('reason')})"
+    return text
+
+
+def figure(runs: list[RecordingData], labels: list[str] | None = None, title: str | None = None):
+    """The matplotlib figure of one run (``runs`` of one) or of several overlaid."""
+    plt = _pyplot()
+    joints = runs[0].signals["truth/q"].shape[1]
+    for data in runs[1:]:
+        if data.signals["truth/q"].shape[1] != joints:
+            raise RecordingError(f"{data.path}: has {data.signals['truth/q'].shape[1]} joints, "
+                                 f"{runs[0].path} has {joints}: runs overlaid must have the same")
+    labels = labels or _distinct([run_label(d) for d in runs], runs)
+    fig = plt.figure(figsize=(16, 2.3 * (joints + 1) + 1.2), layout="constrained")
+    grid = fig.add_gridspec(joints + 1, len(PANELS))
+    axes = [[fig.add_subplot(grid[j, c]) for c in range(len(PANELS))] for j in range(joints)]
+    theta_ax = fig.add_subplot(grid[joints, :])
+    for j, row in enumerate(axes):
+        for c, (ylabel, curves) in enumerate(PANELS):
+            ax = row[c]
+            if len(runs) == 1:
+                _single(ax, runs[0], curves, j)
+            else:
+                path = curves[0][0]
+                for k, data in enumerate(runs):
+                    ax.plot(data.time, _signal(data, path)[:, j], color=f"C{k}", lw=1.1,
+                            label=labels[k])
+            ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
-            if r == 0:
-                ax.set_title(f"link {j + 1}")
-            ax.legend(loc="upper right", fontsize=8)
-    ax = fig.add_subplot(grid[3, :])
-    ax.plot(t, s["observer/theta_hat"][:, 0], color="C1", lw=1.5, label="theta_hat")
-    ax.plot(t, s["truth/payload_mass"][:, 0], "k--", lw=1.2, label="true payload m2")
-    ax.set_ylabel("payload (kg)")
-    ax.set_xlabel("time (s)")
-    ax.set_title("parameter estimate")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.suptitle(title or data.path.name)
+            if j == 0:
+                ax.set_title(ylabel.split(" (")[0])
+        row[0].annotate(f"link {j + 1}", (-0.32, 0.5), xycoords="axes fraction",
+                        rotation=90, va="center", fontsize=11)
+        if len(runs) == 1:
+            _events(row, runs[0], j)
+    _theta(theta_ax, runs, labels)
+    for ax in (*axes[-1], theta_ax):
+        ax.set_xlabel("time (s)")
+    _legend(fig, [*[ax for row in axes for ax in row], theta_ax])
+    fig.suptitle(title or (title_of(runs[0]) if len(runs) == 1 else
+                           "overlay: " + ", ".join(str(d.path.name) for d in runs)))
+    return fig
+
+
+def plot_runs(runs: list[RecordingData], out: str | Path, *, labels: list[str] | None = None,
+              title: str | None = None) -> None:
+    """Draw ``figure(runs)`` into ``out`` (its suffix names the format), written beside it and
+    renamed onto it when whole (``outputs.write_replacing``)."""
+    plt = _pyplot()
+    fig = figure(runs, labels, title)
     fmt = Path(out).suffix.lstrip(".").lower() or "png"
     try:
-        write_replacing(out, "the figure", lambda path: fig.savefig(path, dpi=110, format=fmt))
+        write_replacing(out, "the figure", lambda path: fig.savefig(path, dpi=100, format=fmt))
     finally:
         plt.close(fig)
+
+
+def plot_run(data: RecordingData, out: str | Path, *, title: str | None = None) -> None:
+    """The figures of one run into ``out`` (``plot_runs`` of one)."""
+    plot_runs([data], out, title=title)
+
+
+def _single(ax, data: RecordingData, curves, j: int) -> None:
+    s = data.signals
+    for path, name, color, style in curves:
+        if path == "control/tau_applied" and (s[path] == s["control/tau"]).all():
+            continue                      # no torque limit reached: nothing to tell apart
+        if path == "sensor/q" and (s[path] == s["truth/q"]).all():
+            continue                      # a perfect sensor: the same curve
+        ax.plot(data.time, _signal(data, path)[:, j], style, color=color,
+                lw=0.7 if path == "sensor/q" else 1.2, label=name,
+                zorder=1 if path == "sensor/q" else 2)
+
+
+def _signal(data: RecordingData, path: str) -> np.ndarray:
+    if path == "error":
+        return data.signals["truth/q"] - data.signals["reference/q"]
+    return data.signals[path]
+
+
+def _events(row, data: RecordingData, j: int) -> None:
+    """Payload changes (every panel) and the starts of joint j's torque saturation."""
+    s, t = data.signals, data.time
+    theta = s["truth/theta"]
+    changes = t[1:][(theta[1:] != theta[:-1]).any(axis=1)]
+    cut = s["control/tau_applied"][:, j] != s["control/tau"][:, j]
+    starts = t[np.nonzero(cut & ~np.r_[False, cut[:-1]])[0]]
+    for ax in row:
+        for x in changes:
+            ax.axvline(x, color="C4", ls="--", lw=1.0, label="payload change")
+        for x in starts:
+            ax.axvline(x, color="C3", ls=":", lw=0.9, label="torque saturation starts")
+
+
+def _theta(ax, runs: list[RecordingData], labels: list[str]) -> None:
+    bodies = runs[0].signals["observer/theta_hat"].shape[1]
+    for k, data in enumerate(runs):
+        s = data.signals
+        for b in range(s["observer/theta_hat"].shape[1]):
+            name = "theta_hat" + (f"[{b}]" if bodies > 1 else "")
+            ax.plot(data.time, s["observer/theta_hat"][:, b],
+                    color=f"C{(1 + b) if len(runs) == 1 else k}", lw=1.4,
+                    label=name if len(runs) == 1 else f"{labels[k]}: {name}")
+    if len(runs) == 1:
+        data = runs[0]
+        true = data.signals["truth/theta"]
+        for b in range(true.shape[1]):
+            ax.plot(data.time, true[:, b], "k--", lw=1.1,
+                    label="true mass" + (f"[{b}]" if true.shape[1] > 1 else ""))
+        for lo, hi in theta_bounds(data):
+            for v in (lo, hi):
+                ax.axhline(v, color="C5", ls="-.", lw=1.0, label="theta_hat bounds (projection)")
+    ax.set_ylabel("theta (kg)")
+    ax.set_title("parameter estimate")
+    ax.grid(alpha=0.3)
+
+
+def theta_bounds(data: RecordingData) -> list[tuple[float, float]]:
+    """The [lo, hi] of each unknown body when projection is on (``adaptation.theta_bounds``
+    of the recorded scenario), else []."""
+    adaptation = (data.scenario.get("controller") or {}).get("adaptation") or {}
+    bounds = adaptation.get("theta_bounds")
+    if not bounds:
+        return []
+    pairs = bounds if isinstance(bounds[0], (list, tuple)) else [bounds]
+    return [(float(lo), float(hi)) for lo, hi in pairs]
+
+
+def _legend(fig, axes) -> None:
+    """One legend for the figure, below the axes (never over a curve), each label once."""
+    seen = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(label, handle)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center",
+               ncols=min(len(seen), 5), fontsize=9)
+
+
+def _distinct(labels: list[str], runs: list[RecordingData]) -> list[str]:
+    """``labels``, with the file name added to those that two runs share."""
+    return [f"{lab} ({d.path.name})" if labels.count(lab) > 1 else lab
+            for lab, d in zip(labels, runs)]

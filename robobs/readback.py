@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import yaml
 
 from .outputs import being_written, partial_path
 from .recording import SIGNALS, RecordingError
@@ -42,6 +43,11 @@ class RecordingData:
 
     def __getitem__(self, path: str) -> np.ndarray:
         return self.signals[path]
+
+    @property
+    def scenario(self) -> dict:
+        """The resolved scenario the recording holds, as plain data."""
+        return yaml.safe_load(self.properties["scenario"].get("yaml", "")) or {}
 
     @property
     def run_info(self) -> dict:

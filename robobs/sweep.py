@@ -350,8 +350,9 @@ def _row(job: Job, result) -> dict:
     row = {**_head(job), "outcome": result.outcome.value, "diverged_at_s": result.diverged_at,
            "reason": result.reason or None, "wall_s": round(result.wall_time, 4)}
     if result.outcome.value == "completed":
-        summary = metrics.summarize(result.time, result.signals)
-        for key in METRIC_COLUMNS:
+        summary = metrics.summarize(result.time, result.signals,
+                                    reference=result.scenario.reference)
+        for key in METRIC_COLUMNS + metrics.SWEEP_KEYS:
             value = summary[key]
             if isinstance(value, list):
                 row.update({f"{key}[{j}]": v for j, v in enumerate(value)})
@@ -370,8 +371,9 @@ def columns(sweep_axes: list[str], joints: int = JOINTS) -> list[str]:
     per_joint = {"tracking_rms_rad", "tracking_max_rad", "qdot_hat_rms_error_rad_s",
                  "tau_peak_nm", "tau_peak_time_s"}
     cols = ["run", *sweep_axes, "outcome", "diverged_at_s", "reason", "wall_s"]
-    for key in METRIC_COLUMNS:
-        cols += [f"{key}[{j}]" for j in range(joints)] if key in per_joint else [key]
+    for key in METRIC_COLUMNS + metrics.SWEEP_KEYS:
+        cols += ([f"{key}[{j}]" for j in range(joints)] if key in per_joint | metrics.PER_JOINT_KEYS
+                 else [key])
     return cols
 
 
