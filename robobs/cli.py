@@ -5,6 +5,7 @@
   robobs export RUN.rrd -o OUT.csv
   robobs compare A.rrd B.rrd [--json] [--after S]
   robobs plot RUN.rrd [MORE.rrd ...] -o FIG.png
+  robobs show RUN.rrd
   robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR] [--set k=v ...]
   robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
                [--range LO HI] [--tol T] [--set k=v ...]
@@ -99,6 +100,9 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
     from .sweep import BOUNDARY_METRICS, FILE_FORMAT
 
+    sh = sub.add_parser("show", help="the resolved scenario of a recording as YAML, to save "
+                                     "and re-run; warns when an MJCF file it used has changed")
+    sh.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
     w = sub.add_parser("sweep", help="many runs over axes of fields, in parallel; or a "
                                      "boundary search on one field",
                        description="Run a sweep file: one CSV row per run (its axis values,"
@@ -424,6 +428,16 @@ def _write_plot(runs: list[RecordingData], out: Path, labels: list[str] | None =
         raise RecordingError(f"{out}: cannot write the figure ({reason})") from None
 
 
+def cmd_show(args) -> int:
+    from . import show
+
+    data = read_recording(args.recording)
+    print(show.scenario_text(data), end="")
+    for line in show.warnings(data):
+        print(f"robobs: warning: {line}", file=sys.stderr)
+    return EXIT_OK
+
+
 _SWEEP_EXIT = """
 Exit status: 0 every run completed or diverged (a divergence is a result); 1 some run ended
 as `error` or `invalid` (every row is still written; see its reason), or no boundary lies in
@@ -696,7 +710,8 @@ def _command(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     commands = {"run": cmd_run, "inspect": cmd_inspect, "export": cmd_export,
                 "compare": cmd_compare, "plot": cmd_plot, "sweep": cmd_sweep,
-                "compare-controllers": cmd_compare_controllers, "check": cmd_check}
+                "compare-controllers": cmd_compare_controllers, "check": cmd_check,
+                "show": cmd_show}
     try:
         return commands[args.command](args)
     except (ScenarioError, RecordingError) as exc:

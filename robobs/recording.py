@@ -29,7 +29,8 @@ p is the number of unknown bodies (``controller.unknown_bodies``; 1 by default, 
 
 ``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
-timesteps, seed, the ``--set`` overrides as JSON, outcome; ``diverged_at`` only for a run that
+timesteps, seed, the ``--set`` overrides as JSON, ``mjcf_sha256``: {path: sha256} of every MJCF
+file the run used as JSON (``provenance``), outcome; ``diverged_at`` only for a run that
 diverged). The default layout (``blueprint``) is embedded in the file. Times are whole
 nanoseconds (``step_times``).
 
@@ -44,14 +45,17 @@ each flushed to the file, so a run that is killed leaves a file readable up to i
 
 from __future__ import annotations
 
+import json
 import time as _clock
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import yaml
 
 from .blueprint import default_blueprint, series_style
 from .outputs import PartialFile, RecordingError  # noqa: F401  (its home until now)
+from .provenance import file_hashes
 from .world import ArmScene
 
 #: (path, width) of every per-step signal; width None means one value per joint.
@@ -75,6 +79,8 @@ CHUNK_STEPS = 100
 CHUNK_SECONDS = 0.25
 
 APPLICATION_ID = "robobs"
+
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)     # libyaml when installed: faster
 
 
 def step_times(steps: int, dt: float) -> np.ndarray:
@@ -110,7 +116,9 @@ class Recorder:
         self._rec.save(self.partial, default_blueprint=default_blueprint(joints, unknown_bodies))
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
-        self._run_info = dict(run_info)
+        # sha256 of every MJCF file the run used, as one JSON string (``robobs show`` checks it)
+        self._run_info = {**run_info, "mjcf_sha256": json.dumps(
+            file_hashes(yaml.load(scenario_yaml, Loader=_LOADER) or {}))}
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in SIGNALS:
             self._rec.log(path_, series_style(path_, joints, width, unknown_bodies), static=True)

@@ -1,0 +1,101 @@
+"""robobs show: the recorded scenario as YAML that re-runs to the same numbers, and the sha256
+of every MJCF file the run used, with a warning per file changed or missing since."""
+
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from robobs import provenance
+from robobs.readback import read_recording
+
+from conftest import PAPER, ROOT
+
+MODEL = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "robobs.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=600)
+
+
+def _same_numbers(a, b):
+    ra, rb = read_recording(a), read_recording(b)
+    assert len(ra.step) == len(rb.step) > 1
+    assert np.array_equal(ra.time, rb.time)
+    for path, values in ra.signals.items():
+        assert np.array_equal(values, rb.signals[path]), path
+
+
+@pytest.mark.parametrize("base, sets", [
+    (PAPER, ["duration=2", "sensor.noise_std=0.002", "sensor.delay_steps=2", "seed=7",
+             "plant.torque_limit=[60, 60]", "controller.adaptation.theta_bounds=[0.5, 4]"]),
+    (ROOT / "scenarios" / "panda.yaml", ["duration=0.5"]),
+])
+def test_the_shown_scenario_reruns_to_the_same_numbers(tmp_path, base, sets):
+    run = _cli("run", str(base), "-o", "a.rrd", *[x for s in sets for x in ("--set", s)],
+               cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    shown = _cli("show", "a.rrd", cwd=tmp_path)
+    assert shown.returncode == 0 and shown.stderr == ""
+    assert shown.stdout.startswith("# the resolved scenario of a.rrd")
+    if len(sets) > 1:
+        assert "--set sensor.delay_steps=2" in shown.stdout.splitlines()[1]
+    (tmp_path / "again.yaml").write_text(shown.stdout)
+    again = _cli("run", "again.yaml", "-o", "b.rrd", cwd=tmp_path)       # no --set
+    assert again.returncode == 0, again.stderr
+    _same_numbers(tmp_path / "a.rrd", tmp_path / "b.rrd")
+
+
+def test_the_recording_keeps_the_sha256_of_its_mjcf(tmp_path):
+    assert _cli("run", str(PAPER), "-o", "a.rrd", "--set", "duration=0.1",
+                cwd=tmp_path).returncode == 0
+    info = read_recording(tmp_path / "a.rrd").run_info
+    assert json.loads(info["mjcf_sha256"]) == {
+        str(MODEL): hashlib.sha256(MODEL.read_bytes()).hexdigest()}
+
+
+def test_show_warns_once_per_file_changed_or_missing(tmp_path):
+    model = tmp_path / "arm" / "two_link_arm.xml"
+    model.parent.mkdir()
+    shutil.copy(MODEL, model)
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(PAPER.read_text().replace("../mjcf/two_link_arm/two_link_arm.xml",
+                                                  str(model)))
+    assert _cli("run", "s.yaml", "-o", "a.rrd", "--set", "duration=0.1",
+                cwd=tmp_path).returncode == 0
+    before = hashlib.sha256(model.read_bytes()).hexdigest()
+    model.write_text(model.read_text() + "<!-- edited -->\n")
+    now = hashlib.sha256(model.read_bytes()).hexdigest()
+    shown = _cli("show", "a.rrd", cwd=tmp_path)
+    assert shown.returncode == 0 and "name: paper" in shown.stdout
+    assert shown.stderr == (f"robobs: warning: {model}: changed since the run (sha256 "
+                            f"{before[:12]}... then, {now[:12]}... now): a re-run may not give "
+                            f"the same numbers\n")
+    model.unlink()
+    shown = _cli("show", "a.rrd", cwd=tmp_path)
+    assert shown.stderr == (f"robobs: warning: {model}: missing or unreadable now (the run "
+                            f"used it)\n")
+
+
+def test_mjcf_files_follow_includes_once(tmp_path):
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "main.xml").write_text('<mujoco><include file="parts/a.xml"/>'
+                                       '<include file="parts/a.xml"/></mujoco>')
+    (tmp_path / "parts" / "a.xml").write_text('<mujoco><include file="b.xml"/></mujoco>')
+    (tmp_path / "parts" / "b.xml").write_text("<mujoco/>")
+    files = provenance.mjcf_files({"plant": {"model": str(tmp_path / "main.xml")},
+                                   "controller": {"model": str(tmp_path / "main.xml")}})
+    assert files == [tmp_path / "main.xml", tmp_path / "parts" / "a.xml",
+                     tmp_path / "parts" / "b.xml"]
+
+
+def test_show_of_a_file_that_is_not_a_recording(tmp_path):
+    (tmp_path / "x.rrd").write_text("not a recording")
+    out = _cli("show", "x.rrd", cwd=tmp_path)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.startswith("robobs: error: x.rrd: ") and out.stderr.count("\n") == 1
