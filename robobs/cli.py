@@ -569,6 +569,8 @@ def cmd_compare_controllers(args) -> int:
     out_dir = args.output or Path("runs")
     figure = args.plot or default_output(out_dir, f"{base.name}_controllers", overrides, ".png")
     check_output(figure, ".png", "the figure", (args.scenario,))
+    if args.plot is not None and importlib.util.find_spec("matplotlib") is None:
+        raise RecordingError(f"--plot {args.plot}: needs matplotlib: pip install 'robobs[plot]'")
     own = base.to_dict()["controller"]
     shared = {key: own[key] for key in ("known", "model", "payload_body", "K", "Gamma",
                                         "qdot_hat0", "theta_hat0", "adaptation") if key in own}

@@ -12,7 +12,8 @@ diverged. The legend is outside the axes, below them, so it never covers a curve
 
 Overlaid runs (``figure`` with several recordings): one colour per run, labelled by its name
 and overrides; each panel holds exactly one line per run (the true q, the error, the true
-velocity, the commanded torque, each theta_hat), no reference or events.
+velocity, the commanded torque, theta_hat: one line per unknown body, the first labelled as
+the run), no reference or events.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
     _theta(theta_ax, runs, labels)
     for ax in (*axes[-1], theta_ax):
         ax.set_xlabel("time (s)")
-    _legend(fig, [*[ax for row in axes for ax in row], theta_ax])
+    _legend(fig, [*[ax for row in axes for ax in row], theta_ax], 5 if len(runs) == 1 else 1)
     fig.suptitle(title or (title_of(runs[0]) if len(runs) == 1 else
                            "overlay: " + ", ".join(str(d.path.name) for d in runs)))
     return fig
@@ -160,9 +161,11 @@ def _theta(ax, runs: list[RecordingData], labels: list[str]) -> None:
         s = data.signals
         for b in range(s["observer/theta_hat"].shape[1]):
             name = "theta_hat" + (f"[{b}]" if bodies > 1 else "")
+            if len(runs) > 1:             # the run's label: one legend entry per run
+                name = labels[k] if b == 0 else f"{labels[k]}: {name}"
             ax.plot(data.time, s["observer/theta_hat"][:, b],
                     color=f"C{(1 + b) if len(runs) == 1 else k}", lw=1.4,
-                    label=name if len(runs) == 1 else f"{labels[k]}: {name}")
+                    ls=("-", "--", ":", "-.")[b % 4] if len(runs) > 1 else "-", label=name)
     if len(runs) == 1:
         data = runs[0]
         true = data.signals["truth/theta"]
@@ -188,14 +191,15 @@ def theta_bounds(data: RecordingData) -> list[tuple[float, float]]:
     return [(float(lo), float(hi)) for lo, hi in pairs]
 
 
-def _legend(fig, axes) -> None:
-    """One legend for the figure, below the axes (never over a curve), each label once."""
+def _legend(fig, axes, columns: int) -> None:
+    """One legend for the figure, below the axes (never over a curve), each label once, in
+    at most ``columns`` columns (an overlay: one run a line, its label may be long)."""
     seen = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             seen.setdefault(label, handle)
     fig.legend(list(seen.values()), list(seen), loc="outside lower center",
-               ncols=min(len(seen), 5), fontsize=9)
+               ncols=min(len(seen), columns), fontsize=9)
 
 
 def _distinct(labels: list[str], runs: list[RecordingData]) -> list[str]:

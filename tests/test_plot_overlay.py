@@ -91,9 +91,8 @@ def test_an_overlay_has_one_line_per_run_per_panel(tmp_path, busy_run):
                          'sensor.delay_steps=1')
     assert len(set(labels)) == 3
     assert len(fig.axes) == 2 * 4 + 1
-    for ax in fig.axes[:-1]:
+    for ax in fig.axes:
         assert _labels(ax) == labels
-    assert _labels(fig.axes[-1]) == [f"{lab}: theta_hat" for lab in labels]
     colours = [ln.get_color() for ln in fig.axes[0].get_lines()]
     assert len(set(colours)) == 3
     assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
