@@ -77,7 +77,7 @@ def torque_total_variation(signals: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.abs(np.diff(tau, axis=0)).sum(axis=0)
 
 
-def command_jumps(time: np.ndarray, command: np.ndarray, start: np.ndarray):
+def command_jumps(command: np.ndarray, start: np.ndarray) -> list[tuple[int, np.ndarray]]:
     """The command's steps: [(i, jump)] with i the step index where r changes and jump the
     change r(t_i) - r(t_{i-1}) per joint, rad; the first is at i = 0 from ``start`` = q_d(0)
     (the filter's rest state) to r(0), kept if some joint jumps."""
@@ -112,7 +112,7 @@ def step_response(time: np.ndarray, signals: Mapping[str, np.ndarray], command: 
     if command is None or not len(time):
         return none
     q = signals["truth/q"]
-    steps = command_jumps(time, command, signals["reference/q"][0])
+    steps = command_jumps(command, signals["reference/q"][0])
     ends = [i for i, _ in steps[1:]] + [len(time)]
     if len(steps) > 1 and ends[-1] - steps[-1][0] < steps[-1][0] - steps[-2][0]:
         steps, ends = steps[:-1], ends[:-1]          # its segment cut short by the end

@@ -6,8 +6,8 @@ panels a row: position (the true q, the measured, noisy q the controller receive
 reference q_d), tracking error q - q_d, velocity (true and the observer's estimate) and
 torque (commanded, and applied where a limit cut it). Bottom row (figure 3): theta_hat of each
 unknown body against its true mass, with the projection bounds ``adaptation.theta_bounds``
-when projection is on. Events are vertical lines: a payload change (every panel) and the start
-of a joint's torque saturation (its row). The title says "diverged at t = ..." for a run that
+when projection is on. Events: a payload change is a vertical line in every panel, the
+stretches where a joint's torque is saturated are shaded in its row. The title says "diverged at t = ..." for a run that
 diverged. The legend is outside the axes, below them, so it never covers a curve.
 
 Overlaid runs (``figure`` with several recordings): one colour per run, labelled by its name
@@ -142,17 +142,36 @@ def _signal(data: RecordingData, path: str) -> np.ndarray:
 
 
 def _events(row, data: RecordingData, j: int) -> None:
-    """Payload changes (every panel) and the starts of joint j's torque saturation."""
-    s, t = data.signals, data.time
-    theta = s["truth/theta"]
-    changes = t[1:][(theta[1:] != theta[:-1]).any(axis=1)]
-    cut = s["control/tau_applied"][:, j] != s["control/tau"][:, j]
-    starts = t[np.nonzero(cut & ~np.r_[False, cut[:-1]])[0]]
+    """Payload changes (vertical lines in every panel) and where joint j's torque is saturated
+    (shaded; stretches less than ``SATURATION_GAP`` steps apart drawn as one)."""
+    changes = payload_changes(data)
     for ax in row:
         for x in changes:
             ax.axvline(x, color="C4", ls="--", lw=1.0, label="payload change")
-        for x in starts:
-            ax.axvline(x, color="C3", ls=":", lw=0.9, label="torque saturation starts")
+        for lo, hi in saturated_spans(data, j):
+            ax.axvspan(lo, hi, color="C3", alpha=0.15, lw=0, label="torque saturated")
+
+
+#: control steps between two saturated stretches of a joint below which they are shaded as one
+SATURATION_GAP = 10
+
+
+def payload_changes(data: RecordingData) -> list[float]:
+    """s, the times at which some unknown body's true mass changes."""
+    theta = data.signals["truth/theta"]
+    return [float(x) for x in data.time[1:][(theta[1:] != theta[:-1]).any(axis=1)]]
+
+
+def saturated_spans(data: RecordingData, j: int) -> list[tuple[float, float]]:
+    """(first, last) time of each stretch where joint j's applied torque is not the
+    commanded one (a torque limit cut it)."""
+    s, t = data.signals, data.time
+    steps = np.nonzero(s["control/tau_applied"][:, j] != s["control/tau"][:, j])[0]
+    if not len(steps):
+        return []
+    breaks = np.nonzero(np.diff(steps) > SATURATION_GAP)[0]
+    firsts, lasts = np.r_[steps[0], steps[breaks + 1]], np.r_[steps[breaks], steps[-1]]
+    return [(float(t[a]), float(t[b])) for a, b in zip(firsts, lasts)]
 
 
 def _theta(ax, runs: list[RecordingData], labels: list[str]) -> None:
@@ -172,6 +191,8 @@ def _theta(ax, runs: list[RecordingData], labels: list[str]) -> None:
         for b in range(true.shape[1]):
             ax.plot(data.time, true[:, b], "k--", lw=1.1,
                     label="true mass" + (f"[{b}]" if true.shape[1] > 1 else ""))
+        for x in payload_changes(data):
+            ax.axvline(x, color="C4", ls="--", lw=1.0, label="payload change")
         for lo, hi in theta_bounds(data):
             for v in (lo, hi):
                 ax.axhline(v, color="C5", ls="-.", lw=1.0, label="theta_hat bounds (projection)")

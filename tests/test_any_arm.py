@@ -316,7 +316,7 @@ def test_the_scene_draws_boxes_cylinders_and_ellipsoids(tmp_path):
                                [[0.1, 0.2, 0.3]], rtol=1e-6)
 
 
-def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
+def test_the_plot_has_a_row_per_joint(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import matplotlib.figure
 
@@ -328,8 +328,10 @@ def test_the_plot_has_a_column_per_joint(tmp_path, monkeypatch):
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
                         lambda self, path, **kw: (figures.append(self), open(path, "wb").close()))
     plot_run(robobs.read_recording(out), tmp_path / "r.png")
-    titles = [ax.get_title() for ax in figures[0].axes]
-    assert titles.count("link 3") == 1 and len(titles) == 3 * 3 + 1
+    axes = figures[0].axes
+    names = [t.get_text() for ax in axes for t in ax.texts]
+    assert names == ["link 1", "link 2", "link 3"] and len(axes) == 3 * 4 + 1
+    assert {ax.get_subplotspec().rowspan.start for ax in axes} == {0, 1, 2, 3}
 
 
 def test_a_controller_model_that_does_not_match_the_plant_is_refused_in_one_line(tmp_path):

@@ -58,7 +58,12 @@ def test_one_run_has_every_panel_and_its_legend_outside_the_axes(busy_run):
     assert _labels(qdot).count("payload change") == 1    # one change, at t = 6 s
     change = [ln for ln in qdot.get_lines() if ln.get_label() == "payload change"][0]
     assert change.get_xdata()[0] == pytest.approx(6.0)
-    assert "torque saturation starts" in _labels(tau) and "tau (applied)" in _labels(tau)
+    assert "tau (applied)" in _labels(tau)
+    spans = [p for p in tau.patches if p.get_label() == "torque saturated"]
+    cut = s["control/tau_applied"][:, 0] != s["control/tau"][:, 0]
+    first = busy_run.time[cut.argmax()]
+    assert spans and min(p.get_x() for p in spans) == pytest.approx(first)
+    assert plot.saturated_spans(busy_run, 0)[0][0] == first
     theta = fig.axes[-1]
     bounds = sorted(ln.get_ydata()[0] for ln in theta.get_lines()
                     if ln.get_label() == "theta_hat bounds (projection)")
