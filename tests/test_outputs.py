@@ -194,7 +194,8 @@ def test_a_run_with_overrides_gets_its_own_default_recording(tmp_path, monkeypat
 def test_compare_controllers_names_its_recordings_after_the_overrides(tmp_path, capsys):
     assert robobs.cli.main(["compare-controllers", str(PAPER), "--controllers", "pd_gravity",
                             "--set", "duration=0.2", "-o", str(tmp_path)]) == 0
-    assert [p.name for p in tmp_path.iterdir()] == ["paper_pd_gravity@duration=0.2.rrd"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [     # the overlay beside them
+        "paper_controllers@duration=0.2.png", "paper_pd_gravity@duration=0.2.rrd"]
 
 
 def test_default_names_are_safe_bounded_deterministic_and_distinct(tmp_path):
