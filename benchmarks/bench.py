@@ -8,10 +8,15 @@
 loop:  the paper scenario (20 s) in one process, median of --repeat runs: raw MuJoCo physics
        alone (same model, integrator and substeps, the run's torques replayed with mj_step),
        the full loop without recording, the full loop with recording; ratios loop/physics.
+       The same for the Panda scenario (without recording), and a 200 s paper run with
+       recording against the same run without.
 cli:   the whole `robobs run scenarios/paper.yaml` process against a bare
        `python -c "import mujoco, numpy, rerun, yaml"`, in alternating runs; the ratio.
 sweep: runs per second of a sweep of --runs paper-scenario runs without recordings, at 1 and
-       2 workers (lockstep batches, see robobs.lockstep), and at 2 workers one run at a time.
+       2 workers (lockstep batches, see robobs.lockstep), and at 2 workers one run at a time,
+       against the raw floor of issue 11: one mujoco.batch.Batch with nthread=2 stepping the
+       same runs with a held control (ratios sweep/floor); the same sweep with the controller
+       whose model is MuJoCo's (controller.known removed) at 2 workers.
 Each reports the trajectory error against the scipy reference integration of eq. (38)
 (robobs.ode_plant), so a speed-up that costs accuracy shows at once.
 
@@ -41,6 +46,7 @@ from robobs.plant import MujocoPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.yaml"
+PANDA = ROOT / "scenarios" / "panda.yaml"
 #: the benchmarks keep the physics fixed (the shipped scenario chooses its substeps, auto), so
 #: their ratios stay comparable with earlier measurements
 FIXED = {"physics_substeps": 2}
@@ -64,31 +70,48 @@ def reference_error(result) -> dict:
                                                      - ref["observer/theta_hat"])))}
 
 
-def bench_loop(repeat: int) -> dict:
-    scenario = robobs.load_scenario(PAPER, FIXED)
-    result = robobs.run(scenario)
-    torques = [tuple(t) for t in result["control/tau"][:-1].tolist()]
-
+def _physics_s(scenario, result, repeat: int) -> float:
+    """Raw MuJoCo physics of ``result``'s run: its torques replayed with mj_step, median."""
+    torques = result["control/tau"][:-1].tolist()
     plants = [MujocoPlant(scenario) for _ in range(repeat)]   # built outside the timing
 
     def physics():
         plant = plants.pop()               # same model, integrator, timestep, substeps
         m, d, n = plant.model, plant.data, plant.substeps
+        ctrl = d.ctrl
         for tau in torques:
-            d.ctrl[0], d.ctrl[1] = tau
+            ctrl[:] = tau
             mujoco.mj_step(m, d, n)
 
+    return _median_time(physics, repeat)
+
+
+def bench_loop(repeat: int) -> dict:
+    scenario = robobs.load_scenario(PAPER, FIXED)
+    result = robobs.run(scenario)
+    panda = robobs.load_scenario(PANDA, FIXED)
+    panda_result = robobs.run(panda)
+    long = robobs.load_scenario(PAPER, {**FIXED, "duration": 200.0})
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "paper.rrd"
-        physics_s = _median_time(physics, repeat)
+        physics_s = _physics_s(scenario, result, repeat)
         loop_s = _median_time(lambda: robobs.run(scenario), repeat)
         loop_recording_s = _median_time(lambda: robobs.run(scenario, recording=out), repeat)
+        panda_physics_s = _physics_s(panda, panda_result, repeat)
+        panda_loop_s = _median_time(lambda: robobs.run(panda), repeat)
+        long_repeat = max(1, repeat // 2)
+        long_s = _median_time(lambda: robobs.run(long), long_repeat)
+        long_recording_s = _median_time(lambda: robobs.run(long, recording=out), long_repeat)
     return {"benchmark": "loop", "scenario": str(PAPER.relative_to(ROOT)), "repeat": repeat,
             "steps": scenario.steps, "integrator": MujocoPlant(scenario).integrator,
             "physics_substeps": scenario.physics_substeps,
             "physics_s": physics_s, "loop_s": loop_s, "loop_recording_s": loop_recording_s,
             "loop_over_physics": loop_s / physics_s,
             "loop_recording_over_physics": loop_recording_s / physics_s,
+            "panda_physics_s": panda_physics_s, "panda_loop_s": panda_loop_s,
+            "panda_loop_over_physics": panda_loop_s / panda_physics_s,
+            "paper_200s_s": long_s, "paper_200s_recording_s": long_recording_s,
+            "paper_200s_recording_over_without": long_recording_s / long_s,
             **reference_error(result)}
 
 
@@ -113,10 +136,34 @@ def bench_cli(repeat: int) -> dict:
             "max_q_err": float(np.max(np.abs(data["truth/q"] - ref["truth/q"])))}
 
 
+def physics_floor(runs: int) -> float:
+    """Runs per second of raw batched MuJoCo physics for ``runs`` paper runs: one
+    ``mujoco.batch.Batch`` with nthread=2 stepping them, a control held (the floor of issue 11)."""
+    from mujoco import batch
+
+    scenario = robobs.load_scenario(PAPER, FIXED)
+    plant = MujocoPlant(scenario)
+    b = batch.Batch(plant.model, nsim=runs, nthread=2)
+    b.bind("qpos")[:] = plant.data.qpos
+    b.bind("qvel")[:] = plant.data.qvel
+    b.bind("ctrl")[:] = robobs.run(scenario)["control/tau"][0]
+    start = time.perf_counter()
+    for _ in range(scenario.steps - 1):
+        b.step(nstep=plant.substeps)
+    return runs / (time.perf_counter() - start)
+
+
+def _sweep_runs_per_s(spec, path: Path, workers: int, runs: int) -> tuple[float, list]:
+    start = time.perf_counter()
+    rows = sw.run_sweep(spec, path, workers)
+    return runs / (time.perf_counter() - start), rows
+
+
 def bench_sweep(runs: int) -> dict:
     spec = sw.Sweep(PAPER, PAPER, FIXED, "grid", {"seed": list(range(runs))}, name="bench")
     out: dict = {"benchmark": "sweep", "runs": runs}
     single = sw.run_job(sw.Job(0, str(PAPER), FIXED, {"seed": 0}))   # runner.run, one run
+    floor = out["floor_runs_per_s"] = physics_floor(runs)
     with tempfile.TemporaryDirectory() as tmp:
         for workers, lockstep in ((1, True), (2, True), (2, False)):
             label = f"{workers}_workers" + ("" if lockstep else "_one_by_one")
@@ -124,17 +171,22 @@ def bench_sweep(runs: int) -> dict:
             sw.BATCH = saved if lockstep else 1          # batches of one: no lockstep
             try:
                 out[f"batches_{label}"] = len(sw._batches(list(range(runs)), workers))
-                start = time.perf_counter()
-                rows = sw.run_sweep(spec, Path(tmp) / f"{label}.csv", workers)
-                elapsed = time.perf_counter() - start
+                rate, rows = _sweep_runs_per_s(spec, Path(tmp) / f"{label}.csv", workers, runs)
             finally:
                 sw.BATCH = saved
-            out[f"runs_per_s_{label}"] = runs / elapsed
+            out[f"runs_per_s_{label}"] = rate
+            out[f"over_floor_{label}"] = rate / floor
             # every run is the paper scenario (no noise: the seed changes nothing): each row's
             # metrics must equal the single run's, bit for bit
             same = all(r.get(k) == single.get(k) for r in rows for k in single
                        if k not in ("run", "seed", "wall_s"))
             out[f"rows_equal_single_run_{label}"] = same
+        model = {**FIXED, "controller.known": None}     # the controller's model from MuJoCo
+        spec = sw.Sweep(PAPER, PAPER, model, "grid", {"seed": list(range(runs))}, name="model")
+        rate, rows = _sweep_runs_per_s(spec, Path(tmp) / "model.csv", 2, runs)
+        out["model_controller_runs_per_s_2_workers"] = rate
+        out["model_controller_over_floor_2_workers"] = rate / floor
+        out["model_controller_outcomes"] = sorted({r["outcome"] for r in rows})
     result = robobs.run(robobs.load_scenario(PAPER, FIXED))
     out.update(reference_error(result))
     return out

@@ -368,3 +368,141 @@ class MujocoPlant:
                 info = int(self.data.warning[int(fired[0])].lastinfo)
                 text = mujoco.mju_warningText(fired[0], info).rstrip(".")
                 raise PlantError(f"{_FATAL_WARNINGS[fired[0]]} ({text})")
+
+
+class Plants:
+    """The plants of a batch of runs, stepped one by one: the loop's physics for what one
+    ``Batch`` cannot take (``physics_substeps: auto``, whose error control is the plant's; a
+    replaced plant such as ``ode_plant.ODEPlant``; runs of different models; a single run).
+
+    ``q``, ``qdot``: (runs, joints) ground truth now, for the log and the divergence check only;
+    ``measure()``: (runs, joints) what the position sensors see; ``step(ids, tau)`` holds tau
+    (joints, runs) over a control period for the runs ``ids`` and returns [(run, why)] of those
+    whose physics failed (``PlantError``)."""
+
+    def __init__(self, plants):
+        self.plants = list(plants)
+        q, qdot = zip(*(p.truth_state() for p in self.plants))
+        self.q, self.qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
+        #: whether a plant may apply other torques than commanded (``applied``): a torque
+        #: limit, or a plant that does not say (``torque_limit`` absent)
+        self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
+
+    def payload_mass(self, k: int) -> float:
+        return self.plants[k].payload_mass
+
+    def set_payload_mass(self, k: int, mass: float) -> None:
+        self.plants[k].set_payload_mass(mass)
+
+    def measure(self) -> np.ndarray:
+        return np.array([p.measure() for p in self.plants], dtype=float)
+
+    def applied(self, tau: np.ndarray) -> np.ndarray:
+        """Per run ``plant.applied``: what the plant applies for the command tau (joints, runs)."""
+        return np.array([p.applied(tuple(t)) for p, t in zip(self.plants, tau.T.tolist())],
+                        dtype=float).T
+
+    def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
+        failed = []
+        for k in ids:
+            plant = self.plants[k]
+            try:
+                plant.step(tuple(tau[:, k].tolist()))
+            except PlantError as exc:
+                failed.append((k, str(exc)))
+                continue
+            self.q[k], self.qdot[k] = plant.truth_state()
+        return failed
+
+
+#: the largest control MuJoCo takes (mjMAXVAL): beyond it mj_step warns mjWARN_BADCTRL
+_MAX_CTRL = 1e10
+#: the MjData fields that carry a plant's state from one control step to the next
+_STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
+
+
+class BatchPlant(Plants):
+    """``MujocoPlant``s of one MJCF with a fixed number of substeps, stepped together in one
+    ``mujoco.batch.Batch`` (C threads; bit-identical to each plant's own ``mj_step``). Each
+    simulation runs on its plant's own model (``set_models``: per-run payload, torque limits,
+    damping, friction, timestep exactly as ``MujocoPlant`` made them). A MuJoCo warning resets
+    a simulation, which shows as its time not advancing as it should: that run's period is then
+    stepped again by its own plant from the saved state, so the plant reports what it means."""
+
+    def __init__(self, plants, threads: int = 1):
+        from mujoco import batch
+
+        super().__init__(plants)
+        first = self.plants[0]
+        self.batch = b = batch.Batch(first.model, nsim=len(self.plants), nthread=threads)
+        b.set_models([p.model for p in self.plants])
+        self._state = {f: b.bind(f) for f in _STATE}
+        for k, p in enumerate(self.plants):
+            for f, rows in self._state.items():
+                rows[k] = getattr(p.data, f)
+        self.q, self.qdot, self._time = self._state["qpos"], self._state["qvel"], \
+            self._state["time"]
+        self._adr = first._sensor_qpos
+        self._motors = first._motors
+        substeps = np.array([p.substeps for p in self.plants])
+        self._groups = [(int(n), substeps == n) for n in np.unique(substeps)]
+        self._timestep = np.array([p.model.opt.timestep for p in self.plants])
+        self._substeps = substeps
+        self._limit = np.array([p.torque_limit or [np.inf] * len(first.joint_names)
+                                for p in self.plants]).T
+
+    @staticmethod
+    def takes(plants) -> bool:
+        """Whether one ``Batch`` can step ``plants``: plain ``MujocoPlant``s of one MJCF (the
+        same compiled layout), each with a fixed number of substeps."""
+        first = plants[0]
+        key = lambda p: (type(p), p.model.nq, p.model.nv, p.model.nu, p.model.na,  # noqa: E731
+                         p.model.nbody, p.model.nsensor, p._motors, p.joint_names)
+        return all(type(p) is MujocoPlant and p.error_control is None
+                   and isinstance(p.substeps, int) and key(p) == key(first) for p in plants)
+
+    def set_payload_mass(self, k: int, mass: float) -> None:
+        super().set_payload_mass(k, mass)
+        self.batch.set_models([p.model for p in self.plants])   # the edited model, again
+
+    def measure(self) -> np.ndarray:
+        return self.q[:, self._adr]
+
+    def applied(self, tau: np.ndarray) -> np.ndarray:
+        """``MujocoPlant.applied`` over the batch: Python's min(max(t, -x), x), to the bit."""
+        lo, hi = -self._limit, self._limit
+        x = np.where(lo > tau, lo, tau)
+        return np.where(hi < x, hi, x)
+
+    def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
+        ids = np.asarray(ids, dtype=np.intp)
+        state = self._state
+        saved = {f: rows[ids].copy() for f, rows in state.items()}
+        ctrl = state["ctrl"]
+        ctrl[ids[:, None], self._motors] = tau[:, ids].T
+        for n, members in self._groups:
+            group = ids if len(self._groups) == 1 else ids[members[ids]]
+            if len(group):
+                self.batch.step(ids=group, nstep=n)
+        expected = saved["time"]
+        ts = self._timestep[ids]
+        for sub in range(int(self._substeps[ids].max()) if len(ids) else 0):
+            expected = np.where(self._substeps[ids] > sub, expected + ts, expected)
+        # MuJoCo zeroes a bad control (beyond 1e10, or NaN) and warns without resetting
+        bad_ctrl = ~np.all(np.abs(tau[:, ids]) <= _MAX_CTRL, axis=0)
+        failed = []
+        for j in np.flatnonzero((self._time[ids] != expected) | bad_ctrl).tolist():
+            k = int(ids[j])                 # a warning fired: its own plant steps it again
+            plant = self.plants[k]
+            for f, rows in saved.items():
+                if f == "time":
+                    plant.data.time = float(rows[j])
+                else:
+                    getattr(plant.data, f)[...] = rows[j]
+            try:
+                plant.step(tuple(tau[:, k].tolist()))
+            except PlantError as exc:
+                failed.append((k, str(exc)))
+            for f, rows in state.items():
+                rows[k] = getattr(plant.data, f)
+        return failed

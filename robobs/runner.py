@@ -32,9 +32,10 @@ import rerun
 from . import __version__, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
-from .controller import ReferenceSample, make_controller
+from .controller import (BatchObserverBackstepping, InLockstep, OneByOne, make_controller,
+                         batchable as controller_batchable)
 from .nominal import NominalModel
-from .plant import MujocoPlant, PlantError, captured_warnings
+from .plant import BatchPlant, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Scenario
 from .sensor import PositionSensor
@@ -153,12 +154,7 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
 
 
 def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> Result:
-    dt, n = scenario.control_period, scenario.steps
     plant = MujocoPlant(scenario) if plant is None else plant
-    sensor = PositionSensor(scenario.sensor, scenario.seed)
-    controller = make_controller(scenario.controller, dt)
-    qd, qdot_d, qddot_d = trajectory = reference.trajectory(scenario.reference, dt, n)
-    log = Table(scenario, trajectory)
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -167,85 +163,19 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                             payload_body=scenario.plant.payload_body,
                             unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
                                                          None) or ()))
-    events: list[Event] = []
-
-    def event(step: int, text: str, level: str = "INFO") -> None:
-        events.append(Event(step, step_time(step, dt), text, level))
-        if recorder:
-            recorder.event(step, step_time(step, dt), text, level)
-
-    event(0, f"run started: {scenario.name}")
-    for text in getattr(plant, "notes", ()):        # what the plant did to its model
-        event(0, text)
-    refs = list(map(ReferenceSample, *(map(tuple, x.tolist()) for x in trajectory)))
-    bounds = scenario.divergence
-    max_tau, max_theta, max_v = bounds.max_torque, bounds.max_theta_hat, bounds.max_velocity
-    pending = sorted(scenario.events, key=lambda e: e.time)   # payload changes, by time
-    saturated = [False] * len(plant.joint_names)
-    oracle = bool(getattr(controller, "oracle", False))
-    rows: list[tuple] = []        # per step, the signals the loop itself collects (_ROW order)
-    definite, done, failure, stopped = True, 0, None, False
-    q, qdot = plant.truth_state()                    # ground truth: to the log only ...
+    loop = Loop([scenario], Plants([plant]), None, recorder)
     start = wallclock.perf_counter()
-    try:
-        for i in range(n):
-            if interrupts.requested:                 # Ctrl-C: stop before step i
-                stopped = True
-                break
-            while pending and pending[0].time <= i * dt + 1e-9 * dt:   # unknown to the controller
-                change = pending.pop(0)
-                event(i, payload_text(plant.payload_mass, change.payload_mass), "WARN")
-                plant.set_payload_mass(change.payload_mass)
-            y = sensor.measure(plant.measure())
-            ref = refs[i]
-            if oracle:                                   # ... and to a marked oracle baseline
-                controller.observe_truth(qdot, plant.payload_mass)
-            try:
-                tau = controller.step(i * dt, y, ref)
-            except SingularMatrixError as exc:
-                theta_hat = max(controller.signals()["observer/theta_hat"], key=abs)
-                raise Diverged(i, step_failure(exc, None, theta_hat, bounds)) from None
-            sig = controller.signals()
-            theta_hat = max(sig["observer/theta_hat"], key=abs)    # the largest estimate
-            if not all(abs(t) <= max_tau for t in tau) or \
-                    abs(theta_hat) > max_theta:   # a NaN theta_hat: a controller without one
-                raise Diverged(i, step_failure(None, tau, theta_hat, bounds))
-            applied = plant.applied(tau)
-            rows.append((*q, *qdot, plant.payload_mass, *y, *sig["observer/qdot_hat"],
-                         *sig["observer/theta_hat"],
-                         *tau, *applied, *sig["control/z1"], *sig["control/z2"]))   # _ROW order
-            if applied != tau or any(saturated):       # saturation starts or ends: an event
-                for j, name in enumerate(plant.joint_names):
-                    if (applied[j] != tau[j]) != saturated[j]:
-                        saturated[j] = not saturated[j]
-                        event(i, saturation_text(name, saturated[j], applied[j], tau[j]), "WARN")
-            done = i + 1
-            if controller.inertia_definite() != definite:
-                definite = not definite
-                event(i, *definite_text(definite, theta_hat))
-            if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
-                log.fill(rows, done)
-                recorder.write(log.time, log.buf, done)
-            if i == n - 1:
-                break
-            try:
-                plant.step(tau)
-            except PlantError as exc:
-                raise Diverged(i + 1, str(exc)) from None
-            q, qdot = plant.truth_state()
-            if not (all(abs(v) <= max_v for v in qdot) and all(map(math.isfinite, q))):
-                raise Diverged(i + 1, velocity_reason(qdot, max_v))
-    except Diverged as exc:
-        failure = exc
-    log.fill(rows, done)
-    if stopped:
+    loop.advance(interrupts)
+    done, log = loop.done[0], loop.logs[0]
+    loop.fill(0)
+    if loop.stopped:
         last = float(log.time[done - 1]) if done else None
         if recorder:
             recorder.write(log.time, log.buf, done)
             recorder.close({"outcome": "interrupted", "reason": "interrupted (SIGINT) after "
                             + (f"t = {last:.2f} s" if done else "no step")}, finished=False)
         raise RunInterrupted(done, last, recorder.partial if recorder else None)
-    outcome, diverged_at, reason = ending(failure, dt, event)
+    outcome, diverged_at, reason = loop.ending(0)
     if recorder:
         recorder.write(log.time, log.buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at,
@@ -254,10 +184,227 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
     if interrupts.requested:                     # Ctrl-C after the last step: still honoured
         raise KeyboardInterrupt
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
-                  tuple(events), wall, Path(recording) if recording is not None else None)
+                  tuple(loop.events[0]), wall, Path(recording) if recording is not None else None)
 
 
-# -- what the loop and its lockstep twin (``lockstep``) share -------------------------------
+#: below this many runs a batch costs more than the runs one by one (numpy's fixed cost per
+#: operation against Python's per float)
+MIN_BATCH = 16
+#: a batch holds every signal of all its runs at once, and runs until its longest run ends:
+#: at most this many runs x steps of the longest (about 80 MB; 64 runs of the 20 s paper run)
+MAX_RUN_STEPS = 64 * 2001
+
+
+def batches(items: list, key) -> list[list]:
+    """``items`` (``key``: an item's steps) sorted by length and cut into batches of at most
+    ``MAX_RUN_STEPS`` runs x steps of the batch's longest run."""
+    out: list[list] = []
+    for item in sorted(items, key=key):              # stable: equal lengths keep their order
+        if not out or (len(out[-1]) + 1) * key(item) > MAX_RUN_STEPS:
+            out.append([])
+        out[-1].append(item)
+    return out
+
+
+def batchable(scenario: Scenario) -> bool:
+    """Whether ``run_batch`` advances ``scenario`` in lockstep with its batch: the
+    observer-backstepping controller with the closed form of (38) (``known``), on a two-joint
+    arm (``controller.BatchObserverBackstepping``)."""
+    return controller_batchable(scenario.controller, len(scenario.plant.q0))
+
+
+def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
+    """Run every scenario in one loop over the batch; their results, in order, equal
+    ``run``'s bit for bit, whatever the batch. Runs of one MJCF with a fixed number of
+    substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); ``batchable`` runs share
+    one batch controller, others step their own. No recording; ``wall_time`` is each run's
+    share of the batch."""
+    with captured_warnings():
+        scenarios = list(scenarios)
+        if not scenarios:
+            return []
+        plants = [MujocoPlant(s) for s in scenarios]
+        physics = BatchPlant(plants, threads) if BatchPlant.takes(plants) else Plants(plants)
+        loop = Loop(scenarios, physics, None, None)
+        start = wallclock.perf_counter()
+        loop.advance(_NoInterrupts())
+        results = []
+        for k, s in enumerate(scenarios):
+            loop.fill(k)
+            done, log = loop.done[k], loop.logs[k]
+            outcome, diverged_at, reason = loop.ending(k)
+            results.append((s, log.time[:done], log.signals(done), outcome, diverged_at,
+                            reason, tuple(loop.events[k])))
+        wall = (wallclock.perf_counter() - start) / len(scenarios)   # the loop and the analysis
+        return [Result(*r, wall) for r in results]
+
+
+class _NoInterrupts:
+    requested = False
+
+
+class Loop:
+    """The closed loop over a batch of runs (a single run is a batch of one), each advanced as
+    the module's docstring says. The physics (``plant.Plants`` or one ``plant.BatchPlant``),
+    the controllers (``controller.InLockstep`` when every run is ``batchable`` and there are
+    at least ``MIN_BATCH``, else ``controller.OneByOne``), the sensor chains (per run; a run
+    without stages measures q itself), events and checks all hold one lane per run; every run's
+    numbers are those of the run alone, since nothing mixes lanes. ``recorder``: the recording
+    of run 0 (single runs only)."""
+
+    def __init__(self, scenarios: list[Scenario], physics, controller, recorder):
+        self.scenarios, self.physics, self.recorder = scenarios, physics, recorder
+        runs = len(scenarios)
+        self.dts = [s.control_period for s in scenarios]
+        self.steps = [s.steps for s in scenarios]
+        joints = {len(s.plant.q0) for s in scenarios}
+        if len(joints) != 1:
+            raise ValueError("a batch's runs must have the same number of joints")
+        self.joints = joints.pop()
+        trajectories = [reference.trajectory(s.reference, s.control_period, s.steps)
+                        for s in scenarios]
+        self.logs = [Table(s, t) for s, t in zip(scenarios, trajectories)]
+        estimates = {log.estimates for log in self.logs}
+        if controller is None:
+            if runs >= MIN_BATCH and all(map(batchable, scenarios)):
+                controller = InLockstep(BatchObserverBackstepping(
+                    [s.controller for s in scenarios], self.dts), trajectories, self.steps)
+            elif len(estimates) == 1:
+                controller = OneByOne([make_controller(s.controller, s.control_period)
+                                       for s in scenarios], self.dts, trajectories,
+                                      self.joints, estimates.pop())
+            else:
+                raise ValueError("a batch's runs must estimate as many parameters")
+        self.controller = controller
+        self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
+        self.events: list[list[Event]] = [[] for _ in range(runs)]
+        self.done, self.failure = [0] * runs, [None] * runs
+        self.stopped = False
+        self.store = None
+        for k, s in enumerate(scenarios):
+            self.event(k, 0, f"run started: {s.name}")
+            for text in getattr(physics.plants[k], "notes", ()):   # what the plant did
+                self.event(k, 0, text)
+
+    def event(self, k: int, step: int, text: str, level: str = "INFO") -> None:
+        self.events[k].append(Event(step, step_time(step, self.dts[k]), text, level))
+        if self.recorder and k == 0:
+            self.recorder.event(step, step_time(step, self.dts[k]), text, level)
+
+    def fill(self, k: int) -> None:
+        if self.store is not None:
+            self.logs[k].fill(self.store[:, :, k], self.done[k])
+
+    def ending(self, k: int):
+        return ending(self.failure[k], self.dts[k], lambda *a: self.event(k, *a))
+
+    def advance(self, interrupts) -> None:
+        """Every run from step 0 to its end, its divergence or Ctrl-C (``interrupts``)."""
+        with np.errstate(all="ignore"):            # stopped runs' lanes may fill with NaN
+            self._advance(interrupts)
+
+    def _advance(self, interrupts) -> None:
+        scenarios, physics, controller = self.scenarios, self.physics, self.controller
+        runs, dts, steps, event = len(scenarios), self.dts, self.steps, self.event
+        joint_names = [p.joint_names for p in physics.plants]
+        pending = [sorted(s.events, key=lambda e: e.time) for s in scenarios]   # by time
+        with_events = [k for k in range(runs) if pending[k]]
+        staged = [k for k in range(runs) if self.sensors[k].stages]
+        bounds = [s.divergence for s in scenarios]
+        max_tau = np.array([b.max_torque for b in bounds])
+        max_theta = np.array([b.max_theta_hat for b in bounds])
+        max_v = np.array([b.max_velocity for b in bounds])[:, None]
+        # one comparison per step for all runs; the lanes only when it fails
+        min_tau, min_theta, min_v = max_tau.min(), max_theta.min(), max_v.min()
+        payload = np.array([physics.payload_mass(k) for k in range(runs)])
+        saturated = np.zeros((self.joints, runs), dtype=bool)
+        any_saturated = False
+        definite = np.ones(runs, dtype=bool)
+        active = np.ones(runs, dtype=bool)
+        live = list(range(runs))                   # runs still going, in order
+        ends: dict[int, list[int]] = {}            # step: the runs whose last step it is
+        for k, n in enumerate(steps):
+            ends.setdefault(n - 1, []).append(k)
+        recorder, log0, done, failure = self.recorder, self.logs[0], self.done, self.failure
+        limited = physics.limited
+
+        def truth(k: int):                         # ground truth, for an oracle baseline only
+            return physics.qdot[k].tolist(), physics.payload_mass(k)
+
+        def stop(k: int, exc: Diverged | None, steps_done: int) -> None:
+            failure[k], done[k] = exc, steps_done
+            active[k] = False
+            live.remove(k)
+
+        for i in range(max(steps)):
+            if interrupts.requested:                 # Ctrl-C: stop before step i
+                self.stopped = True
+                for k in live:
+                    done[k] = i
+                break
+            for k in with_events:                    # unknown to the controller
+                dt = dts[k]
+                while active[k] and pending[k] and pending[k][0].time <= i * dt + 1e-9 * dt:
+                    change = pending[k].pop(0)
+                    event(k, i, payload_text(physics.payload_mass(k), change.payload_mass),
+                          "WARN")
+                    physics.set_payload_mass(k, change.payload_mass)
+                    payload[k] = physics.payload_mass(k)
+            y = physics.measure().T                  # (joints, runs), a new array
+            for k in staged:
+                if active[k]:
+                    y[:, k] = self.sensors[k].measure(y[:, k].tolist())
+            tau = controller.step(i, y, live, active, truth)
+            theta_hat = controller.largest
+            for k, exc in controller.singular.items():
+                stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
+            if not (np.abs(tau).max() <= min_tau and np.abs(theta_hat).max() <= min_theta):
+                bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
+                                 & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
+                for k in np.flatnonzero(bad).tolist():
+                    stop(k, Diverged(i, step_failure(None, tau[:, k].tolist(),
+                                                     float(theta_hat[k]), bounds[k])), i)
+            applied = physics.applied(tau) if limited else tau
+            qdot_hat, theta, z1, z2 = controller.signals
+            row = np.concatenate((physics.q.T, physics.qdot.T, payload[None], y, qdot_hat,
+                                  theta, tau, applied, z1, z2))   # the _ROW order
+            if self.store is None:
+                self.store = np.full((max(steps), *row.shape), np.nan)
+            self.store[i] = row
+            if limited and (any_saturated or (applied != tau).any()):   # saturation starts
+                # or ends: an event
+                changed = (applied != tau) != saturated
+                for k, j in zip(*np.nonzero((changed & active).T)):
+                    saturated[j, k] = not saturated[j, k]
+                    event(k, i, saturation_text(joint_names[k][j], saturated[j, k],
+                                                float(applied[j, k]), float(tau[j, k])), "WARN")
+                any_saturated = bool(saturated.any())
+            now_definite = controller.definite()
+            if (now_definite != definite).any():
+                for k in np.flatnonzero(active & (now_definite != definite)).tolist():
+                    definite[k] = not definite[k]
+                    event(k, i, *definite_text(definite[k], float(theta_hat[k])))
+            if recorder and active[0] and (i + 1) % CHUNK_STEPS == 0 and recorder.due(i + 1):
+                log0.fill(self.store[:, :, 0], i + 1)
+                recorder.write(log0.time, log0.buf, i + 1)
+            for k in ends.get(i, ()):                # a run's last step: no period after it
+                if active[k]:
+                    stop(k, None, i + 1)
+            if not live:
+                break
+            for k, why in physics.step(live, tau):
+                stop(k, Diverged(i + 1, why), i + 1)
+            q, qdot = physics.q, physics.qdot
+            if not (np.abs(qdot).max() <= min_v and math.isfinite(q.sum())):
+                ids = np.array(live, dtype=np.intp)
+                bad = ~(np.all(np.abs(qdot[ids]) <= max_v[ids], axis=1)
+                        & np.all(np.isfinite(q[ids]), axis=1))
+                for k in ids[bad].tolist():
+                    stop(k, Diverged(i + 1, velocity_reason(qdot[k].tolist(),
+                                                             float(max_v[k, 0]))), i + 1)
+
+
+# -- a run's log, and the loop's messages -----------------------------------------------------
 
 class Table:
     """One run's signals, a row per step with every signal of SIGNALS side by side;
@@ -267,6 +414,7 @@ class Table:
         n, joints = scenario.steps, len(scenario.plant.q0)
         #: per unknown body, its true mass (None: the payload, ``truth/payload_mass``)
         self._truth_theta = truth_theta(scenario)
+        self.estimates = len(self._truth_theta)     # theta_hat's width
         widths = [len(self._truth_theta) if path in PER_BODY else width or joints
                   for path, width in SIGNALS]
         edges = np.cumsum([0] + widths)

@@ -126,3 +126,37 @@ def test_batches_are_cut_by_runs_times_the_longest_run():
     assert all(len(b) * max(steps[k] for k in b) <= lockstep.MAX_RUN_STEPS
                for b in cut if len(b) > 1)
     assert [len(b) for b in lockstep.batches([2001] * 128, key=int)] == [64, 64]
+
+
+#: runs whose MuJoCo physics warns: a bad qvel (the state is reset) and a bad control
+WARNING_RUNS = [
+    ("paper.yaml", {"duration": 1.0, "controller.Gamma": 1e6, "divergence.max_torque": 1e300,
+                    "divergence.max_theta_hat": 1e300, "divergence.max_velocity": 1e300}),
+    ("paper.yaml", {"duration": 1.0, "controller.K": [1e6, 1e6], "divergence.max_torque": 1e300,
+                    "divergence.max_theta_hat": 1e300, "divergence.max_velocity": 1e300}),
+]
+
+
+def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypatch):
+    """With fixed substeps every plant of the mixed batch (payload events, torque limits,
+    friction, another timestep and substeps, every ending, MuJoCo warnings) is stepped in one
+    ``mujoco.batch.Batch``, on 1 or 2 threads: the results equal the runs made alone, and the
+    plants' own ``step`` runs only for the periods in which MuJoCo warned."""
+    from robobs.plant import BatchPlant, MujocoPlant
+
+    scenarios = [robobs.load_scenario(SCENARIOS / name, {"physics_substeps": 2, **overrides})
+                 for name, overrides in MIXED + WARNING_RUNS]
+    single = [robobs.run(s) for s in scenarios]
+    assert [r.reason.split(" (")[0] for r in single[-2:]] == \
+        ["MuJoCo found a bad qvel and reset the state", "MuJoCo rejected a bad control"]
+    assert BatchPlant.takes([MujocoPlant(s) for s in scenarios])
+    steps = []
+    original = MujocoPlant.step
+    monkeypatch.setattr(MujocoPlant, "step", lambda self, tau: steps.append(1) or
+                        original(self, tau))
+    for threads in (1, 2):
+        steps.clear()
+        batch = lockstep.run_batch(scenarios, threads=threads)
+        assert len(steps) == 2                   # one warning period in each warning run
+        for a, b in zip(batch, single):
+            _assert_same(a, b)
