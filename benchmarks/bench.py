@@ -159,7 +159,7 @@ def _sweep_runs_per_s(spec, path: Path, workers: int, runs: int) -> tuple[float,
     return runs / (time.perf_counter() - start), rows
 
 
-def bench_sweep(runs: int) -> dict:
+def bench_sweep(runs: int, model_runs: int) -> dict:
     spec = sw.Sweep(PAPER, PAPER, FIXED, "grid", {"seed": list(range(runs))}, name="bench")
     out: dict = {"benchmark": "sweep", "runs": runs}
     single = sw.run_job(sw.Job(0, str(PAPER), FIXED, {"seed": 0}))   # runner.run, one run
@@ -181,12 +181,15 @@ def bench_sweep(runs: int) -> dict:
             same = all(r.get(k) == single.get(k) for r in rows for k in single
                        if k not in ("run", "seed", "wall_s"))
             out[f"rows_equal_single_run_{label}"] = same
-        model = {**FIXED, "controller.known": None}     # the controller's model from MuJoCo
-        spec = sw.Sweep(PAPER, PAPER, model, "grid", {"seed": list(range(runs))}, name="model")
-        rate, rows = _sweep_runs_per_s(spec, Path(tmp) / "model.csv", 2, runs)
-        out["model_controller_runs_per_s_2_workers"] = rate
-        out["model_controller_over_floor_2_workers"] = rate / floor
-        out["model_controller_outcomes"] = sorted({r["outcome"] for r in rows})
+        if model_runs:
+            model = {**FIXED, "controller.known": None}   # the controller's model from MuJoCo
+            spec = sw.Sweep(PAPER, PAPER, model, "grid", {"seed": list(range(model_runs))},
+                            name="model")
+            rate, rows = _sweep_runs_per_s(spec, Path(tmp) / "model.csv", 2, model_runs)
+            out["model_controller_runs"] = model_runs
+            out["model_controller_runs_per_s_2_workers"] = rate
+            out["model_controller_over_floor_2_workers"] = rate / floor
+            out["model_controller_outcomes"] = sorted({r["outcome"] for r in rows})
     result = robobs.run(robobs.load_scenario(PAPER, FIXED))
     out.update(reference_error(result))
     return out
@@ -219,12 +222,14 @@ def main() -> int:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--repeat", type=int, default=5, help="runs per measurement (median)")
     p.add_argument("--runs", type=int, default=200, help="runs in the sweep benchmark")
+    p.add_argument("--model-runs", type=int, default=200,
+                   help="runs of the sweep with the MuJoCo-model controller (0: none)")
     args = p.parse_args()
     todo = ["loop", "cli", "sweep"] if args.which == "all" else [args.which]
     results = {}
     for name in todo:
         results[name] = {"loop": lambda: bench_loop(args.repeat), "cli": lambda: bench_cli(args.repeat),
-                         "sweep": lambda: bench_sweep(args.runs)}[name]()
+                         "sweep": lambda: bench_sweep(args.runs, args.model_runs)}[name]()
     if args.json:
         obj = results[todo[0]] if len(todo) == 1 else results
         print(json.dumps({**obj, "machine": machine()} if len(todo) == 1 else

@@ -167,7 +167,6 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
     start = wallclock.perf_counter()
     loop.advance(interrupts)
     done, log = loop.done[0], loop.logs[0]
-    loop.fill(0)
     if loop.stopped:
         last = float(log.time[done - 1]) if done else None
         if recorder:
@@ -191,8 +190,10 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
 #: operation against Python's per float)
 MIN_BATCH = 16
 #: a batch holds every signal of all its runs at once, and runs until its longest run ends:
-#: at most this many runs x steps of the longest (about 80 MB; 64 runs of the 20 s paper run)
-MAX_RUN_STEPS = 64 * 2001
+#: at most this many runs x steps of the longest (about 80 MB; 128 runs of the 20 s paper run)
+MAX_RUN_STEPS = 128 * 2001
+#: the loop keeps the rows of this many steps of every run, then moves them into the logs
+WINDOW = 10 * CHUNK_STEPS
 
 
 def batches(items: list, key) -> list[list]:
@@ -230,7 +231,6 @@ def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
         loop.advance(_NoInterrupts())
         results = []
         for k, s in enumerate(scenarios):
-            loop.fill(k)
             done, log = loop.done[k], loop.logs[k]
             outcome, diverged_at, reason = loop.ending(k)
             results.append((s, log.time[:done], log.signals(done), outcome, diverged_at,
@@ -280,7 +280,7 @@ class Loop:
         self.events: list[list[Event]] = [[] for _ in range(runs)]
         self.done, self.failure = [0] * runs, [None] * runs
         self.stopped = False
-        self.store = None
+        self.store, self._first = None, 0     # rows of steps [_first, _first + WINDOW)
         for k, s in enumerate(scenarios):
             self.event(k, 0, f"run started: {s.name}")
             for text in getattr(physics.plants[k], "notes", ()):   # what the plant did
@@ -291,9 +291,12 @@ class Loop:
         if self.recorder and k == 0:
             self.recorder.event(step, step_time(step, self.dts[k]), text, level)
 
-    def fill(self, k: int) -> None:
+    def _flush(self, upto: int) -> None:
+        """Every run's log up to step ``upto`` (or its end) from the window of rows."""
         if self.store is not None:
-            self.logs[k].fill(self.store[:, :, k], self.done[k])
+            first = self._first
+            for k, log in enumerate(self.logs):
+                log.fill(self.store[:, :, k], upto if self._active[k] else self.done[k], first)
 
     def ending(self, k: int):
         return ending(self.failure[k], self.dts[k], lambda *a: self.event(k, *a))
@@ -302,6 +305,7 @@ class Loop:
         """Every run from step 0 to its end, its divergence or Ctrl-C (``interrupts``)."""
         with np.errstate(all="ignore"):            # stopped runs' lanes may fill with NaN
             self._advance(interrupts)
+        self._flush(max(self.steps))
 
     def _advance(self, interrupts) -> None:
         scenarios, physics, controller = self.scenarios, self.physics, self.controller
@@ -320,7 +324,7 @@ class Loop:
         saturated = np.zeros((self.joints, runs), dtype=bool)
         any_saturated = False
         definite = np.ones(runs, dtype=bool)
-        active = np.ones(runs, dtype=bool)
+        self._active = active = np.ones(runs, dtype=bool)
         live = list(range(runs))                   # runs still going, in order
         ends: dict[int, list[int]] = {}            # step: the runs whose last step it is
         for k, n in enumerate(steps):
@@ -339,8 +343,8 @@ class Loop:
         for i in range(max(steps)):
             if interrupts.requested:                 # Ctrl-C: stop before step i
                 self.stopped = True
-                for k in live:
-                    done[k] = i
+                for k in list(live):
+                    stop(k, None, i)
                 break
             for k in with_events:                    # unknown to the controller
                 dt = dts[k]
@@ -369,8 +373,8 @@ class Loop:
             row = np.concatenate((physics.q.T, physics.qdot.T, payload[None], y, qdot_hat,
                                   theta, tau, applied, z1, z2))   # the _ROW order
             if self.store is None:
-                self.store = np.full((max(steps), *row.shape), np.nan)
-            self.store[i] = row
+                self.store = np.full((min(max(steps), WINDOW), *row.shape), np.nan)
+            self.store[i - self._first] = row
             if limited and (any_saturated or (applied != tau).any()):   # saturation starts
                 # or ends: an event
                 changed = (applied != tau) != saturated
@@ -385,7 +389,7 @@ class Loop:
                     definite[k] = not definite[k]
                     event(k, i, *definite_text(definite[k], float(theta_hat[k])))
             if recorder and active[0] and (i + 1) % CHUNK_STEPS == 0 and recorder.due(i + 1):
-                log0.fill(self.store[:, :, 0], i + 1)
+                log0.fill(self.store[:, :, 0], i + 1, self._first)
                 recorder.write(log0.time, log0.buf, i + 1)
             for k in ends.get(i, ()):                # a run's last step: no period after it
                 if active[k]:
@@ -402,6 +406,9 @@ class Loop:
                 for k in ids[bad].tolist():
                     stop(k, Diverged(i + 1, velocity_reason(qdot[k].tolist(),
                                                              float(max_v[k, 0]))), i + 1)
+            if i + 1 - self._first == WINDOW:       # the window is full: into the logs
+                self._flush(i + 1)
+                self._first = i + 1
 
 
 # -- a run's log, and the loop's messages -----------------------------------------------------
@@ -431,13 +438,14 @@ class Table:
             TwoLinkArm(**dataclasses.asdict(spec.known))
         self.done = 0
 
-    def fill(self, rows, upto: int) -> None:
-        """Rows [filled so far, upto): the loop's ``rows`` (per step the _ROW signals), the
-        reference from its precomputed arrays, and V of (30) from ground truth."""
+    def fill(self, rows, upto: int, first: int = 0) -> None:
+        """Rows [filled so far, upto): the loop's ``rows`` (per step the _ROW signals, from
+        step ``first`` on), the reference from its precomputed arrays, and V of (30) from
+        ground truth."""
         lo = self.done
         if upto <= lo:
             return
-        self.table[lo:upto, self._row_cols] = rows[lo:upto]
+        self.table[lo:upto, self._row_cols] = rows[lo - first:upto - first]
         for path, values in self._reference:
             self.buf[path][lo:upto] = values[lo:upto]
         for k, mass in enumerate(self._truth_theta):

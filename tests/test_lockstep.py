@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import robobs
-from robobs import lockstep, sweep as sw
+from robobs import lockstep, runner, sweep as sw
 
 from conftest import PAPER, ROOT
 
@@ -118,14 +118,16 @@ def test_clip_is_pythons_min_max_to_the_bit():
 
 
 def test_batches_are_cut_by_runs_times_the_longest_run():
-    steps = [60001] + [2001] * 70 + [200_000, 5]
+    per = lockstep.MAX_RUN_STEPS // 2001              # 20 s runs in a batch
+    steps = [60001] + [2001] * (per + 6) + [lockstep.MAX_RUN_STEPS // 2 + 1, 5]
     cut = lockstep.batches(list(range(len(steps))), key=lambda k: steps[k])
     assert [[steps[k] for k in b] for b in cut] == \
-        [[5] + [2001] * 63, [2001] * 7, [60001], [200_000]]           # by length, then cut
+        [[5] + [2001] * (per - 1), [2001] * 7, [60001],
+         [lockstep.MAX_RUN_STEPS // 2 + 1]]                            # by length, then cut
     assert sorted(sum(cut, [])) == list(range(len(steps)))
     assert all(len(b) * max(steps[k] for k in b) <= lockstep.MAX_RUN_STEPS
                for b in cut if len(b) > 1)
-    assert [len(b) for b in lockstep.batches([2001] * 128, key=int)] == [64, 64]
+    assert [len(b) for b in lockstep.batches([2001] * (2 * per), key=int)] == [per, per]
 
 
 #: runs whose MuJoCo physics warns: a bad qvel (the state is reset) and a bad control
@@ -146,6 +148,7 @@ def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypat
 
     scenarios = [robobs.load_scenario(SCENARIOS / name, {"physics_substeps": 2, **overrides})
                  for name, overrides in MIXED + WARNING_RUNS]
+    assert max(s.steps for s in scenarios) > 2 * runner.WINDOW   # rows pass the loop's window
     single = [robobs.run(s) for s in scenarios]
     assert [r.reason.split(" (")[0] for r in single[-2:]] == \
         ["MuJoCo found a bad qvel and reset the state", "MuJoCo rejected a bad control"]
