@@ -415,8 +415,6 @@ class Plants:
         return failed
 
 
-#: the largest control MuJoCo takes (mjMAXVAL): beyond it mj_step warns mjWARN_BADCTRL
-_MAX_CTRL = 1e10
 #: the MjData fields that carry a plant's state from one control step to the next
 _STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
 
@@ -425,11 +423,15 @@ class BatchPlant(Plants):
     """``MujocoPlant``s of one MJCF with a fixed number of substeps, stepped together in one
     ``mujoco.batch.Batch`` (C threads; bit-identical to each plant's own ``mj_step``). Each
     simulation runs on its plant's own model (``set_models``: per-run payload, torque limits,
-    damping, friction, timestep exactly as ``MujocoPlant`` made them). A MuJoCo warning resets
-    a simulation, which shows as its time not advancing as it should: that run's period is then
-    stepped again by its own plant from the saved state, so the plant reports what it means."""
+    damping, friction, timestep exactly as ``MujocoPlant`` made them).
 
-    def __init__(self, plants, threads: int = 1):
+    A MuJoCo warning during a step (its text lands in ``warnings``, the list
+    ``captured_warnings`` fills) may have reset a simulation or zeroed a bad control: every
+    run of that step is then stepped again by its own plant from the saved state (the same
+    numbers), so the plant reports what the warning means (``PlantError``), as it would alone.
+    """
+
+    def __init__(self, plants, warnings: list, threads: int = 1):
         from mujoco import batch
 
         super().__init__(plants)
@@ -440,16 +442,17 @@ class BatchPlant(Plants):
         for k, p in enumerate(self.plants):
             for f, rows in self._state.items():
                 rows[k] = getattr(p.data, f)
-        self.q, self.qdot, self._time = self._state["qpos"], self._state["qvel"], \
-            self._state["time"]
+        self.q, self.qdot = self._state["qpos"], self._state["qvel"]
+        self._time, self._ctrl = self._state["time"], self._state["ctrl"]
+        #: what a step changes, saved before it (ctrl is set from tau)
+        self._saved = [f for f in _STATE if f != "ctrl" and self._state[f].size]
         self._adr = first._sensor_qpos
-        self._motors = first._motors
+        self._motors = None if first._in_order else first._motors
         substeps = np.array([p.substeps for p in self.plants])
         self._groups = [(int(n), substeps == n) for n in np.unique(substeps)]
-        self._timestep = np.array([p.model.opt.timestep for p in self.plants])
-        self._substeps = substeps
         self._limit = np.array([p.torque_limit or [np.inf] * len(first.joint_names)
                                 for p in self.plants]).T
+        self._warnings, self._seen = warnings, len(warnings)
 
     @staticmethod
     def takes(plants) -> bool:
@@ -475,24 +478,23 @@ class BatchPlant(Plants):
         return np.where(hi < x, hi, x)
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
-        ids = np.asarray(ids, dtype=np.intp)
+        every = len(ids) == len(self.plants)
+        ids = slice(None) if every else np.asarray(ids, dtype=np.intp)
         state = self._state
-        saved = {f: rows[ids].copy() for f, rows in state.items()}
-        ctrl = state["ctrl"]
-        ctrl[ids[:, None], self._motors] = tau[:, ids].T
+        saved = {f: state[f][ids].copy() for f in self._saved}
+        if self._motors is None:
+            self._ctrl[ids] = tau.T[ids]
+        else:
+            self._ctrl[np.arange(len(self.plants))[ids, None], self._motors] = tau.T[ids]
         for n, members in self._groups:
-            group = ids if len(self._groups) == 1 else ids[members[ids]]
-            if len(group):
-                self.batch.step(ids=group, nstep=n)
-        expected = saved["time"]
-        ts = self._timestep[ids]
-        for sub in range(int(self._substeps[ids].max()) if len(ids) else 0):
-            expected = np.where(self._substeps[ids] > sub, expected + ts, expected)
-        # MuJoCo zeroes a bad control (beyond 1e10, or NaN) and warns without resetting
-        bad_ctrl = ~np.all(np.abs(tau[:, ids]) <= _MAX_CTRL, axis=0)
-        failed = []
-        for j in np.flatnonzero((self._time[ids] != expected) | bad_ctrl).tolist():
-            k = int(ids[j])                 # a warning fired: its own plant steps it again
+            if len(self._groups) == 1:
+                self.batch.step(ids=None if every else ids, nstep=n)
+            elif members[ids].any():
+                self.batch.step(ids=np.arange(len(self.plants))[ids][members[ids]], nstep=n)
+        if len(self._warnings) == self._seen:
+            return []                         # no warning: every simulation stepped cleanly
+        failed = []                           # a warning: each plant steps its period again
+        for j, k in enumerate(np.arange(len(self.plants))[ids].tolist()):
             plant = self.plants[k]
             for f, rows in saved.items():
                 if f == "time":
@@ -505,4 +507,5 @@ class BatchPlant(Plants):
                 failed.append((k, str(exc)))
             for f, rows in state.items():
                 rows[k] = getattr(plant.data, f)
+        self._seen = len(self._warnings)      # the plants' own warnings included
         return failed

@@ -220,12 +220,13 @@ def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
     substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); ``batchable`` runs share
     one batch controller, others step their own. No recording; ``wall_time`` is each run's
     share of the batch."""
-    with captured_warnings():
+    with captured_warnings() as warnings:
         scenarios = list(scenarios)
         if not scenarios:
             return []
         plants = [MujocoPlant(s) for s in scenarios]
-        physics = BatchPlant(plants, threads) if BatchPlant.takes(plants) else Plants(plants)
+        physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
+            else Plants(plants)
         loop = Loop(scenarios, physics, None, None)
         start = wallclock.perf_counter()
         loop.advance(_NoInterrupts())

@@ -465,8 +465,9 @@ def _exit_without(parent: int) -> None:
     os._exit(1)
 
 
-#: the most runs a worker advances in lockstep (beyond this the gain is below 2 %)
-BATCH = 64
+#: the most runs a worker advances in lockstep (the loop's fixed cost per step is shared by
+#: the batch's runs; ``lockstep.MAX_RUN_STEPS`` caps long runs)
+BATCH = 128
 
 
 def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:

@@ -143,7 +143,8 @@ def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypat
     """With fixed substeps every plant of the mixed batch (payload events, torque limits,
     friction, another timestep and substeps, every ending, MuJoCo warnings) is stepped in one
     ``mujoco.batch.Batch``, on 1 or 2 threads: the results equal the runs made alone, and the
-    plants' own ``step`` runs only for the periods in which MuJoCo warned."""
+    plants' own ``step`` runs only in the periods in which MuJoCo warned (for every run then
+    going: at most two periods of all runs)."""
     from robobs.plant import BatchPlant, MujocoPlant
 
     scenarios = [robobs.load_scenario(SCENARIOS / name, {"physics_substeps": 2, **overrides})
@@ -160,6 +161,6 @@ def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypat
     for threads in (1, 2):
         steps.clear()
         batch = lockstep.run_batch(scenarios, threads=threads)
-        assert len(steps) == 2                   # one warning period in each warning run
+        assert 2 <= len(steps) <= 2 * len(scenarios)   # one warning period per warning run
         for a, b in zip(batch, single):
             _assert_same(a, b)
