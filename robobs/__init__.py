@@ -17,7 +17,7 @@ from . import lockstep, ode_plant  # noqa: E402,F401  (as the README names them)
 from .readback import RecordingData, RecordingError, read_recording  # noqa: E402
 from .runner import Event, Outcome, Result, run  # noqa: E402
 from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
-from .runner import run_batch  # noqa: E402
+from .lockstep import run_batch  # noqa: E402
 
 __all__ = ["Event", "Outcome", "RecordingData", "RecordingError", "Result", "Scenario", "ScenarioError",
            "load_scenario", "read_recording", "run", "run_batch", "__version__"]

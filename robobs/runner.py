@@ -32,10 +32,9 @@ import rerun
 from . import __version__, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
-from .controller import (BatchObserverBackstepping, InLockstep, OneByOne, make_controller,
-                         batchable as controller_batchable)
+from .controller import InLockstep, OneByOne, make_controller, batchable as controller_batchable
 from .nominal import NominalModel
-from .plant import BatchPlant, MujocoPlant, Plants, captured_warnings
+from .plant import MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Scenario
 from .sensor import PositionSensor
@@ -163,7 +162,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                             payload_body=scenario.plant.payload_body,
                             unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
                                                          None) or ()))
-    loop = Loop([scenario], Plants([plant]), None, recorder)
+    loop = Loop([scenario], Plants([plant]), recorder)
     start = wallclock.perf_counter()
     loop.advance(interrupts)
     done, log = loop.done[0], loop.logs[0]
@@ -186,74 +185,27 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                   tuple(loop.events[0]), wall, Path(recording) if recording is not None else None)
 
 
-#: below this many runs a batch costs more than the runs one by one (numpy's fixed cost per
-#: operation against Python's per float)
-MIN_BATCH = 16
-#: a batch holds every signal of all its runs at once, and runs until its longest run ends:
-#: at most this many runs x steps of the longest (about 80 MB; 128 runs of the 20 s paper run)
-MAX_RUN_STEPS = 128 * 2001
 #: the loop keeps the rows of this many steps of every run, then moves them into the logs
 WINDOW = 10 * CHUNK_STEPS
 
 
-def batches(items: list, key) -> list[list]:
-    """``items`` (``key``: an item's steps) sorted by length and cut into batches of at most
-    ``MAX_RUN_STEPS`` runs x steps of the batch's longest run."""
-    out: list[list] = []
-    for item in sorted(items, key=key):              # stable: equal lengths keep their order
-        if not out or (len(out[-1]) + 1) * key(item) > MAX_RUN_STEPS:
-            out.append([])
-        out[-1].append(item)
-    return out
+class NoInterrupts:
+    """For a loop that Ctrl-C stops by ``KeyboardInterrupt`` (a batch): never requested."""
 
-
-def batchable(scenario: Scenario) -> bool:
-    """Whether ``run_batch`` advances ``scenario`` in lockstep with its batch: the
-    observer-backstepping controller with the closed form of (38) (``known``), on a two-joint
-    arm (``controller.BatchObserverBackstepping``)."""
-    return controller_batchable(scenario.controller, len(scenario.plant.q0))
-
-
-def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
-    """Run every scenario in one loop over the batch; their results, in order, equal
-    ``run``'s bit for bit, whatever the batch. Runs of one MJCF with a fixed number of
-    substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); ``batchable`` runs share
-    one batch controller, others step their own. No recording; ``wall_time`` is each run's
-    share of the batch."""
-    with captured_warnings() as warnings:
-        scenarios = list(scenarios)
-        if not scenarios:
-            return []
-        plants = [MujocoPlant(s) for s in scenarios]
-        physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
-            else Plants(plants)
-        loop = Loop(scenarios, physics, None, None)
-        start = wallclock.perf_counter()
-        loop.advance(_NoInterrupts())
-        results = []
-        for k, s in enumerate(scenarios):
-            done, log = loop.done[k], loop.logs[k]
-            outcome, diverged_at, reason = loop.ending(k)
-            results.append((s, log.time[:done], log.signals(done), outcome, diverged_at,
-                            reason, tuple(loop.events[k])))
-        wall = (wallclock.perf_counter() - start) / len(scenarios)   # the loop and the analysis
-        return [Result(*r, wall) for r in results]
-
-
-class _NoInterrupts:
     requested = False
 
 
 class Loop:
     """The closed loop over a batch of runs (a single run is a batch of one), each advanced as
     the module's docstring says. The physics (``plant.Plants`` or one ``plant.BatchPlant``),
-    the controllers (``controller.InLockstep`` when every run is ``batchable`` and there are
-    at least ``MIN_BATCH``, else ``controller.OneByOne``), the sensor chains (per run; a run
-    without stages measures q itself), events and checks all hold one lane per run; every run's
+    the controllers (``controller.InLockstep`` over ``lockstep``, a batch controller class
+    such as ``controller.BatchObserverBackstepping``, when it serves every run, else each
+    run's own through ``controller.OneByOne``), the sensor chains (per run; a run without
+    stages measures q itself), events and checks all hold one lane per run; every run's
     numbers are those of the run alone, since nothing mixes lanes. ``recorder``: the recording
     of run 0 (single runs only)."""
 
-    def __init__(self, scenarios: list[Scenario], physics, controller, recorder):
+    def __init__(self, scenarios: list[Scenario], physics, recorder, lockstep=None):
         self.scenarios, self.physics, self.recorder = scenarios, physics, recorder
         runs = len(scenarios)
         self.dts = [s.control_period for s in scenarios]
@@ -266,16 +218,16 @@ class Loop:
                         for s in scenarios]
         self.logs = [Table(s, t) for s, t in zip(scenarios, trajectories)]
         estimates = {log.estimates for log in self.logs}
-        if controller is None:
-            if runs >= MIN_BATCH and all(map(batchable, scenarios)):
-                controller = InLockstep(BatchObserverBackstepping(
-                    [s.controller for s in scenarios], self.dts), trajectories, self.steps)
-            elif len(estimates) == 1:
-                controller = OneByOne([make_controller(s.controller, s.control_period)
-                                       for s in scenarios], self.dts, trajectories,
-                                      self.joints, estimates.pop())
-            else:
-                raise ValueError("a batch's runs must estimate as many parameters")
+        if lockstep is not None and all(controller_batchable(s.controller, self.joints)
+                                        for s in scenarios):
+            controller = InLockstep(lockstep([s.controller for s in scenarios], self.dts),
+                                    trajectories, self.steps)
+        elif len(estimates) == 1:
+            controller = OneByOne([make_controller(s.controller, s.control_period)
+                                   for s in scenarios], self.dts, trajectories, self.joints,
+                                  estimates.pop())
+        else:
+            raise ValueError("a batch's runs must estimate as many parameters")
         self.controller = controller
         self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
         self.events: list[list[Event]] = [[] for _ in range(runs)]
