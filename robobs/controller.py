@@ -292,3 +292,28 @@ class OneByOne:
 
     def definite(self) -> np.ndarray:
         return self._definite
+
+
+class ModelInLockstep(InLockstep):
+    """``model_controller.BatchModelObserverBackstepping`` (the MuJoCo-model controller over
+    a batch, the run axis first) under ``InLockstep``'s interface."""
+
+    def __init__(self, controller, trajectories, steps):
+        self.controller = controller
+        joints = trajectories[0][0].shape[1]
+        self._ref = ref = np.zeros((3, max(steps), len(trajectories), joints))  # step, run
+        for k, t in enumerate(trajectories):
+            ref[:, :steps[k], k] = np.stack(t)
+        self.singular = {}
+
+    def step(self, i: int, y, live, active, truth) -> np.ndarray:
+        c, ref = self.controller, self._ref
+        tau = c.step(None, y.T, ReferenceSample(ref[0, i], ref[1, i], ref[2, i]))
+        obs = c.observer
+        self.singular = {k: SingularMatrixError(float(obs.det[k]), float(obs.scale[k]))
+                         for k in np.flatnonzero(c.singular & active).tolist()}
+        theta = obs.theta_hat
+        self.largest = theta[:, 0] if theta.shape[1] == 1 else \
+            np.array([max(row, key=abs) for row in theta.tolist()])     # as one run does
+        self.signals = (obs.qdot_hat.T, theta.T, c.z1.T, c.z2.T)
+        return tau.T

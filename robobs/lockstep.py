@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time as wallclock
 
-from .controller import BatchObserverBackstepping, _clip  # noqa: F401
+from .controller import BatchObserverBackstepping, InLockstep, ModelInLockstep, _clip  # noqa: F401
 from .controller import batchable as controller_batchable
 from .plant import BatchPlant, MujocoPlant, Plants, captured_warnings
 from .runner import Loop, NoInterrupts, Result
@@ -45,12 +45,36 @@ def batchable(scenario: Scenario) -> bool:
     return controller_batchable(scenario.controller, len(scenario.plant.q0))
 
 
+def model_batchable(scenario: Scenario) -> bool:
+    """Whether ``run_batch`` can advance ``scenario`` with the MuJoCo-model controller over a
+    batch (``model_controller.BatchModelObserverBackstepping``, where it exists): the
+    observer-backstepping controller with a ``model``."""
+    from . import model_controller
+
+    spec = scenario.controller
+    return (hasattr(model_controller, "BatchModelObserverBackstepping")
+            and spec.type == "observer_backstepping" and getattr(spec, "model", None) is not None)
+
+
+def _controller(scenarios: list[Scenario], dts, trajectories, steps):
+    """The batch controller that serves every run of ``scenarios``, or None (each run steps
+    its own): the closed form's, or the MuJoCo-model controller's for runs of one model."""
+    specs = [s.controller for s in scenarios]
+    if all(map(batchable, scenarios)):
+        return InLockstep(BatchObserverBackstepping(specs, dts), trajectories, steps)
+    if all(map(model_batchable, scenarios)) and len({
+            (s.model, tuple(s.unknown_bodies or (s.payload_body,))) for s in specs}) == 1:
+        from .model_controller import BatchModelObserverBackstepping
+        return ModelInLockstep(BatchModelObserverBackstepping(specs, dts), trajectories, steps)
+    return None
+
+
 def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
     """Run every scenario in the one loop (``runner.Loop``) over the batch; their results, in
     order, equal ``runner.run``'s bit for bit, whatever the batch. Runs of one MJCF with a
-    fixed number of substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); when
-    every run is ``batchable`` they share one ``BatchObserverBackstepping``, else each steps
-    its own controller. No recording; ``wall_time`` is each run's share of the batch."""
+    fixed number of substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); a batch
+    controller serves them where one serves every run (``_controller``), else each steps its
+    own. No recording; ``wall_time`` is each run's share of the batch."""
     with captured_warnings() as warnings:
         scenarios = list(scenarios)
         if not scenarios:
@@ -58,7 +82,7 @@ def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
         plants = [MujocoPlant(s) for s in scenarios]
         physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
             else Plants(plants)
-        loop = Loop(scenarios, physics, None, BatchObserverBackstepping)
+        loop = Loop(scenarios, physics, None, _controller)
         start = wallclock.perf_counter()
         loop.advance(NoInterrupts())
         results = []

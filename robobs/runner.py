@@ -32,7 +32,7 @@ import rerun
 from . import __version__, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
-from .controller import InLockstep, OneByOne, make_controller, batchable as controller_batchable
+from .controller import OneByOne, make_controller
 from .nominal import NominalModel
 from .plant import MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
@@ -198,9 +198,9 @@ class NoInterrupts:
 class Loop:
     """The closed loop over a batch of runs (a single run is a batch of one), each advanced as
     the module's docstring says. The physics (``plant.Plants`` or one ``plant.BatchPlant``),
-    the controllers (``controller.InLockstep`` over ``lockstep``, a batch controller class
-    such as ``controller.BatchObserverBackstepping``, when it serves every run, else each
-    run's own through ``controller.OneByOne``), the sensor chains (per run; a run without
+    the controllers (``lockstep(scenarios, dts, trajectories, steps)``: a batch controller
+    serving every run, ``controller.InLockstep``'s interface, or None: each run's own through
+    ``controller.OneByOne``), the sensor chains (per run; a run without
     stages measures q itself), events and checks all hold one lane per run; every run's
     numbers are those of the run alone, since nothing mixes lanes. ``recorder``: the recording
     of run 0 (single runs only)."""
@@ -218,16 +218,13 @@ class Loop:
                         for s in scenarios]
         self.logs = [Table(s, t) for s, t in zip(scenarios, trajectories)]
         estimates = {log.estimates for log in self.logs}
-        if lockstep is not None and all(controller_batchable(s.controller, self.joints)
-                                        for s in scenarios):
-            controller = InLockstep(lockstep([s.controller for s in scenarios], self.dts),
-                                    trajectories, self.steps)
-        elif len(estimates) == 1:
+        controller = lockstep and lockstep(scenarios, self.dts, trajectories, self.steps)
+        if controller is None:
+            if len(estimates) != 1:
+                raise ValueError("a batch's runs must estimate as many parameters")
             controller = OneByOne([make_controller(s.controller, s.control_period)
                                    for s in scenarios], self.dts, trajectories, self.joints,
                                   estimates.pop())
-        else:
-            raise ValueError("a batch's runs must estimate as many parameters")
         self.controller = controller
         self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
         self.events: list[list[Event]] = [[] for _ in range(runs)]
