@@ -82,7 +82,7 @@ def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
         plants = [MujocoPlant(s) for s in scenarios]
         physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
             else Plants(plants)
-        loop = Loop(scenarios, physics, None, _controller)
+        loop = Loop(scenarios, physics, _controller)
         start = wallclock.perf_counter()
         loop.advance(NoInterrupts())
         results = []

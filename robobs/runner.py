@@ -1,4 +1,5 @@
-"""The closed loop: plant, sensor and controller, one control step at a time.
+"""The closed loop: plant, sensor and controller, one control step at a time, for a batch of
+runs at once (``Loop``; a single run, ``run``, is a batch of one; ``lockstep.run_batch`` many).
 
 At control step i (t = i * Delta, from the integer index; i = 0..N, N = duration / Delta):
 
@@ -154,6 +155,7 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
 
 def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> Result:
     plant = MujocoPlant(scenario) if plant is None else plant
+    loop = Loop([scenario], Plants([plant]))         # before the recording: bad input first
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -162,7 +164,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                             payload_body=scenario.plant.payload_body,
                             unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
                                                          None) or ()))
-    loop = Loop([scenario], Plants([plant]), recorder)
+        loop.record(recorder)
     start = wallclock.perf_counter()
     loop.advance(interrupts)
     done, log = loop.done[0], loop.logs[0]
@@ -202,11 +204,11 @@ class Loop:
     serving every run, ``controller.InLockstep``'s interface, or None: each run's own through
     ``controller.OneByOne``), the sensor chains (per run; a run without
     stages measures q itself), events and checks all hold one lane per run; every run's
-    numbers are those of the run alone, since nothing mixes lanes. ``recorder``: the recording
+    numbers are those of the run alone, since nothing mixes lanes. ``record``: the recording
     of run 0 (single runs only)."""
 
-    def __init__(self, scenarios: list[Scenario], physics, recorder, lockstep=None):
-        self.scenarios, self.physics, self.recorder = scenarios, physics, recorder
+    def __init__(self, scenarios: list[Scenario], physics, lockstep=None):
+        self.scenarios, self.physics, self.recorder = scenarios, physics, None
         runs = len(scenarios)
         self.dts = [s.control_period for s in scenarios]
         self.steps = [s.steps for s in scenarios]
@@ -235,6 +237,12 @@ class Loop:
             self.event(k, 0, f"run started: {s.name}")
             for text in getattr(physics.plants[k], "notes", ()):   # what the plant did
                 self.event(k, 0, text)
+
+    def record(self, recorder) -> None:
+        """Record run 0 into ``recorder``, the events so far included."""
+        self.recorder = recorder
+        for e in self.events[0]:
+            recorder.event(e.step, e.time, e.text, e.level)
 
     def event(self, k: int, step: int, text: str, level: str = "INFO") -> None:
         self.events[k].append(Event(step, step_time(step, self.dts[k]), text, level))
