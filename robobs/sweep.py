@@ -308,7 +308,8 @@ def run_batch_jobs(jobs: list[Job]) -> list[dict]:
         except Exception:
             rows.append(run_job(job))                 # it makes the row of a run that fails
             continue
-        if job.recording is None and lockstep.batchable(scenario):
+        if job.recording is None and (lockstep.batchable(scenario)
+                                      or lockstep.model_batchable(scenario)):
             together.append((job, scenario))
         else:
             rows.append(run_job(job, scenario))
@@ -467,8 +468,9 @@ def _exit_without(parent: int) -> None:
     os._exit(1)
 
 
-#: the most runs a worker advances in lockstep (beyond this the gain is below 2 %)
-BATCH = 64
+#: the most runs a worker advances in lockstep (the loop's fixed cost per step is shared by
+#: the batch's runs; ``lockstep.MAX_RUN_STEPS`` caps long runs)
+BATCH = 128
 
 
 def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
