@@ -9,9 +9,12 @@ scenario of its own, seeded by its own fields: the rows equal the local pool's.
 - A task that fails is never run again: Ray retries tasks by default, which would run a batch
   twice and hide a crash, so tasks are made with ``max_retries=0``; a worker that dies gives
   its batch's rows the outcome ``error``, and the other batches go on.
-- On an exception here (Ctrl-C, or rows that cannot be written) every task still pending is
-  cancelled (``ray.cancel(force=True)``, which ends a running task's worker) and the
-  exception goes on up: ``run_sweep`` keeps the rows delivered so far.
+- On an exception here (Ctrl-C, or rows that cannot be written) the tasks still pending end
+  with the sweep's Ray job (``ray.shutdown``: a job's tasks and workers end with it), and the
+  exception goes on up: ``run_sweep`` keeps the rows delivered so far. (Not by
+  ``ray.cancel(force=True)``: racing a task that completes, it crashed the driver inside Ray
+  2.61, "Tried to complete task that was not pending". In a process whose own ``ray.init``
+  came first, the pending tasks are cancelled without force instead.)
 - ``address`` names a running cluster (``ray start --head``; ``auto``: the one this machine
   knows); without it a local Ray with ``workers`` CPUs is started for the sweep and stopped
   after. A process that has already called ``ray.init`` keeps its Ray as it is.
@@ -75,9 +78,10 @@ def run_jobs(jobs: list, workers: int, on_row: Callable[[dict], None],
                     for row in rows:
                         on_row(row)
         except BaseException:
-            for ref in pending:
-                ray.cancel(ref, force=True)
+            if not started:              # the caller's own Ray: end just this sweep's tasks
+                for ref in pending:
+                    ray.cancel(ref)
             raise
     finally:
-        if started:
+        if started:                      # ends the sweep's job, and its tasks and workers with it
             ray.shutdown()

@@ -39,6 +39,7 @@ def hooked(batch):
         if hook == "die":
             os._exit(1)                          # like a segfault: no exception, no row
         if hook == "interrupt":                  # Ctrl-C to the sweep while this task runs
+            open(os.path.join(HERE, "blocked.pid"), "w").write(str(os.getpid()))
             os.kill(DRIVER, signal.SIGINT)
             time.sleep(60)
             open(os.path.join(HERE, "finished"), "w").close()
@@ -132,8 +133,19 @@ def test_ctrl_c_cancels_the_ray_tasks_and_keeps_the_finished_rows(tmp_path, clus
         f"robobs: interrupted: the runs finished so far are in out.csv.partial "
         f"({len(rows)} of 8 runs, sorted by run); out.csv is unchanged")
     assert not (tmp_path / "out.csv").exists() and "Traceback" not in p.stderr
-    time.sleep(2)
-    assert not (tmp_path / "finished").exists()      # the blocked task was ended, not awaited
+    pid = int((tmp_path / "blocked.pid").read_text())  # the blocked task's worker is ended,
+    deadline = time.monotonic() + 50                   # well before its 60 s are up
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(pid) and not (tmp_path / "finished").exists()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_a_sweep_starts_its_own_local_ray_without_an_address(tmp_path):
