@@ -1,6 +1,6 @@
 """MuJoCo against the independent reference (robobs.ode_plant) on random paper-derived scenarios.
 
-    python benchmarks/accuracy_random.py [--seeds 0:300] [--variants auto,fixed2] [--workers 2]
+    python benchmarks/accuracy_random.py [--seeds 0:300 | 697,0:300] [--variants auto,fixed2] [--workers 2]
 
 Each seed is a scenario from tests/random_scenarios.py (paper.yaml with only gains, payload,
 estimates, events and the reference changed). Every variant runs it on the MuJoCo plant and
@@ -87,21 +87,38 @@ def round_2(x: float) -> float:
     return float(f"{x:.1e}")
 
 
+def _seeds(text: str) -> list[int]:
+    """``first:last`` (last excluded), or seeds separated by commas, or both: ``697,0:300``
+    (each seed once, in the order given)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition(":")
+        seeds += range(int(lo), int(hi)) if hi else [int(lo)]
+    return list(dict.fromkeys(seeds))
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", default="0:300", help="first:last (last excluded)")
+    p.add_argument("--seeds", default="0:300",
+                   help="first:last (last excluded), or seeds and ranges separated by commas")
     p.add_argument("--variants", default="auto,fixed2", help="comma-separated: auto, fixedN, tolX")
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--json", help="also write every row to this JSON-lines file")
+    p.add_argument("--json", help="also write every row to this JSON-lines file, as it comes")
     args = p.parse_args()
-    lo, hi = (int(x) for x in args.seeds.split(":"))
+    seeds = _seeds(args.seeds)
     variants = args.variants.split(",")
-    jobs = [(s, variants) for s in [-1, *range(lo, hi)]]
+    jobs = [(s, variants) for s in [-1, *seeds]]
+    rows = []
+    out = open(args.json, "w") if args.json else None    # row by row: a cut run keeps its rows
     with multiprocessing.Pool(args.workers) as pool:
-        rows = [r for rs in pool.imap(one, jobs) for r in rs]
-    if args.json:
-        Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in rows))
-    print(f"{hi - lo} random scenarios (seeds {lo}:{hi}); bar {BAR:g} rad and kg at every step")
+        for rs in pool.imap(one, jobs):
+            rows += rs
+            if out:
+                out.write("".join(json.dumps(r) + "\n" for r in rs))
+                out.flush()
+    if out:
+        out.close()
+    print(f"{len(seeds)} random scenarios (seeds {args.seeds}); bar {BAR:g} rad and kg at every step")
     for name in variants:
         mine = [r for r in rows if r["variant"] == name and r["seed"] >= 0]
         kinds = {k: [r for r in mine if r["kind"] == k]

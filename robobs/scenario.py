@@ -134,7 +134,7 @@ class Plant:
     tolerance: float = _field("rad, for physics_substeps: auto: the bound on the estimated "
                               "error one control period adds (the larger of the position error "
                               "and the velocity error times the control period); see "
-                              "robobs.error_control", check="positive", default=3e-12)
+                              "robobs.error_control", check="positive", default=1e-14)
     payload_body: str = _field("the model's body whose mass is payload_mass (its inertia "
                                "scales with its mass)", default="payload")
     torque_motors: bool = _field("replace the model's actuators by torque motors (gear 1, no "

@@ -29,10 +29,10 @@ from robobs.runner import _run_info
 from conftest import PAPER, ROOT
 from random_scenarios import BAR, random_overrides, verdict
 
-TOLERANCE = 3e-12   # rad, the default plant.tolerance
+TOLERANCE = 1e-14   # rad, the default plant.tolerance
 
 #: name: (overrides of paper.yaml, duration s). Measured with the default settings (auto,
-#: tolerance 3e-12): every member within 1e-9 of the reference; at a fixed 2 substeps 10 of
+#: tolerance 1e-14): every member within 5e-12 of the reference; at a fixed 2 substeps 10 of
 #: them miss the bar, by up to 140x (the comments: the fixed-2 error, and the largest torque)
 FAMILY = {
     "observer_gain_2x": ({"controller.K": [10.0, 10.0]}, 10.0),                 # 5.7e-5, 4679 Nm
@@ -170,6 +170,47 @@ def test_random_paper_scenarios_fail_the_bar_at_a_fixed_two_substeps():
     assert completed >= 20 and len(missed) >= completed / 2, missed
 
 
+#: random scenarios that missed the bar at the tolerance before (3e-12): seed 697 by 3.1e-5 rad
+#: in theta_hat. Its closed loop amplifies local errors ~1e7-fold (its theta_hat error is
+#: 6e6 to 1.2e7 times the tolerance at tolerances from 1e-9 to 1e-14), 100 times more than
+#: any other of the 380 completed runs of seeds 0:900
+MISSED_SEEDS = (697,)
+
+
+@pytest.mark.parametrize("seed", MISSED_SEEDS)
+def test_random_scenarios_that_missed_the_bar_meet_it_with_the_default_settings(seed):
+    """Within the bar at every step of its 20 s with the defaults (measured: 3e-8 rad, 1.2e-7
+    kg); at 100 times the default tolerance it misses it (measured: 1.1e-5 kg): the test has
+    teeth, and the default tolerance is not far below what this run needs."""
+    ref = _random_reference(seed)
+    scenario = robobs.load_scenario(PAPER, random_overrides(seed))
+    assert scenario.physics_substeps == "auto" and scenario.plant.tolerance == TOLERANCE
+    plant = MujocoPlant(scenario)
+    judged = verdict(robobs.run(scenario, plant=plant), ref)
+    assert judged["kind"] == "completed" and judged["ok"], judged
+    assert plant.physics_properties()["physics_check_cost"] <= BUDGET
+    looser = robobs.load_scenario(PAPER, {**random_overrides(seed),
+                                          "plant.tolerance": 100 * TOLERANCE})
+    judged = verdict(robobs.run(looser), ref)
+    assert judged["kind"] == "completed" and not judged["ok"], judged
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", MISSED_SEEDS)
+def test_the_reference_is_converged_where_a_random_scenario_missed(seed):
+    """The miss was MuJoCo's, not the reference's: the reference moves by far less than the
+    bar when its tolerances are tightened tenfold (measured: 1.5e-8 kg), so the run is judged
+    (not ill-conditioned) -- though loosening them 100-fold moves it by half the bar (measured:
+    5.1e-7 kg, where the strongest family member moves by less than 1e-8): this loop is very
+    sensitive, not ill-posed."""
+    scenario = robobs.load_scenario(PAPER, random_overrides(seed))
+    ref = _random_reference(seed)
+    tight = _reference(scenario, rtol=1e-13, atol=1e-14)
+    assert max(_errors(tight, ref)) < BAR / 10
+    loose = _reference(scenario, rtol=1e-10, atol=1e-11)
+    assert BAR / 10 < max(_errors(loose, tight)) < BAR
+
+
 def _one_period(scenario, q, qdot, tau, substeps: int | None = None) -> MujocoPlant:
     """A plant of ``scenario`` after one period from (q, qdot) under ``tau``; for auto, from
     ``substeps`` (default: where auto starts)."""
@@ -227,13 +268,14 @@ def test_the_tolerance_sets_the_error_of_q_and_theta_hat():
 
 
 def test_n_follows_the_error_down_as_well_as_up():
-    """n rises in the violent start and falls back to 2 once the transient is over: the run
-    takes a tenth of the substeps its largest n would at every period (measured: 6975 of 72000)."""
+    """n rises in the violent start and falls back to a few once the transient is over: the
+    run takes a tenth of the substeps its largest n would at every period (measured: 27469 of
+    299500, 3 substeps at the end)."""
     scenario = _scenario("estimate_far_high")
     plant = MujocoPlant(scenario)
     robobs.run(scenario, plant=plant)
     info = plant.physics_properties()
-    assert info["physics_substeps_max"] > 100 and info["physics_substeps_final"] == 2
+    assert info["physics_substeps_max"] > 100 and info["physics_substeps_final"] <= 4
     assert info["physics_substeps_taken"] < info["physics_substeps_max"] * (scenario.steps - 1) / 5
 
 
@@ -278,7 +320,7 @@ def test_the_choice_is_recorded_in_the_run_properties(tmp_path):
     expected = plant.physics_properties()
     for key, value in expected.items():
         assert info[key] == value, key
-    assert info["physics_substeps_max"] == 144 and info["physics_substeps_final"] == 36
+    assert info["physics_substeps_max"] == 599 and info["physics_substeps_final"] == 178
     assert info["physics_error_estimate"] <= TOLERANCE and info["physics_checks_rejected"] > 0
     assert info["physics_substeps_checking"] / info["physics_substeps_taken"] == \
         info["physics_check_cost"] < 0.25
@@ -293,15 +335,15 @@ def test_inspect_shows_what_the_error_control_chose(tmp_path, capsys):
     robobs.run(dataclasses.replace(scenario, physics_substeps=3), recording=fixed)
     info = robobs.read_recording(auto).run_info
     assert cli.main(["inspect", str(auto)]) == 0
-    assert (f"  physics_substeps: auto, tolerance 3e-12 rad: 36 substeps at the end (at most "
-            f"144), largest error estimate {info['physics_error_estimate']:.2g} rad, checks "
+    assert (f"  physics_substeps: auto, tolerance 1e-14 rad: 178 substeps at the end (at most "
+            f"599), largest error estimate {info['physics_error_estimate']:.2g} rad, checks "
             f"cost {info['physics_check_cost']:.1%} of the substeps taken\n"
             in capsys.readouterr().out)
     assert cli.main(["inspect", str(auto), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert (d["physics_error_control"], d["physics_substeps"], d["physics_tolerance_rad"],
             d["physics_substeps_final"], d["physics_substeps_max"]) == ("auto", 2, TOLERANCE,
-                                                                         36, 144)
+                                                                         178, 599)
     assert d["physics_error_estimate_rad"] == info["physics_error_estimate"] <= TOLERANCE
     assert d["physics_check_cost"] == info["physics_check_cost"] < 0.25
     assert cli.main(["inspect", str(fixed)]) == 0
@@ -341,7 +383,7 @@ def test_the_choice_is_deterministic_and_lockstep_keeps_it():
         runs = [robobs.run(scenario, plant=p) for p in plants]
         assert plants[0].physics_properties() == plants[1].physics_properties()
         if scenario is strong:
-            assert plants[0].error_control.largest == 144     # raised during the run, from 2
+            assert plants[0].error_control.largest == 599     # raised during the run, from 2
         for a in (runs[1], b):
             assert a.events == runs[0].events
             for path in runs[0].keys():
