@@ -26,10 +26,10 @@ tolerance, 1e-14 rad, is 1e8 below the 1e-6 bar. Measured on random paper-derive
 (tests/random_scenarios.py), whose error in theta_hat is 6e6 to 1.2e7 times the tolerance at
 every tolerance from 1e-9 to 1e-14: a perturbation of 1e-9 of its state early in the run
 grows to 4e-3 in theta_hat; checking every period does not help (the estimate is right, the
-loop amplifies what it lets through), and neither does a floor of 16 substeps: only the
-tolerance sets the error. A fixed n does better per substep there (its errors are the same
-function of the state at every period and largely cancel along the loop; n chosen per period
-breaks that), but no fixed n serves every scenario.
+loop amplifies what it lets through); a floor of 16 substeps gains a factor 10 only. A fixed
+n does better per substep there (its errors are one smooth function of the state, which
+largely cancels along the loop; n chosen per period breaks that), but would cost every other
+scenario as much: the tolerance it is.
 
 Which periods are checked: the first ``FIRST``, every ``EVERY``-th, the period after a payload
 change, any period whose held torque moved by more than ``MOVED`` times the torque of the last
