@@ -10,10 +10,18 @@ atol 1e-13) in q (rad) and theta_hat (kg), against the bar of 1e-6. A variant is
 
 How runs are judged:
 
-* completed on both plants: the bar at every step, if the reference itself is good to a tenth
-  of it (it moves by less than 1e-7 when its tolerances are tightened tenfold, to rtol 1e-13).
-  If not, the loop amplifies errors so much that no reference answers it to the bar: such a
-  run is ILL-CONDITIONED, counted apart (with its errors, for the record).
+* first the reference itself: it must be good to a tenth of the bar where it judges, i.e.
+  move by less than 1e-7 when its tolerances are tightened tenfold (rtol 1e-13), and end the
+  same way (``random_scenarios.conditioned``). If not, the loop amplifies errors so much that
+  no reference answers it to the bar: such a run is ILL-CONDITIONED, counted apart (with its
+  errors against the rtol-1e-12 reference, for the record), whether it completed or diverged.
+  Measured (seeds 0:900): seed 690's references at rtol 1e-11, 1e-12, 1e-13 spread by 1.3e-6
+  to 2.5e-6 kg, and MuJoCo at 32 and 128 fixed substeps by 7.5e-6 and 2.1e-5 from the
+  tightest: more resolution does not converge, an error of 1e-12 grows to 1e-5 between 14 and
+  18 s; seed 509's spread 6.3e-7 (rtol 1e-12 against 1e-13) and 2e-5 (1e-11); seed 64
+  diverges at step 974 on every plant, and its rtol-1e-12 reference is 9e-6 from the tight one
+  two steps before, where MuJoCo (auto) is within 4.5e-7 of the tight one.
+* completed on both plants: the bar at every step.
 * diverged on both (a divergence is a result, but it cannot be compared sample by sample):
   they AGREE if they diverge within 2 control steps of each other and every step up to 2 steps
   before the earlier divergence is within the bar (the last steps before a blow-up are steps of
@@ -43,7 +51,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 import robobs                                               # noqa: E402
 from robobs.ode_plant import ODEPlant                       # noqa: E402
 from robobs.plant import MujocoPlant                        # noqa: E402
-from random_scenarios import BAR, errors, random_overrides, verdict  # noqa: E402
+from random_scenarios import BAR, conditioned, random_overrides, verdict  # noqa: E402
 
 PAPER = ROOT / "scenarios" / "paper.yaml"
 
@@ -63,11 +71,9 @@ def one(job) -> list[dict]:
     overrides = random_overrides(seed) if seed >= 0 else {}     # seed -1: the paper itself
     scenario = robobs.load_scenario(PAPER, overrides)
     ref = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0))
-    conditioned = True
-    if ref.outcome is robobs.Outcome.COMPLETED:
-        tight = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0,
-                                                    rtol=1e-13, atol=1e-14))
-        conditioned = tight.outcome is robobs.Outcome.COMPLETED and max(errors(tight, ref)) < BAR / 10
+    tight = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0,
+                                                rtol=1e-13, atol=1e-14))
+    ok_reference = conditioned(ref, tight)
     rows = []
     for name in variants:
         s = robobs.load_scenario(PAPER, {**overrides, **_variant(name)})
@@ -75,7 +81,7 @@ def one(job) -> list[dict]:
         run = robobs.run(s, plant=plant)
         info = plant.physics_properties()
         taken = info["physics_substeps_taken"] if info else (len(run.time) - 1) * s.physics_substeps
-        rows.append({"seed": seed, "variant": name, **verdict(run, ref, conditioned),
+        rows.append({"seed": seed, "variant": name, **verdict(run, ref, ok_reference),
                      "substeps": taken, "checking": info.get("physics_substeps_checking", 0),
                      "check_cost": info.get("physics_check_cost", 0.0),
                      "estimate": info.get("physics_error_estimate")})
@@ -134,7 +140,7 @@ def main() -> int:
               f"{worst['seed'] if worst else '-'}), physics {sum(r['substeps'] + r['checking'] for r in done)} "
               f"substeps, largest check cost {max((r['check_cost'] for r in done), default=0):.3f}; "
               f"{len(kinds['ill-conditioned'])} ill-conditioned "
-              f"{[(r['seed'], round_2(max(r['q_err'], r['theta_err']))) for r in kinds['ill-conditioned']]}; "
+              f"{[(r['seed'], r['ref_kind'], round_2(max(r['q_err'], r['theta_err']))) for r in kinds['ill-conditioned']]}; "
               f"{len(kinds['diverged'])} diverged on both ({sum(not r['ok'] for r in kinds['diverged'])} "
               f"part ways first); {len(kinds['split'])} on one plant only; paper: "
               f"{paper['substeps']} + {paper['checking']} substeps, error "

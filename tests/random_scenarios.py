@@ -71,23 +71,41 @@ def errors(run, ref, upto: int | None = None) -> tuple[float, float]:
             float(np.abs(run["observer/theta_hat"][:n] - ref["observer/theta_hat"][:n]).max()))
 
 
-def verdict(run, ref, conditioned: bool = True) -> dict:
-    """How ``run`` fares against the reference run ``ref`` of the same scenario.
-
-    ``kind``: ``completed`` (both completed: judged at every step), ``ill-conditioned`` (both
-    completed, but ``conditioned`` is false: the reference itself is not good to a tenth of the
-    bar, so nothing is judged), ``diverged`` (both diverged within ``SLACK`` steps of each
-    other: judged up to ``SLACK`` steps before the earlier divergence, since the last steps of a
-    blow-up follow an unbounded solution whose absolute error no integrator bounds) or
-    ``split`` (one diverged, the other not, or not within ``SLACK`` steps: a miss). ``ok``:
-    within the bar where judged."""
+def _judged(run, ref) -> tuple[str, float, float, int | None, int | None]:
+    """(kind, q error, theta_hat error, run's steps, ref's steps) of ``run`` against ``ref``,
+    ``kind`` one of ``completed``, ``diverged``, ``split`` (see ``verdict``); steps None for a
+    completed run."""
     completed = robobs.Outcome.COMPLETED
     a, b = (None if r.outcome is completed else len(r.time) for r in (run, ref))
     if a is None and b is None:
-        q_err, theta_err = errors(run, ref)
-        kind = "completed" if conditioned else "ill-conditioned"
-    else:
-        q_err, theta_err = errors(run, ref, min(len(run.time), len(ref.time)) - SLACK)
-        kind = "diverged" if a is not None and b is not None and abs(a - b) <= SLACK else "split"
-    return {"kind": kind, "q_err": q_err, "theta_err": theta_err, "steps": a, "ref_steps": b,
-            "ok": kind == "ill-conditioned" or (kind != "split" and max(q_err, theta_err) < BAR)}
+        return ("completed", *errors(run, ref), a, b)
+    kind = "diverged" if a is not None and b is not None and abs(a - b) <= SLACK else "split"
+    return (kind, *errors(run, ref, min(len(run.time), len(ref.time)) - SLACK), a, b)
+
+
+def conditioned(ref, tight) -> bool:
+    """Whether the reference ``ref`` is good to a tenth of the bar where a run is judged
+    against it: ``tight``, the same reference at tenfold tighter tolerances, ends as it does
+    (completed, or diverged within ``SLACK`` steps) and stays within a tenth of the bar of it
+    (up to ``SLACK`` steps before a divergence)."""
+    kind, q_err, theta_err, _, _ = _judged(tight, ref)
+    return kind != "split" and max(q_err, theta_err) < BAR / 10
+
+
+def verdict(run, ref, conditioned: bool = True) -> dict:
+    """How ``run`` fares against the reference run ``ref`` of the same scenario.
+
+    ``kind``: ``completed`` (both completed: judged at every step), ``diverged`` (both
+    diverged within ``SLACK`` steps of each other: judged up to ``SLACK`` steps before the
+    earlier divergence, since the last steps of a blow-up follow an unbounded solution whose
+    absolute error no integrator bounds), ``split`` (one diverged, the other not, or not within
+    ``SLACK`` steps: a miss) or ``ill-conditioned`` (``conditioned`` is false: the reference
+    itself is not good to a tenth of the bar, see ``conditioned``, so nothing is judged; the
+    errors are kept for the record, and ``ref_kind`` says how the runs ended). ``ok``: within
+    the bar where judged."""
+    kind, q_err, theta_err, a, b = _judged(run, ref)
+    out = {"kind": kind if conditioned else "ill-conditioned", "q_err": q_err,
+           "theta_err": theta_err, "steps": a, "ref_steps": b}
+    if not conditioned:
+        return {**out, "ref_kind": kind, "ok": True}
+    return {**out, "ok": kind != "split" and max(q_err, theta_err) < BAR}

@@ -27,7 +27,7 @@ from robobs.plant import MujocoPlant
 from robobs.runner import _run_info
 
 from conftest import PAPER, ROOT
-from random_scenarios import BAR, random_overrides, verdict
+from random_scenarios import BAR, conditioned, random_overrides, verdict
 
 TOLERANCE = 1e-14   # rad, the default plant.tolerance
 
@@ -209,6 +209,26 @@ def test_the_reference_is_converged_where_a_random_scenario_missed(seed):
     assert max(_errors(tight, ref)) < BAR / 10
     loose = _reference(scenario, rtol=1e-10, atol=1e-11)
     assert BAR / 10 < max(_errors(loose, tight)) < BAR
+
+
+@pytest.mark.slow
+def test_a_diverging_run_is_judged_only_where_its_reference_is_converged():
+    """Random scenario 64 diverges at step 974 on every plant. Two steps before, the default
+    reference (rtol 1e-12) is 9e-6 kg from the same at rtol 1e-13 (measured), while MuJoCo
+    (auto) is within 4.5e-7 of the latter: against the former it "parts ways", a miss that is
+    the reference's. The benchmark's verdict calls it ill-conditioned (the reference not good
+    to a tenth of the bar), as it does a completed run whose reference is not converged."""
+    scenario = robobs.load_scenario(PAPER, random_overrides(64))
+    ref = _random_reference(64)
+    tight = _reference(scenario, rtol=1e-13, atol=1e-14)
+    assert not conditioned(ref, tight) and conditioned(ref, ref)
+    run = robobs.run(scenario)
+    judged = verdict(run, ref, conditioned(ref, tight))
+    assert (judged["kind"], judged["ref_kind"], judged["ok"]) == ("ill-conditioned", "diverged",
+                                                                  True)
+    assert max(judged["q_err"], judged["theta_err"]) > BAR          # as the record shows
+    judged = verdict(run, tight)
+    assert judged["kind"] == "diverged" and judged["ok"], judged    # the tight one: agreed
 
 
 def _one_period(scenario, q, qdot, tau, substeps: int | None = None) -> MujocoPlant:
