@@ -172,7 +172,7 @@ def test_random_paper_scenarios_fail_the_bar_at_a_fixed_two_substeps():
 
 #: random scenarios that missed the bar at the tolerance before (3e-12): seed 697 by 3.1e-5 kg
 #: in theta_hat. Its closed loop amplifies local errors ~1e7-fold (its theta_hat error is
-#: 6e6 to 1.2e7 times the tolerance at tolerances from 1e-9 to 1e-14), 100 times more than
+#: 6e6 to 1.2e7 times the tolerance at tolerances from 1e-9 to 1e-14), 60 times more than
 #: any other of the 380 completed runs of seeds 0:900
 MISSED_SEEDS = (697,)
 
