@@ -20,7 +20,8 @@ How runs are judged:
   tightest: more resolution does not converge, an error of 1e-12 grows to 1e-5 between 14 and
   18 s; seed 509's spread 6.3e-7 (rtol 1e-12 against 1e-13) and 2e-5 (1e-11); seed 64
   diverges at step 974 on every plant, and its rtol-1e-12 reference is 9e-6 from the tight one
-  two steps before, where MuJoCo (auto) is within 4.5e-7 of the tight one.
+  two steps before, where MuJoCo (auto) is within 4.5e-7 of the tight one; seeds 163 and 553
+  likewise (their references 1.2e-5 and 1.3e-5 kg apart in theta_hat before the divergence).
 * completed on both plants: the bar at every step.
 * diverged on both (a divergence is a result, but it cannot be compared sample by sample):
   they AGREE if they diverge within 2 control steps of each other and every step up to 2 steps
