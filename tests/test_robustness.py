@@ -77,9 +77,9 @@ def test_torque_saturation_degrades_tracking_but_theta_hat_converges(paper):
 
 def test_encoder_quantization_biases_the_estimate_not_the_tracking(paper):
     r = _run("quantization")
-    assert 1.40 < _theta(r)[-1] < 1.49                         # measured 1.469
+    assert 1.40 < _theta(r)[-1] < 1.49                         # measured 1.436
     rms, rms_paper = (metrics.tracking_rms(x.time, x.signals) for x in (r, paper))
-    assert np.all(rms < 1.1 * rms_paper)                       # measured 0.031/0.064 vs 0.032/0.068
+    assert np.all(rms < 1.1 * rms_paper)                       # measured 0.031/0.063 vs 0.032/0.068
 
 
 def test_a_heavy_unknown_payload_is_found(paper):
