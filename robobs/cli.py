@@ -642,6 +642,9 @@ def main(argv: list[str] | None = None) -> int:
             except (OSError, ValueError):
                 pass
         return 128 + getattr(signal, "SIGPIPE", 13)   # as if killed by SIGPIPE
+    except KeyboardInterrupt as exc:   # outside a command's own handling (while the arguments
+        print(f"robobs: {_interrupted_text(exc)}", file=sys.stderr)   # are parsed, say)
+        return EXIT_INTERRUPTED
 
 
 def _interrupted_text(exc: KeyboardInterrupt) -> str:

@@ -21,7 +21,7 @@ import itertools
 import json
 import math
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 import os
 import signal
@@ -394,26 +394,42 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
             for row in rows:
                 on_row(row)
         return
+    from .runner import _Interrupts
+
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
                                initializer=_worker_start, initargs=(os.getpid(),))
-    try:
-        with _sigint_blocked():       # the workers start with it blocked (``_worker_start``)
-            futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
-        for future in as_completed(futures):
-            try:
-                rows = future.result()
-            except BrokenProcessPool:      # a worker died hard (a crash in native code)
-                rows = _failed(futures[future], "a worker process died during the run")
-            except Exception as exc:       # e.g. rows that could not be sent back
-                rows = _failed(futures[future], f"{type(exc).__name__}: {exc}")
-            for row in rows:
-                on_row(row)
-    except BaseException:   # Ctrl-C, or rows that cannot be written: the running batches end
-        _terminate(pool)    # now (``shutdown`` alone would wait for them and drop their rows)
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    # Ctrl-C only sets ``interrupts.requested`` here, seen between waits: raised inside the
+    # executor's code, a KeyboardInterrupt could leave a future's lock held by this thread,
+    # and the executor's thread, which takes that lock to fail the future, would wait for it
+    # forever (and so would ``shutdown``).
+    with _Interrupts() as interrupts:
+        try:
+            with _sigint_blocked():   # the workers start with it blocked (``_worker_start``)
+                futures = {pool.submit(run_batch_jobs, batch): batch for batch in batches}
+            pending = set(futures)
+            while pending and not interrupts.requested:
+                done, pending = wait(pending, timeout=WAKE, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=lambda f: futures[f][0].index):
+                    try:
+                        rows = future.result()
+                    except BrokenProcessPool:  # a worker died hard (a crash in native code)
+                        rows = _failed(futures[future], "a worker process died during the run")
+                    except Exception as exc:   # e.g. rows that could not be sent back
+                        rows = _failed(futures[future], f"{type(exc).__name__}: {exc}")
+                    for row in rows:
+                        on_row(row)
+            if interrupts.requested:
+                raise KeyboardInterrupt
+        except BaseException:  # Ctrl-C, or rows that cannot be written: the running batches
+            _terminate(pool)   # end now (``shutdown`` alone would wait for them and drop rows)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+#: s, the longest ``run_jobs`` waits for a batch before it looks for a Ctrl-C
+WAKE = 0.1
 
 
 def _terminate(pool: ProcessPoolExecutor) -> None:

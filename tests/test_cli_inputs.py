@@ -254,3 +254,14 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(monkeypatch, capsys):
     monkeypatch.setattr(cli, "read_recording", interrupt)
     assert cli.main(["inspect", "whatever.rrd"]) == 130
     assert capsys.readouterr().err == "robobs: interrupted\n"
+
+
+def test_ctrl_c_before_the_command_starts_is_one_line_and_exit_130(monkeypatch, capsys):
+    """Ctrl-C while the arguments are parsed (before ``_command``'s handling) used to end in a
+    KeyboardInterrupt traceback."""
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_parser", interrupted)
+    assert cli.main(["check", str(PAPER)]) == 130
+    assert capsys.readouterr().err == "robobs: interrupted\n"

@@ -93,8 +93,9 @@ def test_an_interrupted_sweep_keeps_the_finished_rows(tmp_path):
                              "--workers", "2"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     partial = tmp_path / "long.csv.partial"      # where the rows are until the sweep ends
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not partial.exists() or len(_rows(partial)) < 5):
+    deadline = time.monotonic() + 600            # a hang, not a slow machine (it was 120 s)
+    while proc.poll() is None and time.monotonic() < deadline and (
+            not partial.exists() or len(_rows(partial)) < 5):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -195,7 +196,7 @@ def _crashing_scenario(job):
 #: Runs ``robobs.cli.main`` (so the CLI's own signal setup is in force) with a hook in the
 #: workers at the job index HOOK_AT: "die" (a hard crash), "kill-parent" (SIGKILL the sweep's
 #: process), "interrupt-parent" (Ctrl-C to the sweep's process), "interrupt-while-blocked"
-#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits 30 s and notes
+#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits (600 s at most) and notes
 #: "finished"; the job HOOK_AT + 2, on the other worker, waits for "blocking" and sends Ctrl-C
 #: to the sweep's process) or "interrupt-group" (once the other worker has delivered a row to
 #: out.csv.partial and waits for work: Ctrl-C to the whole process group, as a terminal sends
@@ -211,7 +212,10 @@ hook, at, pids = os.environ["HOOK"], int(os.environ["HOOK_AT"]), os.environ["PID
 real = sw._scenario
 
 def wait_for(ready):
-    deadline = time.monotonic() + 30      # bounded: a worker left behind ends anyway
+    # bounded as the test's own subprocess is (600 s), not by a guess at how long the other
+    # worker takes on a loaded machine (30 s used to be); a worker left behind ends anyway
+    # when the sweep's process is gone (``sweep._exit_without``)
+    deadline = time.monotonic() + 600
     while not ready() and time.monotonic() < deadline:
         time.sleep(0.05)
 
@@ -385,6 +389,50 @@ def test_ctrl_c_at_a_terminal_reaches_the_workers_too_and_none_prints_a_tracebac
     assert p.stderr.strip().splitlines()[-1].startswith(
         "robobs: interrupted: the runs finished so far are in out.csv.partial (1 of 2 runs")
     assert [r["run"] for r in _rows(tmp_path / "out.csv.partial")] == ["1"]
+
+
+#: ``robobs.cli.main`` with a real SIGINT raised in the sweep's process while its main thread
+#: holds the lock of one future and is taking the next (as ``concurrent.futures.wait`` and
+#: ``as_completed`` do, in ``_AcquireFutures``, on their way to wait for the first batch).
+_CTRL_C_IN_THE_EXECUTOR = """
+import signal, sys
+import concurrent.futures._base as base
+from robobs import cli
+
+class Interrupting(base._AcquireFutures):
+    done = False
+
+    def __enter__(self):
+        for future in self.futures:
+            future._condition.acquire()
+            if not Interrupting.done and len(self.futures) > 1:
+                Interrupting.done = True
+                signal.raise_signal(signal.SIGINT)
+
+base._AcquireFutures = Interrupting
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_the_sweep_holds_a_futures_lock_ends_the_sweep_instead_of_hanging_it(
+        tmp_path):
+    """A KeyboardInterrupt raised inside the executor's own code used to leave a future's lock
+    held by the main thread: the executor's thread, which must take that lock to fail the
+    future once the workers are stopped, waited for it forever, and so did the sweep, in
+    ``shutdown`` (the test's timeout is the hang). Ctrl-C now only sets a flag there, seen
+    between waits for batches."""
+    script = tmp_path / "interrupting.py"
+    script.write_text(_CTRL_C_IN_THE_EXECUTOR)
+    out = tmp_path / "out.csv"
+    p = subprocess.run([sys.executable, str(script), "sweep", str(_seeds(tmp_path, 6)), "-o",
+                        str(out), "--workers", "2"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, start_new_session=True)
+    assert p.returncode == 130, p.stderr
+    rows = _rows(tmp_path / "out.csv.partial")
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 6 runs, sorted by run); {out} is unchanged")
+    assert not out.exists() and "Traceback" not in p.stderr
 
 
 def test_an_interrupted_boundary_search_ends_with_one_line(tmp_path):
