@@ -10,14 +10,34 @@ Observer Backstepping", IEEE/RSJ IROS 2002, pp. 2091-2096, doi:10.1109/IRDS.2002
 >>> result["observer/theta_hat"][-1]
 """
 
+import importlib
+
 __version__ = "0.1.0"
 
-from . import export  # noqa: E402,F401  (robobs.export.write_csv)
-from . import lockstep, ode_plant  # noqa: E402,F401  (as the README names them)
-from .readback import RecordingData, RecordingError, read_recording  # noqa: E402
-from .runner import Event, Outcome, Result, run  # noqa: E402
-from .scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
-from .lockstep import run_batch  # noqa: E402
+#: each public name and the module it is imported from on first use (PEP 562): ``import
+#: robobs`` costs nothing until then, so the ``robobs`` command can take Ctrl-C before the
+#: heavy imports (``robobs.__main__``)
+_HOMES = {"Event": "runner", "Outcome": "runner", "Result": "runner", "run": "runner",
+          "RecordingData": "readback", "RecordingError": "readback",
+          "read_recording": "readback", "Scenario": "scenario", "ScenarioError": "scenario",
+          "load_scenario": "scenario", "run_batch": "lockstep"}
 
 __all__ = ["Event", "Outcome", "RecordingData", "RecordingError", "Result", "Scenario", "ScenarioError",
            "load_scenario", "read_recording", "run", "run_batch", "__version__"]
+
+
+def __getattr__(name: str):
+    """A public name, or a module of the package (``robobs.lockstep``, ``robobs.export``,
+    ``robobs.ode_plant``, as the README names them), imported now."""
+    if name in _HOMES:
+        return getattr(importlib.import_module(f".{_HOMES[name]}", __name__), name)
+    try:
+        return importlib.import_module(f".{name}", __name__)
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":   # a module it imports is missing: say so
+            raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_HOMES})

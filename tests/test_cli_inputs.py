@@ -265,3 +265,37 @@ def test_ctrl_c_before_the_command_starts_is_one_line_and_exit_130(monkeypatch, 
     monkeypatch.setattr(cli, "_parser", interrupted)
     assert cli.main(["check", str(PAPER)]) == 130
     assert capsys.readouterr().err == "robobs: interrupted\n"
+
+
+#: Ctrl-C as it lands during the command's heavy imports: a real SIGINT raised as numpy is
+#: first imported, then the command started as its console script starts it (ENTRY, from
+#: pyproject.toml) or as ``python -m robobs``.
+_CTRL_C_DURING_IMPORTS = """
+import importlib, runpy, signal, sys
+
+class CtrlCAtNumpy:
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name == "numpy":
+            sys.meta_path.remove(CtrlCAtNumpy)
+            signal.raise_signal(signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, CtrlCAtNumpy)
+if sys.argv[1] == "-m":
+    sys.argv[1:2] = []
+    runpy.run_module("robobs", run_name="__main__", alter_sys=True)
+module, function = sys.argv.pop(1).split(":")
+sys.exit(getattr(importlib.import_module(module), function)())
+"""
+
+
+@pytest.mark.parametrize("how", ["console script", "python -m robobs"])
+def test_ctrl_c_during_the_imports_of_the_command_is_one_line_and_exit_130(tmp_path, how):
+    """The ``robobs`` command imports numpy, MuJoCo and Rerun for about a second: a Ctrl-C
+    then used to print a KeyboardInterrupt traceback and kill the interpreter by SIGINT."""
+    entry = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]["robobs"]
+    p = subprocess.run([sys.executable, "-c", _CTRL_C_DURING_IMPORTS,
+                        "-m" if how == "python -m robobs" else entry, "check", str(PAPER)],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert (p.returncode, p.stderr, p.stdout) == (130, "robobs: interrupted\n", "")

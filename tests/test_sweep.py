@@ -467,11 +467,15 @@ def test_output_into_a_closed_pipe_ends_quietly(tmp_path, what):
         args = ["inspect", str(rec), "--json"]
     else:
         args = ["check", str(PAPER)]
-    proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", *args], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    proc.stdout.close()
+    read, write = os.pipe()
+    os.close(read)          # gone before the command starts (closing it after the start
+    try:                    # raced the command's first write on a loaded machine)
+        proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", *args], cwd=tmp_path,
+                                stdout=write, stderr=subprocess.PIPE, text=True)
+    finally:
+        os.close(write)
     err = proc.stderr.read()
-    assert proc.wait(timeout=120) == 141 and err == ""
+    assert proc.wait(timeout=600) == 141 and err == ""
 
 
 # -- sweep input that was accepted but should not be ----------------------------------------
