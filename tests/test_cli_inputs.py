@@ -184,7 +184,9 @@ def test_every_option_has_help():
     assert missing == []
 
 
-def test_controllers_help_lists_what_the_validation_allows():
+def test_controllers_help_lists_what_the_validation_allows(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")   # argparse wraps at the terminal's width: below
+    # about 60 columns it cut names in two, and the test failed in a narrow terminal
     sub = next(a for a in cli._parser()._actions if isinstance(a, argparse._SubParsersAction))
     text = " ".join(sub.choices["compare-controllers"].format_help().split())
     assert "among: " + ", ".join(cli.controller_choices()) in text

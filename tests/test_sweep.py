@@ -674,9 +674,11 @@ def test_boundary_probes_that_fail_say_why(tmp_path):
         "(diverged: joint velocity")
 
 
-def test_sweep_help_describes_the_file_and_every_option():
+def test_sweep_help_describes_the_file_and_every_option(monkeypatch):
     from robobs import cli
 
+    monkeypatch.setenv("COLUMNS", "100")   # argparse wraps at the terminal's width: below
+    # about 60 columns it cut names in two, and the test failed in a narrow terminal
     sub = next(a for a in cli._parser()._actions if a.dest == "command").choices["sweep"]
     text = sub.format_help()
     for key in ("base:", "set:", "mode:", "samples:", "seed:", "axes:", "{low: x, high: y}",
