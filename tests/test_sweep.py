@@ -407,6 +407,7 @@ class Interrupting(base._AcquireFutures):
             future._condition.acquire()
             if not Interrupting.done and len(self.futures) > 1:
                 Interrupting.done = True
+                open("raised", "w").close()      # (the test checks it got here)
                 signal.raise_signal(signal.SIGINT)
 
 base._AcquireFutures = Interrupting
@@ -428,6 +429,7 @@ def test_ctrl_c_while_the_sweep_holds_a_futures_lock_ends_the_sweep_instead_of_h
                         str(out), "--workers", "2"], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300, start_new_session=True)
     assert p.returncode == 130, p.stderr
+    assert (tmp_path / "raised").exists()
     rows = _rows(tmp_path / "out.csv.partial")
     assert p.stderr.strip().splitlines()[-1] == (
         f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
