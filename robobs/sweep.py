@@ -441,6 +441,12 @@ def _terminate(pool: ProcessPoolExecutor) -> None:
         process.terminate()
     for process in processes:
         process.join()
+    # A worker stopped between the header and the body of its result (``multiprocessing``
+    # writes a large one in two writes) left a message that can never end, which the
+    # executor's thread may be reading; with the workers gone, this process holds the only
+    # writer of that pipe: closed, the read ends (EOF) and the thread ends the pool.
+    if pool._result_queue is not None:
+        pool._result_queue._writer.close()
 
 
 @contextlib.contextmanager

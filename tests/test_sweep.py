@@ -98,7 +98,7 @@ def test_an_interrupted_sweep_keeps_the_finished_rows(tmp_path):
             not partial.exists() or len(_rows(partial)) < 5):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=600)       # a hang, not a slow machine (it was 60 s)
     assert proc.returncode == 130, err
     assert "interrupted: the runs finished so far are in" in err
     assert not out.exists()
@@ -236,6 +236,8 @@ def hooked(job):
             wait_for(lambda: os.path.exists("out.csv.partial")
                      and len(open("out.csv.partial").readlines()) >= 2)
             os.killpg(0, signal.SIGINT)
+            wait_for(lambda: False)   # its run never ends (it used to, and its row could come
+                                      # before the sweep's process had seen the Ctrl-C)
     if job.index == at + 2 and hook == "interrupt-while-blocked":
         wait_for(lambda: os.path.exists("blocking"))
         os.kill(os.getppid(), signal.SIGINT)
@@ -435,6 +437,55 @@ def test_ctrl_c_while_the_sweep_holds_a_futures_lock_ends_the_sweep_instead_of_h
         f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
         f"({len(rows)} of 6 runs, sorted by run); {out} is unchanged")
     assert not out.exists() and "Traceback" not in p.stderr
+
+
+#: ``robobs.cli.main`` with each worker's first large result (over 16 KiB, which
+#: ``multiprocessing`` writes as a header, then the rows) cut after its header: the worker then
+#: sends Ctrl-C to the sweep's process and waits, to be stopped there by the sweep (SIGTERM).
+_CUT_RESULT = """
+import os, signal, struct, sys, time
+import multiprocessing.connection as connection
+from robobs import cli
+
+parent = os.getpid()
+
+def send_bytes(self, buf):
+    if os.getpid() != parent and len(buf) > 16384:
+        self._send(struct.pack("!i", len(buf)))     # the header, as _send_bytes writes it
+        open(f"cut-{os.getpid()}", "w").close()     # (the test checks it got here)
+        os.kill(parent, signal.SIGINT)
+        while os.getppid() == parent:               # until the sweep stops it
+            time.sleep(0.05)
+        os._exit(1)
+    real(self, buf)
+
+real = connection.Connection._send_bytes
+connection.Connection._send_bytes = send_bytes
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_a_worker_is_sending_its_rows_ends_the_sweep_instead_of_hanging_it(
+        tmp_path):
+    """A worker stopped by Ctrl-C between the header and the rows of its result (a batch of 64
+    runs is about 21 KiB) left the executor's thread reading a message that could never end
+    (this process holds a writer of that pipe), and the sweep waited for that thread forever
+    (the test's timeout is the hang). The sweep now closes its own writer once its workers
+    are gone, so the read ends."""
+    script = tmp_path / "cut.py"
+    script.write_text(_CUT_RESULT)
+    out = tmp_path / "out.csv"
+    p = subprocess.run([sys.executable, str(script), "sweep",
+                        str(_seeds(tmp_path, 256, duration=0.1)), "-o", str(out), "--workers",
+                        "2"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       start_new_session=True)
+    assert p.returncode == 130, p.stderr
+    assert list(tmp_path.glob("cut-*"))
+    rows = _rows(tmp_path / "out.csv.partial")
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 256 runs, sorted by run); {out} is unchanged")
+    assert len(rows) < 256 and not out.exists() and "Traceback" not in p.stderr
 
 
 def test_an_interrupted_boundary_search_ends_with_one_line(tmp_path):
