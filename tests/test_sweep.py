@@ -93,11 +93,12 @@ def test_an_interrupted_sweep_keeps_the_finished_rows(tmp_path):
                              "--workers", "2"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     partial = tmp_path / "long.csv.partial"      # where the rows are until the sweep ends
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not partial.exists() or len(_rows(partial)) < 5):
+    deadline = time.monotonic() + 600            # a hang, not a slow machine (it was 120 s)
+    while proc.poll() is None and time.monotonic() < deadline and (
+            not partial.exists() or len(_rows(partial)) < 5):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=600)       # a hang, not a slow machine (it was 60 s)
     assert proc.returncode == 130, err
     assert "interrupted: the runs finished so far are in" in err
     assert not out.exists()
@@ -195,7 +196,7 @@ def _crashing_scenario(job):
 #: Runs ``robobs.cli.main`` (so the CLI's own signal setup is in force) with a hook in the
 #: workers at the job index HOOK_AT: "die" (a hard crash), "kill-parent" (SIGKILL the sweep's
 #: process), "interrupt-parent" (Ctrl-C to the sweep's process), "interrupt-while-blocked"
-#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits 30 s and notes
+#: (the job HOOK_AT blocks, its worker busy: it notes "blocking", waits (600 s at most) and notes
 #: "finished"; the job HOOK_AT + 2, on the other worker, waits for "blocking" and sends Ctrl-C
 #: to the sweep's process) or "interrupt-group" (once the other worker has delivered a row to
 #: out.csv.partial and waits for work: Ctrl-C to the whole process group, as a terminal sends
@@ -211,7 +212,10 @@ hook, at, pids = os.environ["HOOK"], int(os.environ["HOOK_AT"]), os.environ["PID
 real = sw._scenario
 
 def wait_for(ready):
-    deadline = time.monotonic() + 30      # bounded: a worker left behind ends anyway
+    # bounded as the test's own subprocess is (600 s), not by a guess at how long the other
+    # worker takes on a loaded machine (30 s used to be); a worker left behind ends anyway
+    # when the sweep's process is gone (``sweep._exit_without``)
+    deadline = time.monotonic() + 600
     while not ready() and time.monotonic() < deadline:
         time.sleep(0.05)
 
@@ -232,6 +236,8 @@ def hooked(job):
             wait_for(lambda: os.path.exists("out.csv.partial")
                      and len(open("out.csv.partial").readlines()) >= 2)
             os.killpg(0, signal.SIGINT)
+            wait_for(lambda: False)   # its run never ends (it used to, and its row could come
+                                      # before the sweep's process had seen the Ctrl-C)
     if job.index == at + 2 and hook == "interrupt-while-blocked":
         wait_for(lambda: os.path.exists("blocking"))
         os.kill(os.getppid(), signal.SIGINT)
@@ -387,6 +393,101 @@ def test_ctrl_c_at_a_terminal_reaches_the_workers_too_and_none_prints_a_tracebac
     assert [r["run"] for r in _rows(tmp_path / "out.csv.partial")] == ["1"]
 
 
+#: ``robobs.cli.main`` with a real SIGINT raised in the sweep's process while its main thread
+#: holds the lock of one future and is taking the next (as ``concurrent.futures.wait`` and
+#: ``as_completed`` do, in ``_AcquireFutures``, on their way to wait for the first batch).
+_CTRL_C_IN_THE_EXECUTOR = """
+import signal, sys
+import concurrent.futures._base as base
+from robobs import cli
+
+class Interrupting(base._AcquireFutures):
+    done = False
+
+    def __enter__(self):
+        for future in self.futures:
+            future._condition.acquire()
+            if not Interrupting.done and len(self.futures) > 1:
+                Interrupting.done = True
+                open("raised", "w").close()      # (the test checks it got here)
+                signal.raise_signal(signal.SIGINT)
+
+base._AcquireFutures = Interrupting
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_the_sweep_holds_a_futures_lock_ends_the_sweep_instead_of_hanging_it(
+        tmp_path):
+    """A KeyboardInterrupt raised inside the executor's own code used to leave a future's lock
+    held by the main thread: the executor's thread, which must take that lock to fail the
+    future once the workers are stopped, waited for it forever, and so did the sweep, in
+    ``shutdown`` (the test's timeout is the hang). Ctrl-C now only sets a flag there, seen
+    between waits for batches."""
+    script = tmp_path / "interrupting.py"
+    script.write_text(_CTRL_C_IN_THE_EXECUTOR)
+    out = tmp_path / "out.csv"
+    p = subprocess.run([sys.executable, str(script), "sweep", str(_seeds(tmp_path, 6)), "-o",
+                        str(out), "--workers", "2"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, start_new_session=True)
+    assert p.returncode == 130, p.stderr
+    assert (tmp_path / "raised").exists()
+    rows = _rows(tmp_path / "out.csv.partial")
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 6 runs, sorted by run); {out} is unchanged")
+    assert not out.exists() and "Traceback" not in p.stderr
+
+
+#: ``robobs.cli.main`` with each worker's first large result (over 16 KiB, which
+#: ``multiprocessing`` writes as a header, then the rows) cut after its header: the worker then
+#: sends Ctrl-C to the sweep's process and waits, to be stopped there by the sweep (SIGTERM).
+_CUT_RESULT = """
+import os, signal, struct, sys, time
+import multiprocessing.connection as connection
+from robobs import cli
+
+parent = os.getpid()
+
+def send_bytes(self, buf):
+    if os.getpid() != parent and len(buf) > 16384:
+        self._send(struct.pack("!i", len(buf)))     # the header, as _send_bytes writes it
+        open(f"cut-{os.getpid()}", "w").close()     # (the test checks it got here)
+        os.kill(parent, signal.SIGINT)
+        while os.getppid() == parent:               # until the sweep stops it
+            time.sleep(0.05)
+        os._exit(1)
+    real(self, buf)
+
+real = connection.Connection._send_bytes
+connection.Connection._send_bytes = send_bytes
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_while_a_worker_is_sending_its_rows_ends_the_sweep_instead_of_hanging_it(
+        tmp_path):
+    """A worker stopped by Ctrl-C between the header and the rows of its result (a batch of 64
+    runs is about 21 KiB) left the executor's thread reading a message that could never end
+    (this process holds a writer of that pipe), and the sweep waited for that thread forever
+    (the test's timeout is the hang). The sweep now closes its own writer once its workers
+    are gone, so the read ends."""
+    script = tmp_path / "cut.py"
+    script.write_text(_CUT_RESULT)
+    out = tmp_path / "out.csv"
+    p = subprocess.run([sys.executable, str(script), "sweep",
+                        str(_seeds(tmp_path, 256, duration=0.1)), "-o", str(out), "--workers",
+                        "2"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       start_new_session=True)
+    assert p.returncode == 130, p.stderr
+    assert list(tmp_path.glob("cut-*"))
+    rows = _rows(tmp_path / "out.csv.partial")
+    assert p.stderr.strip().splitlines()[-1] == (
+        f"robobs: interrupted: the runs finished so far are in {tmp_path / 'out.csv.partial'} "
+        f"({len(rows)} of 256 runs, sorted by run); {out} is unchanged")
+    assert len(rows) < 256 and not out.exists() and "Traceback" not in p.stderr
+
+
 def test_an_interrupted_boundary_search_ends_with_one_line(tmp_path):
     p, _ = _hooked(tmp_path, "interrupt-parent", 0, "sweep", str(PAPER), "--find-boundary",
                    "sensor.delay_steps", "--range", "0", "20", "--set", "duration=1.0",
@@ -419,11 +520,15 @@ def test_output_into_a_closed_pipe_ends_quietly(tmp_path, what):
         args = ["inspect", str(rec), "--json"]
     else:
         args = ["check", str(PAPER)]
-    proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", *args], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    proc.stdout.close()
+    read, write = os.pipe()
+    os.close(read)          # gone before the command starts (closing it after the start
+    try:                    # raced the command's first write on a loaded machine)
+        proc = subprocess.Popen([sys.executable, "-m", "robobs.cli", *args], cwd=tmp_path,
+                                stdout=write, stderr=subprocess.PIPE, text=True)
+    finally:
+        os.close(write)
     err = proc.stderr.read()
-    assert proc.wait(timeout=120) == 141 and err == ""
+    assert proc.wait(timeout=600) == 141 and err == ""
 
 
 # -- sweep input that was accepted but should not be ----------------------------------------
@@ -622,9 +727,11 @@ def test_boundary_probes_that_fail_say_why(tmp_path):
         "(diverged: joint velocity")
 
 
-def test_sweep_help_describes_the_file_and_every_option():
+def test_sweep_help_describes_the_file_and_every_option(monkeypatch):
     from robobs import cli
 
+    monkeypatch.setenv("COLUMNS", "100")   # argparse wraps at the terminal's width: below
+    # about 60 columns it cut names in two, and the test failed in a narrow terminal
     sub = next(a for a in cli._parser()._actions if a.dest == "command").choices["sweep"]
     text = sub.format_help()
     for key in ("base:", "set:", "mode:", "samples:", "seed:", "axes:", "{low: x, high: y}",
