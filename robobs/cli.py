@@ -36,6 +36,7 @@ from . import metrics
 from .export import write_csv
 from .outputs import check_output, default_output, partial_path
 from .readback import RecordingData, RecordingError, read_recording
+from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
 from .runner import ORACLES, Outcome, RunInterrupted, run
 from .scenario import ScenarioError, excerpt, load_scenario, parse_yaml
 
@@ -74,6 +75,16 @@ def _parser() -> argparse.ArgumentParser:
                    "(e.g. --set sensor.delay_steps=2 --set sensor.noise_std=[0.001,0.001])")
     r.add_argument("--after", type=float, default=None, metavar="S",
                    help="settling time excluded from the RMS tracking error (default 2 s)")
+    watch = r.add_mutually_exclusive_group()
+    watch.add_argument("--spawn", action="store_true",
+                       help="open a Rerun viewer and stream the run to it as it happens "
+                       "(the recording is still written)")
+    watch.add_argument("--connect", nargs="?", const=DEFAULT_VIEWER_URL, default=None,
+                       metavar="URL", help="stream the run to a running Rerun viewer "
+                       f"(default {DEFAULT_VIEWER_URL})")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the run at wall-clock speed, streaming 20 times per simulated "
+                   "second (watch the arm move as on the robot)")
     i = sub.add_parser("inspect", help="summary, channels and metrics of a recording")
     i.add_argument("recording", type=Path, help="robobs recording (.rrd) to read")
     i.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -187,7 +198,9 @@ def cmd_run(args) -> int:
     args.after = check_after(args.after, scenario.duration, str(args.scenario))
     out = args.output or default_output(Path("runs"), scenario.name, overrides, ".rrd")
     check_output(out, ".rrd", "the recording", (args.scenario, scenario.plant.model))
-    result = run(scenario, recording=out, overrides=overrides)   # Ctrl-C: see _command
+    watch = Live(url=check_viewer_url(args.connect), spawn=args.spawn, realtime=args.realtime)
+    with live(watch):
+        result = run(scenario, recording=out, overrides=overrides)   # Ctrl-C: see _command
     t, s = result.time, result.signals
     if scenario.controller.type in ORACLES:
         print(f"ORACLE baseline: {scenario.controller.type} is given the true velocity and "

@@ -22,12 +22,16 @@ path                        signal                                              
 ``analysis/lyapunov``       V of (30) from ground truth (see ``analysis``)      1
 ``truth/theta``             true mass of each unknown body (the payload's is    p
                             ``truth/payload_mass``), kg
+``analysis/log10_lyapunov`` log10 of ``analysis/lyapunov`` (NaN where V <= 0),  1
+                            for the viewer (Rerun has no log axis); written by
+                            the recorder, not a ``SIGNALS`` entry
 ==========================  ==================================================  ======
 
 p is the number of unknown bodies (``controller.unknown_bodies``; 1 by default, the payload):
 ``observer/theta_hat`` has one column per body, in that order (``PER_BODY``).
 
-``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``). Recording
+``events`` is a ``TextLog``; ``world/`` holds the arm in 3D (see ``world``); ``scenario``
+(static) is the resolved scenario as a markdown ``TextDocument`` for the viewer. Recording
 properties: ``scenario`` (``yaml``: the resolved scenario) and ``run`` (versions, integrator,
 timesteps, seed, the ``--set`` overrides as JSON, outcome; ``diverged_at`` only for a run that
 diverged). The default layout (``blueprint``) is embedded in the file. Times are whole
@@ -39,18 +43,28 @@ keeps the partial name (``OUT.rrd`` only ever holds a finished run).
 
 Data is sent in columns (``send_columns``) in chunks (see ``CHUNK_STEPS``, ``CHUNK_SECONDS``),
 each flushed to the file, so a run that is killed leaves a file readable up to its last chunk;
-``close`` writes the footer.
+``close`` writes the footer. Only the two timelines are recorded (no wall-clock
+``log_time``): the viewer shows simulated time.
+
+Live viewing (``Live``, set for the runs inside ``with live(...)``): the same stream also goes
+to a Rerun viewer (``spawn``: one started on ``VIEWER_PORT``; ``url``: one already running),
+the file is still written; ``realtime`` paces the run at wall-clock speed and sends a chunk
+every ``LIVE_SECONDS`` of simulated time (at least 20 per simulated second; every step when
+the control period is longer), sleeping before each until the wall clock has caught up.
 """
 
 from __future__ import annotations
 
 import time as _clock
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 
-from .blueprint import default_blueprint, series_style
+from .blueprint import SCENARIO_DOCUMENT, default_blueprint, series_style
 from .outputs import PartialFile, RecordingError  # noqa: F401  (its home until now)
 from .world import ArmScene
 
@@ -65,6 +79,9 @@ SIGNALS: tuple[tuple[str, int | None], ...] = (
     ("analysis/lyapunov", 1), ("truth/theta", 1),
 )
 
+#: (path, width, source) of what the recorder derives from SIGNALS for the viewer alone
+DERIVED = (("analysis/log10_lyapunov", 1, "analysis/lyapunov"),)
+
 #: the signals with one column per unknown body (width 1 in SIGNALS: one body)
 PER_BODY = ("observer/theta_hat", "truth/theta")
 
@@ -75,6 +92,54 @@ CHUNK_STEPS = 100
 CHUNK_SECONDS = 0.25
 
 APPLICATION_ID = "robobs"
+
+#: s of simulated time between two chunks of a ``realtime`` run (20 per simulated second)
+LIVE_SECONDS = 0.05
+
+#: the port of a viewer started by ``Live(spawn=True)`` (Rerun's default), and the URL of a
+#: viewer running on this machine
+VIEWER_PORT = 9876
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+_VIEWER_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
+
+
+def check_viewer_url(url: str | None) -> str | None:
+    """``url`` if it is a Rerun viewer's gRPC URL (or None), else ``RecordingError``."""
+    if url is None:
+        return None
+    host = url.split("://", 1)[-1].split("/", 1)[0]
+    if not url.startswith(_VIEWER_SCHEMES) or not url.endswith("/proxy") or not host:
+        raise RecordingError(f"--connect: {url!r} is not a Rerun viewer URL: expected "
+                             f"rerun+http://HOST:PORT/proxy (or rerun://, rerun+https://), "
+                             f"e.g. {DEFAULT_VIEWER_URL}")
+    return url
+
+
+@dataclass(frozen=True)
+class Live:
+    """How a run is watched while it happens (``robobs run --spawn/--connect/--realtime``)."""
+
+    url: str | None = None    # stream to the viewer at this gRPC URL (rerun+http://H:P/proxy)
+    spawn: bool = False       # start a viewer on VIEWER_PORT and stream to it
+    realtime: bool = False    # pace the run at wall-clock speed, a chunk every LIVE_SECONDS
+
+    def viewer_url(self) -> str | None:
+        """The gRPC URL to stream to, if any."""
+        return f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy" if self.spawn else self.url
+
+
+_LIVE: ContextVar[Live] = ContextVar("robobs_live", default=Live())
+
+
+@contextmanager
+def live(settings: Live):
+    """Record the runs inside this block with ``settings`` (a ``Live``)."""
+    token = _LIVE.set(settings)
+    try:
+        yield
+    finally:
+        _LIVE.reset(token)
 
 
 def step_times(steps: int, dt: float) -> np.ndarray:
@@ -87,6 +152,11 @@ def step_times(steps: int, dt: float) -> np.ndarray:
 def step_time(step: int, dt: float) -> float:
     """s, t_i of one step, as ``step_times`` gives it (event times, ``diverged_at``)."""
     return round(step * dt * 1e9) / 1e9
+
+
+def _seconds(time: float) -> str:
+    """A step time in full, shortest form: ``0.02``, ``5``, ``1000.005``."""
+    return np.format_float_positional(time, trim="-")
 
 
 def _ns(time):
@@ -107,12 +177,25 @@ class Recorder:
         self._file = PartialFile(self.path, "the recording", mkdir=True)
         self.partial = self._file.path
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
-        self._rec.save(self.partial, default_blueprint=default_blueprint(joints, unknown_bodies))
+        rr.set_log_time_enabled(False, recording=self._rec)
+        self._live = _LIVE.get()
+        sinks = [rr.FileSink(self.partial)]
+        url = self._live.viewer_url()
+        if self._live.spawn:
+            rr.spawn(port=VIEWER_PORT, connect=False, recording=self._rec)
+        if url is not None:
+            sinks.append(rr.GrpcSink(url))
+        blueprint = default_blueprint(joints, unknown_bodies,
+                                      rr.blueprint.EyeControls3D(**self._scene.camera()))
+        self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
+        document = f"```yaml\n{scenario_yaml.rstrip()}\n```"
+        self._rec.log(SCENARIO_DOCUMENT, rr.TextDocument(document, media_type=rr.MediaType.MARKDOWN),
+                      static=True)
         self._run_info = dict(run_info)
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
-        for path_, width in SIGNALS:
+        for path_, width in (*SIGNALS, *((p, w) for p, w, _ in DERIVED)):
             self._rec.log(path_, series_style(path_, joints, width, unknown_bodies), static=True)
         self._scene.log_static(self._rec)
         # Properties and static data first in the file, so a file cut anywhere after them is
@@ -120,32 +203,56 @@ class Recorder:
         self._rec.flush()
         self._payload_mass = None
         self._sent = 0
-        self._last_write = _clock.monotonic()
+        self._last_write = self._start = _clock.monotonic()
+        # a realtime run: a chunk every this many steps (the loop's control period is the
+        # scenario's, known here from the first write; 0 until then)
+        self._live_steps = 0
 
     def due(self, done: int) -> bool:
-        """Whether to write a chunk now, after ``done`` steps."""
-        return (done - self._sent >= CHUNK_STEPS
+        """Whether to write a chunk now, after ``done`` steps (the loop asks at every step):
+        every ``CHUNK_STEPS`` steps once ``CHUNK_SECONDS`` have passed, or, in a realtime
+        run, every ``LIVE_SECONDS`` of simulated time."""
+        if self._live.realtime:
+            return done - self._sent >= max(self._live_steps, 1)
+        return (done % CHUNK_STEPS == 0 and done - self._sent >= CHUNK_STEPS
                 and _clock.monotonic() - self._last_write >= CHUNK_SECONDS)
 
     def event(self, step: int, time: float, text: str, level: str = "INFO") -> None:
         self._rec.set_time("step", sequence=step)
         self._rec.set_time("time", duration=_ns(time))
-        self._rec.log("events", rr.TextLog(text, level=level))
+        # the time in the text: the events view's time column is cut to its first row's width
+        self._rec.log("events", rr.TextLog(f"t = {_seconds(time)} s: {text}", level=level))
 
     def write(self, time: np.ndarray, signals: dict[str, np.ndarray], upto: int) -> None:
         """Send rows [already sent, upto) of every signal."""
         lo = self._sent
         if upto <= lo:
             return
+        if self._live.realtime:
+            self._pace(time, upto)
         index = [rr.TimeColumn("step", sequence=np.arange(lo, upto)),
                  rr.TimeColumn("time", duration=_ns(time[lo:upto]))]
         for path_, _ in SIGNALS:
             self._rec.send_columns(path_, indexes=index,
                                    columns=rr.Scalars.columns(scalars=signals[path_][lo:upto]))
+        for path_, _, source in DERIVED:
+            value = signals[source][lo:upto]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                value = np.where(value > 0, np.log10(value), np.nan)
+            self._rec.send_columns(path_, indexes=index, columns=rr.Scalars.columns(scalars=value))
         self._write_world(index, time, signals, lo, upto)
         self._sent = upto
         self._rec.flush(timeout_sec=0)   # start writing this chunk to the file now
         self._last_write = _clock.monotonic()
+
+    def _pace(self, time: np.ndarray, upto: int) -> None:
+        """Sleep until the wall clock, from the recorder's start, reaches the simulated time
+        of row ``upto - 1``; fix the realtime chunk size from the control period."""
+        if not self._live_steps and len(time) > 1:
+            self._live_steps = max(1, int(round(LIVE_SECONDS / (time[1] - time[0]))))
+        wait = self._start + float(time[upto - 1]) - _clock.monotonic()
+        if wait > 0:
+            _clock.sleep(wait)
 
     def _write_world(self, index, time, signals, lo: int, upto: int) -> None:
         scene, rec = self._scene, self._rec

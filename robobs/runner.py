@@ -223,7 +223,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
             if controller.inertia_definite() != definite:
                 definite = not definite
                 event(i, *definite_text(definite, theta_hat))
-            if recorder and done % CHUNK_STEPS == 0 and recorder.due(done):
+            if recorder and recorder.due(done):     # paces a realtime run (recording.Live)
                 log.fill(rows, done)
                 recorder.write(log.time, log.buf, done)
             if i == n - 1:

@@ -10,6 +10,10 @@ payload's position (the blueprint shows its last seconds as a trail). Poses are 
 forward kinematics at the recorded joint angles (``poses``, checked against ``mj_kinematics``):
 after ``mj_step`` the plant's own ``xpos`` still lag one substep behind ``qpos``.
 MuJoCo quaternions are w, x, y, z; Rerun's are x, y, z, w.
+
+``ArmScene.camera`` is the 3D view's initial eye: it frames a sphere about the first joint
+that holds every drawn geom at every joint angle (``reach``), so at every time, seen along the joint axis when all hinges are
+parallel (a planar arm) and from the front, right and above otherwise.
 """
 
 from __future__ import annotations
@@ -21,6 +25,12 @@ import rerun as rr
 _GHOST_RGBA = [120, 200, 255, 60]
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)   # MuJoCo's geom rgba
 _PLANE_HALF = 5.0      # m, half the side drawn for an infinite plane
+#: rad, the vertical field of view of Rerun's 3D camera (its default), and the margin kept
+#: around the workspace sphere
+_FOV_Y = 0.9
+_MARGIN = 1.1
+#: the direction the eye looks from when the arm is not planar: front, right, above
+_OBLIQUE = np.array([1.0, -1.0, 0.6])
 
 
 def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
@@ -48,6 +58,73 @@ class ArmScene:
                 self.moving.append(b)
             else:
                 self.path[b] = f"{self.path[parent]}/{name}"
+
+    def reach(self) -> tuple[np.ndarray, float]:
+        """(centre, radius) m, a sphere holding every drawn geom at any joint angles.
+
+        The centre is the first hinge's anchor at q0. Each body turns about its (first)
+        joint's anchor, a point fixed in its parent's frame; a bound on that anchor's
+        distance from the centre, plus a point's distance from the anchor in the body's
+        frame, bounds the point's (the triangle inequality, link by link): a sum of link
+        offsets and each geom's offset and bounding radius (``geom_rbound``). A body
+        without joints turns with its parent (about its origin, for the bound); a body fixed
+        to the world, and the anchor of a joint on one, is where it is at q0.
+        """
+        m, d = self.model, self._data
+        d.qpos[:] = m.qpos0
+        mujoco.mj_kinematics(m, d)
+        centre = d.xanchor[0].copy() if m.njnt else np.zeros(3)
+        pivot = {0: centre}                 # per body, its anchor in its own frame
+        bound = {0: 0.0}                    # per body, |anchor - centre| at most
+        slack = {}
+        static = {0}                        # the world and the bodies fixed to it
+        radius = 0.0
+        for b in range(1, m.nbody):         # parents come first
+            parent = int(m.body_parentid[b])
+            joints = list(range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]))
+            pivot[b] = m.jnt_pos[joints[0]].copy() if joints else np.zeros(3)
+            slack[b] = 2 * max((np.linalg.norm(m.jnt_pos[j] - pivot[b]) for j in joints),
+                               default=0.0)
+            if parent in static:             # the anchor does not move: its distance exactly
+                where = d.xanchor[joints[0]] if joints else d.xpos[b]
+                bound[b] = float(np.linalg.norm(where - centre))
+            else:
+                offset = m.body_pos[b] + _rotate_vector(m.body_quat[b], pivot[b])  # parent's frame
+                bound[b] = bound[parent] + float(np.linalg.norm(offset - pivot[parent]))
+            if not joints and parent in static:
+                static.add(b)
+            for g in np.nonzero(m.geom_bodyid == b)[0]:
+                if m.geom_type[g] in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD):
+                    continue
+                radius = max(radius, bound[b] + slack[b] + m.geom_rbound[g]
+                             + float(np.linalg.norm(m.geom_pos[g] - pivot[b])))
+        return centre, radius
+
+    def camera(self) -> dict[str, list[float]]:
+        """The 3D view's eye (``position``, ``look_target``, ``eye_up``, m): the workspace
+        sphere of ``reach`` fills the vertical field of view, with a margin."""
+        centre, radius = self.reach()
+        m, d = self.model, self._data
+        d.qpos[:] = m.qpos0
+        mujoco.mj_kinematics(m, d)             # world-frame hinge axes: rest orientations
+        hinges = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+        axes = [_rotate_vector(d.xquat[m.jnt_bodyid[j]], m.jnt_axis[j]) for j in hinges]
+        axes = [a / np.linalg.norm(a) for a in axes]
+        up = np.array([0.0, 0.0, 1.0])
+        planar = len(axes) == m.njnt and all(abs(abs(a @ axes[0]) - 1) < 1e-9 for a in axes)
+        if planar and abs(axes[0] @ up) > 0.99:      # a horizontal arm: seen from above
+            look, up = up, np.array([0.0, 1.0, 0.0])
+        elif planar:
+            look = axes[0]
+            # the side from which +x (the arm's usual rest direction) runs left to right:
+            # the screen's right is (-look) x up
+            if np.cross(look, up) @ np.array([1.0, 0.0, 0.0]) > 0:
+                look = -look
+        else:
+            look = _OBLIQUE / np.linalg.norm(_OBLIQUE)
+        distance = _MARGIN * radius / np.sin(_FOV_Y / 2)
+        return {"position": (centre + distance * look).tolist(), "look_target": centre.tolist(),
+                "eye_up": up.tolist()}
 
     def log_static(self, rec: rr.RecordingStream) -> None:
         """Every geom once, in its body's frame, for the arm and its ghost; the fixed offsets
