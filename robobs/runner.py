@@ -346,7 +346,7 @@ class Loop:
                 for k in np.flatnonzero(active & (now_definite != definite)).tolist():
                     definite[k] = not definite[k]
                     event(k, i, *definite_text(definite[k], float(theta_hat[k])))
-            if recorder and active[0] and (i + 1) % CHUNK_STEPS == 0 and recorder.due(i + 1):
+            if recorder and active[0] and recorder.due(i + 1):      # its chunks, or live ones
                 log0.fill(self.store[:, :, 0], i + 1, self._first)
                 recorder.write(log0.time, log0.buf, i + 1)
             for k in ends.get(i, ()):                # a run's last step: no period after it
