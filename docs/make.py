@@ -211,12 +211,57 @@ def scenario_reference() -> str:
     return "\n".join(table(sc.Scenario, "")).rstrip() + "\n"
 
 
+def _cli(*args: str) -> str:
+    """What ``robobs ARGS`` prints on stdout (outputs into a scratch directory, shown as runs/)."""
+    from robobs import cli
+
+    with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()) as out:
+        cli.main([a.replace("TMP", tmp) for a in args])
+    return out.getvalue().replace(tmp, "runs")
+
+
+def stability_check() -> str:
+    """docs/stability.md: what ``robobs check scenarios/paper.yaml`` prints."""
+    text = _cli("check", str(ROOT / "scenarios" / "paper.yaml"))
+    return f"```\n$ robobs check scenarios/paper.yaml\n{text}```\n"
+
+
+BASELINES = ("computed_torque_true_velocity", "observer_backstepping", "erlic_lu_pd",
+             "pd_gravity", "observer_backstepping_nonadaptive")
+
+
+def baselines_table() -> str:
+    """docs/baselines.md: RMS of q - q_d over t >= 2 s per joint, per controller, from
+    ``robobs compare-controllers`` on the paper scenario, with 3 mrad of noise, and with the
+    payload steps."""
+    cases = (("paper", ()), ("paper, 3 mrad noise", ("--set", "sensor.noise_std=0.003")),
+             ("payload step", ()))
+    files = ("paper", "paper", "payload_step")
+    columns = []
+    for (title, extra), name in zip(cases, files):
+        text = _cli("compare-controllers", str(ROOT / "scenarios" / f"{name}.yaml"),
+                    "--controllers", ",".join(BASELINES), "-o", "TMP", *extra)
+        rms = {}
+        for line in text.splitlines()[2:2 + len(BASELINES)]:
+            cells = re.split(r"\s{2,}", line.strip())
+            rms[cells[0].replace(" (ORACLE)", "")] = cells[2]
+        columns.append(rms)
+    rows = ["| controller | " + " | ".join(t for t, _ in cases) + " |",
+            "|---|" + "---|" * len(cases)]
+    for kind in BASELINES:
+        label = kind + (" (ORACLE)" if kind == "computed_torque_true_velocity" else "")
+        rows.append(f"| {label} | " + " | ".join(c[kind] for c in columns) + " |")
+    return "\n".join(rows) + "\n"
+
+
 #: block name -> (the pages that hold it, how it is made)
 BLOCKS = {
     "paper-run": (("README.md", "docs/paper.md"), paper_run),
     "scenario-table": (("docs/robustness.md",), scenario_table),
     "arm-numbers": (("docs/arms.md",), arm_numbers),
     "scenario-reference": (("docs/scenarios.md",), scenario_reference),
+    "stability-check": (("docs/stability.md",), stability_check),
+    "baselines-table": (("docs/baselines.md",), baselines_table),
 }
 
 
