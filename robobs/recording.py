@@ -122,6 +122,35 @@ def check_viewer_url(url: str | None) -> str | None:
     return url
 
 
+#: s to wait for a viewer to accept the stream: one already running, one just spawned
+CONNECT_SECONDS, SPAWN_SECONDS = 2.0, 15.0
+
+
+def wait_for_viewer(url: str, seconds: float, spawned: bool = False) -> None:
+    """Return once something listens at ``url``'s host and port; ``RecordingError`` after
+    ``seconds`` without (Rerun's gRPC sink would otherwise wait for a viewer forever, deaf to
+    Ctrl-C, before the run's first step)."""
+    import socket
+
+    where = url.split("://", 1)[1].split("/", 1)[0]
+    host, _, port = where.rpartition(":") if ":" in where else (where, "", "")
+    port = int(port) if port.isdigit() else 443 if url.startswith("rerun+https") else VIEWER_PORT
+    host = host.strip("[]")
+    deadline = _clock.monotonic() + seconds
+    while True:
+        try:
+            socket.create_connection((host, port), timeout=1.0).close()
+            return
+        except OSError as exc:
+            if _clock.monotonic() >= deadline:
+                what = ("the viewer started by --spawn did not open its port " if spawned else
+                        "no Rerun viewer is listening ")
+                raise RecordingError(f"--{'spawn' if spawned else 'connect'}: {what}at "
+                                     f"{host}:{port} within {seconds:g} s ({exc.strerror or exc}); "
+                                     f"start one with `rerun`, or use --spawn") from None
+            _clock.sleep(0.1)
+
+
 @dataclass(frozen=True)
 class Live:
     """How a run is watched while it happens (``robobs run --spawn/--connect/--realtime``)."""
@@ -179,16 +208,19 @@ class Recorder:
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path, payload_body)
+        self._live = _LIVE.get()
+        url = self._live.viewer_url()
+        if self._live.spawn:
+            rr.spawn(port=VIEWER_PORT, connect=False)
+        if url is not None:       # a viewer that is not there: one line, nothing written
+            wait_for_viewer(url, SPAWN_SECONDS if self._live.spawn else CONNECT_SECONDS,
+                            self._live.spawn)
         # before any Rerun stream exists, so a bad path leaves nothing behind
         self._file = PartialFile(self.path, "the recording", mkdir=True)
         self.partial = self._file.path
         self._rec = rr.RecordingStream(APPLICATION_ID, recording_id=None)
         rr.set_log_time_enabled(False, recording=self._rec)
-        self._live = _LIVE.get()
         sinks = [rr.FileSink(self.partial)]
-        url = self._live.viewer_url()
-        if self._live.spawn:
-            rr.spawn(port=VIEWER_PORT, connect=False, recording=self._rec)
         if url is not None:
             sinks.append(rr.GrpcSink(url))
         blueprint = default_blueprint(joints, unknown_bodies,

@@ -67,7 +67,8 @@ def held(times: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def read_command(path, joints: int) -> tuple[np.ndarray, np.ndarray]:
     """(times (s), commands (rad), (samples, joints)) of a command file: CSV rows
-    ``t, r_1, ..., r_n``, an optional header row first, t strictly increasing, every value a
+    ``t, r_1, ..., r_n``, an optional header row first (its first cell a name, not a number),
+    t strictly increasing, every value a
     finite number. ValueError naming the file's line otherwise. Read once per file version."""
     st = os.stat(path)
     return _read_command(str(path), st.st_mtime_ns, st.st_size, joints)
@@ -89,8 +90,8 @@ def _read_command(path: str, mtime_ns: int, size: int, joints: int):
         try:
             numbers = [float(c) for c in cells]
         except ValueError:
-            if line == 1 and not times:
-                continue                                    # the header row
+            if line == 1 and _is_name(cells[0]):
+                continue                                    # the header row: t, names
             raise ValueError(f"{name} line {line}: not a row of numbers: "
                              f"{','.join(cells)[:60]!r}") from None
         if len(numbers) != joints + 1:
@@ -110,6 +111,15 @@ def _read_command(path: str, mtime_ns: int, size: int, joints: int):
     for x in out:
         x.flags.writeable = False
     return out
+
+
+def _is_name(text: str) -> bool:
+    """A header's first cell: a word such as ``t`` or ``time (s)``, not a number."""
+    try:
+        float(text)
+        return False
+    except ValueError:
+        return any(ch.isalpha() for ch in text) and not any(ch in text for ch in ";\t")
 
 
 def filter_matrices(a: float, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -174,3 +174,32 @@ def test_spawn_and_connect_exclude_each_other(capsys):
         main(["run", str(PAPER), "--spawn", "--connect"])
     assert exc.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_connect_to_no_viewer_is_one_line_and_exit_2_instead_of_a_hang(tmp_path, capsys):
+    """Rerun's gRPC sink waits for a viewer forever, deaf to Ctrl-C, before the first step (a
+    new user's `--connect` without a viewer used to hang for good, leaving an unreadable
+    .partial): the recorder asks first, and nothing is written."""
+    port, out = _free_port(), tmp_path / "x.rrd"          # nothing listens there
+    start = time.monotonic()
+    code = main(["run", str(PAPER), "--set", "duration=0.5", "-o", str(out), "--connect",
+                 f"rerun+http://127.0.0.1:{port}/proxy"])
+    assert code == 2 and time.monotonic() - start < 60
+    err = capsys.readouterr().err
+    assert err.startswith(f"robobs: error: --connect: no Rerun viewer is listening at "
+                          f"127.0.0.1:{port} within 2 s") and err.count("\n") == 1
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_spawned_viewer_that_never_listens_is_one_line_and_exit_2(tmp_path, capsys,
+                                                                    monkeypatch):
+    """No display, say: the viewer started by --spawn never opens its port."""
+    monkeypatch.setattr(rr, "spawn", lambda **kw: None)
+    monkeypatch.setattr(recording, "VIEWER_PORT", _free_port())
+    monkeypatch.setattr(recording, "SPAWN_SECONDS", 0.5)
+    assert main(["run", str(PAPER), "--set", "duration=0.5", "-o", str(tmp_path / "x.rrd"),
+                 "--spawn"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("robobs: error: --spawn: the viewer started by --spawn did not open "
+                          "its port at 127.0.0.1:") and err.count("\n") == 1
+    assert not list(tmp_path.iterdir())

@@ -62,6 +62,8 @@ def test_a_file_command_runs_on_three_joints(tmp_path):
     ("0,1,1\n1,nan,0\n", "command.csv line 2: values must be finite numbers, got 1,nan,0"),
     ("0,1,1\n1,x,0\n", "command.csv line 2: not a row of numbers: '1,x,0'"),
     ("t,a,b\n", "command.csv: no samples"),
+    ("0,1,1x\n1,2,2\n", "command.csv line 1: not a row of numbers: '0,1,1x'"),   # not a header
+    ("0;1;1\n", "command.csv line 1: not a row of numbers: '0;1;1'"),
 ])
 def test_a_bad_command_file_is_one_line_naming_the_line_and_exit_2(tmp_path, rows, error):
     f = _scenario(tmp_path, rows)
