@@ -653,6 +653,11 @@ def probe_result(probe: dict, metric: str) -> str:
         "completed"
 
 
+#: the metrics measured after the settling time, and that time (s): ``inspect``'s default
+WINDOWED = ("tracking_rms_rad", "tracking_max_rad", "qdot_hat_rms_error_rad_s")
+WINDOW_AFTER = 2.0
+
+
 def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: str = "diverged",
                   threshold: float | None = None, workers: int | None = None,
                   tol: float | None = None, on_probe: Callable[[dict], None] | None = None
@@ -690,6 +695,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
         if exc is not None:
             raise ScenarioError(f"--find-boundary {field_name}: the range end {end:g} is invalid "
                                 f"({_why(exc, sweep.base, field_name)})")
+    duration = _build(sweep.base, sweep.overrides).duration
+    if metric in WINDOWED and duration <= WINDOW_AFTER:
+        raise ScenarioError(f"--metric {metric}: measured over t >= {WINDOW_AFTER:g} s, which "
+                            f"a {duration:g} s run does not reach past; give a longer duration")
     probes: list[dict] = []
 
     def evaluate(values: list) -> list[bool]:

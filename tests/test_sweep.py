@@ -820,3 +820,14 @@ def test_an_axis_on_a_field_and_one_on_its_entry_are_refused_together(tmp_path):
         f"integer from 0 to 1 (the list holds 2 entries for the n = 2 joints of the model "
         f"two_link_arm.xml), got '2')")
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_windowed_metric_on_runs_too_short_for_its_window_is_refused(tmp_path):
+    """tracking_rms_rad is measured over t >= 2 s: on 1.5 s runs it has no value, and every
+    probe used to 'fail' (inf), so the search said the range already failed at its low end."""
+    p = _cli("sweep", str(PAPER), "--find-boundary", "sensor.noise_std", "--metric",
+             "tracking_rms_rad", "--threshold", "0.2", "--range", "0", "0.05", "--set",
+             "duration=1.5", cwd=tmp_path)
+    assert p.returncode == 2 and p.stdout == ""
+    assert p.stderr == ("robobs: error: --metric tracking_rms_rad: measured over t >= 2 s, "
+                        "which a 1.5 s run does not reach past; give a longer duration\n")
