@@ -92,15 +92,19 @@ def scenario_table() -> str:
     return "\n".join(rows) + "\n"
 
 
-def paper_run() -> str:
-    """What ``robobs run scenarios/paper.yaml`` prints (the recording written to a scratch
-    directory; shown as runs/paper.rrd)."""
+def _cli(*args: str) -> str:
+    """What ``robobs ARGS`` prints on stdout (outputs into a scratch directory, shown as runs/)."""
     from robobs import cli
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()) as out:
-        rec = Path(tmp) / "paper.rrd"
-        cli.main(["run", str(ROOT / "scenarios" / "paper.yaml"), "-o", str(rec)])
-    text = out.getvalue().replace(str(rec), "runs/paper.rrd")
+        cli.main([a.replace("TMP", tmp) for a in args])
+    return out.getvalue().replace(tmp, "runs")
+
+
+def paper_run() -> str:
+    """What ``robobs run scenarios/paper.yaml`` prints (the recording written to a scratch
+    directory; shown as runs/paper.rrd)."""
+    text = _cli("run", str(ROOT / "scenarios" / "paper.yaml"), "-o", "TMP/paper.rrd")
     return f"```\n$ robobs run scenarios/paper.yaml\n{text}```\n"
 
 
@@ -209,15 +213,6 @@ def scenario_reference() -> str:
 
     seen: set = set()
     return "\n".join(table(sc.Scenario, "")).rstrip() + "\n"
-
-
-def _cli(*args: str) -> str:
-    """What ``robobs ARGS`` prints on stdout (outputs into a scratch directory, shown as runs/)."""
-    from robobs import cli
-
-    with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()) as out:
-        cli.main([a.replace("TMP", tmp) for a in args])
-    return out.getvalue().replace(tmp, "runs")
 
 
 def stability_check() -> str:
