@@ -370,6 +370,28 @@ class MujocoPlant:
                 raise PlantError(f"{_FATAL_WARNINGS[fired[0]]} ({text})")
 
 
+class ActuationDelay:
+    """The delay line of ``plant.actuation_delay_steps`` for a batch of runs, k_r control
+    periods for run r: ``delayed(i, tau)`` takes the torque (joints, runs) the controllers
+    computed at step i (steps 0, 1, ... in order) and returns what reaches the plants in period
+    i, the torque of step i - k_r; zero before step k_r (nothing computed yet: a drive that has
+    received no command). Without a delay it returns ``tau`` itself."""
+
+    def __init__(self, steps, joints: int):
+        self.k = np.asarray(steps, dtype=np.intp)
+        self.on = bool(self.k.any())
+        # a ring of the last max(k) + 1 steps' torques; a slot not written yet holds zeros
+        self._line = np.zeros((int(self.k.max(initial=0)) + 1, joints, len(self.k)))
+        self._runs = np.arange(len(self.k))
+
+    def delayed(self, i: int, tau: np.ndarray) -> np.ndarray:
+        if not self.on:
+            return tau
+        ring = len(self._line)
+        self._line[i % ring] = tau
+        return self._line[(i - self.k) % ring, :, self._runs].T
+
+
 class Plants:
     """The plants of a batch of runs, stepped one by one: the loop's physics for what one
     ``Batch`` cannot take (``physics_substeps: auto``, whose error control is the plant's; a

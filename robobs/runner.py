@@ -7,7 +7,8 @@ At control step i (t = i * Delta, from the integer index; i = 0..N, N = duration
 2. the controller (observer (64)-(65), then law (21)) computes tau(i) from t, y(i) and the
    reference at step i; it forms psi(i), phi(i) for step i + 1;
 3. every signal of step i is logged (ground truth goes to the log only);
-4. unless i = N, the plant holds tau(i) over [t, t + Delta) for ``physics_substeps`` steps.
+4. unless i = N, the plant holds tau(i - k) over [t, t + Delta) for ``physics_substeps`` steps
+   (k = ``plant.actuation_delay_steps``, 0 by default; zero torque while i < k).
 
 A run stops at the first non-finite or runaway value, or MuJoCo warning, and reports it.
 Ctrl-C (SIGINT) stops it between two control steps: the recording is closed (outcome
@@ -35,7 +36,7 @@ from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
 from .controller import OneByOne, make_controller
 from .nominal import NominalModel
-from .plant import MujocoPlant, Plants, captured_warnings
+from .plant import ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Scenario
 from .sensor import PositionSensor
@@ -229,6 +230,8 @@ class Loop:
                                   estimates.pop())
         self.controller = controller
         self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
+        self.delay = ActuationDelay([s.plant.actuation_delay_steps for s in scenarios],
+                                    self.joints)
         self.events: list[list[Event]] = [[] for _ in range(runs)]
         self.done, self.failure = [0] * runs, [None] * runs
         self.stopped = False
@@ -326,20 +329,22 @@ class Loop:
                 for k in np.flatnonzero(bad).tolist():
                     stop(k, Diverged(i, step_failure(None, tau[:, k].tolist(),
                                                      float(theta_hat[k]), bounds[k])), i)
-            applied = physics.applied(tau) if limited else tau
+            command = self.delay.delayed(i, tau)     # what reaches the plant in period i
+            applied = physics.applied(command) if limited else command
             qdot_hat, theta, z1, z2 = controller.signals
             row = np.concatenate((physics.q.T, physics.qdot.T, payload[None], y, qdot_hat,
                                   theta, tau, applied, z1, z2))   # the _ROW order
             if self.store is None:
                 self.store = np.full((min(max(steps), WINDOW), *row.shape), np.nan)
             self.store[i - self._first] = row
-            if limited and (any_saturated or (applied != tau).any()):   # saturation starts
-                # or ends: an event
-                changed = (applied != tau) != saturated
+            if limited and (any_saturated or (applied != command).any()):   # saturation
+                # starts or ends: an event
+                changed = (applied != command) != saturated
                 for k, j in zip(*np.nonzero((changed & active).T)):
                     saturated[j, k] = not saturated[j, k]
                     event(k, i, saturation_text(joint_names[k][j], saturated[j, k],
-                                                float(applied[j, k]), float(tau[j, k])), "WARN")
+                                                float(applied[j, k]), float(command[j, k])),
+                          "WARN")
                 any_saturated = bool(saturated.any())
             now_definite = controller.definite()
             if (now_definite != definite).any():
@@ -354,7 +359,7 @@ class Loop:
                     stop(k, None, i + 1)
             if not live:
                 break
-            for k, why in physics.step(live, tau):
+            for k, why in physics.step(live, command):
                 stop(k, Diverged(i + 1, why), i + 1)
             q, qdot = physics.q, physics.qdot
             if not (np.abs(qdot).max() <= min_v and math.isfinite(q.sum())):

@@ -141,6 +141,11 @@ class Plant:
                                  "ctrl limits, one per joint) and add a jointpos sensor to "
                                  "each joint without one: a model as MuJoCo Menagerie ships it "
                                  "(position servos, no sensors) used as it is", default=False)
+    actuation_delay_steps: int = _field("control periods: the torque computed at step i is "
+                                        "applied from step i + k (computation and bus latency); "
+                                        "zero torque over the first k periods, as a drive that "
+                                        "has received no command yet", check="nonnegative",
+                                        default=0)
 
 
 @dataclass(frozen=True)
@@ -914,6 +919,10 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
     if s.sensor.delay_steps >= s.steps:
         parser.fail("sensor.delay_steps", f"must be less than the run's {s.steps} steps, "
                                           f"got {excerpt(s.sensor.delay_steps)}")
+    if s.plant.actuation_delay_steps >= s.steps:
+        parser.fail("plant.actuation_delay_steps", f"must be less than the run's {s.steps} "
+                                                   f"steps, got "
+                                                   f"{excerpt(s.plant.actuation_delay_steps)}")
     if s.seed > MAX_SEED:
         parser.fail("seed", f"must be at most 2**63 - 1, got {excerpt(s.seed)}")
     if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
