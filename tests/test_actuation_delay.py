@@ -136,10 +136,13 @@ def test_delay_degrades_the_paper_run_and_a_long_one_makes_it_diverge():
     for k in (0, 2, 4, 5):
         r = robobs.run(robobs.load_scenario(PAPER, {"plant.actuation_delay_steps": k}))
         assert r.outcome.value == "completed", (k, r.reason)
-        rms[k] = metrics.tracking_rms(r.time, r.signals).max()
-    assert rms[0] < rms[2] < rms[4] < rms[5]
+        rms[k] = metrics.tracking_rms(r.time, r.signals)
+        assert abs(r["observer/theta_hat"][-1, 0] - 1.5) < 0.005       # still converges
+    assert np.all(rms[0] < rms[2]) and np.all(rms[2] < rms[4]) and np.all(rms[4] < rms[5])
+    assert np.all(rms[5] > 2.5 * rms[0])                                # "about three times"
     late = robobs.run(robobs.load_scenario(PAPER, {"plant.actuation_delay_steps": 6}))
     assert late.outcome.value == "diverged" and "max_torque" in late.reason
+    assert 1.0 < late.diverged_at < 2.0                                 # 1.56 s
     b = sw.find_boundary(sw.load_sweep(PAPER), "plant.actuation_delay_steps", 0, 20, workers=2)
     assert b.found and (b.passing, b.failing) == (5, 6)
 
