@@ -32,7 +32,7 @@ needs. The two-link closed forms above are those estimates' tests.
 
 Plus discrete-time sanity checks the continuous proof does not cover: Delta K < 1 (the factor
 I - Delta K of (64)), the step gains Delta (C1 + D1) and Delta (C2 + D2) of the error dynamics
-(19), (22) below 1, and no measurement delay.
+(19), (22) below 1, and no measurement or actuation delay.
 """
 
 from __future__ import annotations
@@ -177,7 +177,7 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     r_obs = math.sqrt(p_l / p_u) * (sig / cm - omega_max)
     r_cl = math.sqrt(p_l_cl / p_u_cl) * ((sig - p / 4) / cm - omega_max)
     need37 = cm * omega_max + cm * float(np.linalg.norm(x_tilde0)) + p / 4
-    delay = scenario.sensor.delay_steps
+    delay, latency = scenario.sensor.delay_steps, scenario.plant.actuation_delay_steps
     result = run(scenario)
     qdot_run = result["truth/qdot"]
     v_run = float(np.max(np.linalg.norm(qdot_run, axis=1))) if len(qdot_run) else math.nan
@@ -220,6 +220,8 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
         Check("measurement delay", f"{delay} steps ({delay * dt:g} s)", delay == 0,
               "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
               "checked)"),
+        Check("actuation delay", f"{latency} steps ({latency * dt:g} s)", latency == 0,
+              "the proof assumes the torque acts when it is computed"),
     ]
     if not sampled:
         return checks

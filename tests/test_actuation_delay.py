@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import robobs
-from robobs import lockstep, metrics, sweep as sw
+from robobs import lockstep, metrics, stability, sweep as sw
 from robobs.plant import BatchPlant, MujocoPlant
 
 from conftest import PAPER, ROOT
@@ -161,3 +161,12 @@ def test_a_delay_as_long_as_the_run_is_one_line_and_exit_2(tmp_path):
     applied = longest["control/tau_applied"]      # the arm falls freely: no torque arrives
     np.testing.assert_array_equal(applied[:100], 0.0)
     np.testing.assert_array_equal(applied[100], longest["control/tau"][0])
+
+
+def test_robobs_check_says_the_proof_assumes_no_actuation_delay():
+    """The check's line holds without a delay and fails with one, and the verdict names it."""
+    def line(k):
+        s = robobs.load_scenario(PAPER, {"duration": 1.0, "plant.actuation_delay_steps": k})
+        return next(c for c in stability.evaluate(s) if c.name == "actuation delay")
+    assert line(0).holds is True and line(0).value == "0 steps (0 s)"
+    assert line(3).holds is False and line(3).value == "3 steps (0.03 s)"

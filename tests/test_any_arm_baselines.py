@@ -212,7 +212,7 @@ CONDITIONS = ["sigma (8)", "C_M (Property 3)", "omega_max (2)", "(2) in a run", 
               "p_l, p_u (10)", "||e(0)|| (9)", "(11) sigma > C_M omega_max",
               "B_e radius, Theorem 1", "(37) at t = 0", "B_e radius, closed loop",
               "K = k I needed for (37)", "Delta K < 1", "Delta (C1 + D1) < 1",
-              "Delta (C2 + D2) < 1", "measurement delay"]
+              "Delta (C2 + D2) < 1", "measurement delay", "actuation delay"]
 
 
 def test_check_on_planar_3link_prints_every_condition_with_the_estimates_said(tmp_path):
