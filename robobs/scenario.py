@@ -3,7 +3,7 @@
 A scenario is a YAML file; ``load_scenario`` reads it, applies dotted overrides (``--set``) and
 returns a frozen ``Scenario``. Every field states its unit. A field that is wrong gives a
 ``ScenarioError`` (a ``ValueError``) whose message is one line: the file, the dotted field and
-what is allowed. Nothing else in robobs reads YAML.
+what is allowed (the engine that reads and checks the fields is ``schema``).
 
 The gains and initial values are those of Calugi, Robertsson, Johansson, IROS 2002, section 6;
 equation numbers below are the paper's.
@@ -11,12 +11,9 @@ equation numbers below are the paper's.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import functools
 import math
 import re
-import sys
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,12 +21,9 @@ from typing import Any, Literal, Optional
 
 import yaml
 
-#: The arm of eq. (38) has two joints: the schema's per-joint fields are declared with this many
-#: entries (``d``: two per joint); a scenario's own lists take as many per joint as its plant
-#: model has joints (``_Parser.length``; ``broadcast``, which knows no model, counts JOINTS).
-JOINTS = 2
-
-Vector = tuple[float, ...]
+from .schema import (EXCERPT, JOINTS, CrossFieldError, Parser, ScenarioError, Vector,  # noqa: F401
+                     YamlLoader, every_entry, excerpt, describe, parse_yaml, plain, plain_value,
+                     read_yaml_mapping, setting, yaml_problem)
 
 
 #: Limits that keep a run inside what the machine and MuJoCo can represent.
@@ -38,106 +32,42 @@ MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
 MIN_AUTO_SUBSTEPS = 2           # physics_substeps: auto never takes fewer
 MAX_NAME = 100                  # characters in a run name (file names stay within the OS's)
 MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
-EXCERPT = 60                    # characters: no message quotes more of a value or a file
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
-
-
-class ScenarioError(ValueError):
-    """A scenario is invalid. The message is one line: file, field, what is allowed."""
-
-
-class CrossFieldError(ScenarioError):
-    """Fields valid each on its own are invalid together (e.g. a delay longer than the run):
-    the checks of ``_check_whole``."""
-
-
-class YamlLoader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats (``1e-3`` and ``1.0e6`` are numbers, not
-    strings as in YAML 1.1) and an error on a key given twice in one mapping."""
-
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"the key {excerpt(key, quoted=True)} appears twice",
-                    key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-YamlLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                 |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                 |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                 |[-+]?\.(?:inf|Inf|INF)
-                 |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
-
-
-def parse_yaml(text: str):
-    """YAML text to plain data with ``YamlLoader`` (a fresh copy: callers may change it)."""
-    return copy.deepcopy(_parse_yaml(text))
-
-
-@functools.lru_cache(maxsize=64)
-def _parse_yaml(text: str):
-    # pure-Python YAML takes about 7 ms for a scenario: a sweep worker parses its base once
-    return yaml.load(text, Loader=YamlLoader)
-
-
-def _field(unit: str, *, check: str | None = None, length: int | None = None,
-           per_joint: bool | None = None, per_body: bool = False,
-           default: Any = dataclasses.MISSING) -> Any:
-    """A schema field: its ``unit`` (and meaning), the ``check`` of its value(s), ``length``
-    for a list of numbers. ``per_joint``: the list holds entries per joint (``length`` of them:
-    ``JOINTS``, or ``2 * JOINTS`` for ``d``), and one number stands for that number in every
-    entry (``K: 5`` is ``K: [5, 5]``). Unset, a list of ``JOINTS`` numbers is per joint; a pair
-    that is not (``theta_bounds``) says ``per_joint=False``. ``per_body``: the value may also
-    be given once per unknown body (``controller.unknown_bodies``), as a list of them: a number
-    or a list of numbers (``theta_hat0``, ``Gamma``), a pair or a list of pairs
-    (``theta_bounds``); ``_resolve_bodies`` checks the count."""
-    if per_joint is None:
-        per_joint = length == JOINTS
-    return field(default=default, metadata={"unit": unit, "check": check, "length": length,
-                                            "per_joint": per_joint, "per_body": per_body})
 
 
 @dataclass(frozen=True)
 class Plant:
     """The true plant: an MJCF model run by MuJoCo."""
 
-    model: Path = _field("path, relative to the scenario file: an MJCF arm of n hinge or slide "
+    model: Path = setting("path, relative to the scenario file: an MJCF arm of n hinge or slide "
                          "joints, each with one gear-1 unlimited motor and one jointpos sensor")
-    payload_mass: float = _field("kg, true tip mass m2 = theta (unknown to the controller)",
+    payload_mass: float = setting("kg, true tip mass m2 = theta (unknown to the controller)",
                                  check="positive")
-    q0: Vector = _field("rad, initial joint angles; default: the model's home keyframe if it "
+    q0: Vector = setting("rad, initial joint angles; default: the model's home keyframe if it "
                         "has one, else zeros", length=JOINTS, default=(0.0, 0.0))
-    qdot0: Vector = _field("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
-    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = _field(
+    qdot0: Vector = setting("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
+    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = setting(
         "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
-    torque_limit: Optional[Vector] = _field(
+    torque_limit: Optional[Vector] = setting(
         "Nm per joint, |applied torque| limit (MuJoCo actuator force range); none: unlimited",
         check="positive", length=JOINTS, default=None)
-    joint_damping: Vector = _field("N m s/rad per joint, viscous friction the controller does "
+    joint_damping: Vector = setting("N m s/rad per joint, viscous friction the controller does "
                                    "not know", check="nonnegative", length=JOINTS,
                                    default=(0.0, 0.0))
-    joint_friction: Vector = _field("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
+    joint_friction: Vector = setting("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
                                     "controller does not know", check="nonnegative",
                                     length=JOINTS, default=(0.0, 0.0))
-    link_inertia: Vector = _field("kg m^2 per link about its joint axis, beyond the point "
+    link_inertia: Vector = setting("kg m^2 per link about its joint axis, beyond the point "
                                   "masses of eq. (38); the controller does not know it",
                                   check="nonnegative", length=JOINTS, default=(0.0, 0.0))
-    tolerance: float = _field("rad, for physics_substeps: auto: the bound on the estimated "
+    tolerance: float = setting("rad, for physics_substeps: auto: the bound on the estimated "
                               "error one control period adds (the larger of the position error "
                               "and the velocity error times the control period); see "
                               "robobs.error_control", check="positive", default=1e-14)
-    payload_body: str = _field("the model's body whose mass is payload_mass (its inertia "
+    payload_body: str = setting("the model's body whose mass is payload_mass (its inertia "
                                "scales with its mass)", default="payload")
-    torque_motors: bool = _field("replace the model's actuators by torque motors (gear 1, no "
+    torque_motors: bool = setting("replace the model's actuators by torque motors (gear 1, no "
                                  "ctrl limits, one per joint) and add a jointpos sensor to "
                                  "each joint without one: a model as MuJoCo Menagerie ships it "
                                  "(position servos, no sensors) used as it is", default=False)
@@ -148,24 +78,24 @@ class Sensor:
     """The measurement chain, applied at the control rate in this order:
     bias, gaussian noise, outliers, quantization, dropouts, delay."""
 
-    bias: Vector = _field("rad per joint, constant offset", length=JOINTS, per_joint=True,
+    bias: Vector = setting("rad per joint, constant offset", length=JOINTS, per_joint=True,
                           default=(0.0, 0.0))
-    noise_std: Vector = _field("rad, per-joint standard deviation", check="nonnegative",
+    noise_std: Vector = setting("rad, per-joint standard deviation", check="nonnegative",
                                length=JOINTS, per_joint=True, default=(0.0, 0.0))
-    outlier_probability: float = _field("per sample and joint, chance of an outlier",
+    outlier_probability: float = setting("per sample and joint, chance of an outlier",
                                         check="probability", default=0.0)
-    outlier_magnitude: float = _field("rad, an outlier adds +-this (random sign)",
+    outlier_magnitude: float = setting("rad, an outlier adds +-this (random sign)",
                                       check="nonnegative", default=0.0)
-    resolution: Optional[float] = _field("rad, quantization step (y = resolution * round(x / "
+    resolution: Optional[float] = setting("rad, quantization step (y = resolution * round(x / "
                                          "resolution)); none: no quantization",
                                          check="positive", default=None)
-    counts_per_rev: Optional[int] = _field("encoder counts per revolution: resolution = "
+    counts_per_rev: Optional[int] = setting("encoder counts per revolution: resolution = "
                                            "2 pi / counts_per_rev (instead of resolution)",
                                            check="at least 1", default=None)
-    dropout_probability: float = _field("per sample, chance that no new sample arrives (the "
+    dropout_probability: float = setting("per sample, chance that no new sample arrives (the "
                                         "last delivered value is held)", check="probability",
                                         default=0.0)
-    delay_steps: int = _field("control periods", check="nonnegative", default=0)
+    delay_steps: int = setting("control periods", check="nonnegative", default=0)
 
     @property
     def quantum(self) -> float | None:
@@ -179,14 +109,14 @@ class Sensor:
 class Adaptation:
     """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
 
-    law: Literal["gradient"] = _field("the update (65)", default="gradient")
-    theta_bounds: Optional[Vector] = _field("kg [lo, hi]: project theta_hat onto this interval; "
+    law: Literal["gradient"] = setting("the update (65)", default="gradient")
+    theta_bounds: Optional[Vector] = setting("kg [lo, hi]: project theta_hat onto this interval; "
                                             "one [lo, hi] per unknown body when there are "
                                             "several", length=2, per_joint=False,
                                             per_body=True, default=None)
-    sigma: float = _field("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
+    sigma: float = setting("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
                           check="nonnegative", default=0.0)
-    dead_zone: float = _field("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
+    dead_zone: float = setting("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
                               "joint is below this", check="nonnegative", default=0.0)
 
 
@@ -194,53 +124,53 @@ class Adaptation:
 class PayloadEvent:
     """A change of the true payload, unknown to the controller."""
 
-    time: float = _field("s, applied at the first control step with t >= time",
+    time: float = setting("s, applied at the first control step with t >= time",
                          check="nonnegative")
-    payload_mass: float = _field("kg, the new true payload", check="positive")
+    payload_mass: float = setting("kg, the new true payload", check="positive")
 
 
 @dataclass(frozen=True)
 class Known:
     """Plant parameters the controller knows (everything but the payload m2)."""
 
-    m1: float = _field("kg, tip mass of link 1", check="positive")
-    l1: float = _field("m, length of link 1", check="positive")
-    l2: float = _field("m, length of link 2", check="positive")
-    g: float = _field("m/s^2, gravitational acceleration", check="positive")
+    m1: float = setting("kg, tip mass of link 1", check="positive")
+    l1: float = setting("m, length of link 1", check="positive")
+    l2: float = setting("m, length of link 2", check="positive")
+    g: float = setting("m/s^2, gravitational acceleration", check="positive")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Controller:
     """The discrete adaptive observer (64)-(65) with the backstepping law (21)."""
 
-    type: Literal["observer_backstepping"] = _field("controller kind")
-    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+    type: Literal["observer_backstepping"] = setting("controller kind")
+    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
                                     "two-link closed form); none: the controller's model is "
                                     "controller.model", default=None)
-    K: Vector = _field("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
+    K: Vector = setting("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
                        length=JOINTS, per_joint=True)
-    Gamma: float = _field("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat; "
+    Gamma: float = setting("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat; "
                           "one number, or one per unknown body (the diagonal of Gamma)",
                           check="nonnegative", per_body=True)
-    C1: Vector = _field("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS,
+    C1: Vector = setting("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS,
                         per_joint=True)
-    C2: Vector = _field("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS,
+    C2: Vector = setting("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS,
                         per_joint=True)
-    d: Vector = _field("damping gains d_1..d_2n of (18) and (24); one number: all 2n",
+    d: Vector = setting("damping gains d_1..d_2n of (18) and (24); one number: all 2n",
                        check="positive", length=2 * JOINTS, per_joint=True)
-    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS,
+    qdot_hat0: Vector = setting("rad/s, initial velocity estimate", length=JOINTS,
                                per_joint=True)
-    theta_hat0: float = _field("kg, initial payload estimate; one per unknown body when there "
+    theta_hat0: float = setting("kg, initial payload estimate; one per unknown body when there "
                                "are several", per_body=True)
-    adaptation: Adaptation = _field("the adaptation law and its robust options",
+    adaptation: Adaptation = setting("the adaptation law and its robust options",
                                     default=Adaptation())
-    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
                                    "believes the arm is (M_hat, C_hat, G_hat of (40)-(42) from "
                                    "MuJoCo); wins over known; default when known is absent: "
                                    "plant.model as written", default=None)
-    payload_body: str = _field("the body of controller.model whose mass is theta_hat",
+    payload_body: str = setting("the body of controller.model whose mass is theta_hat",
                                default="payload")
-    unknown_bodies: Optional[tuple[str, ...]] = _field(
+    unknown_bodies: Optional[tuple[str, ...]] = setting(
         "the bodies of controller.model whose masses are theta, one entry of theta_hat per "
         "body in this order (their true masses: the plant MJCF's, the payload's "
         "plant.payload_mass); default: [payload_body]", default=None)
@@ -251,23 +181,23 @@ class PDGravity:
     """A practitioner's baseline: PD on a low-pass-filtered finite difference of the measured
     positions, plus gravity compensation with a nominal payload."""
 
-    type: Literal["pd_gravity"] = _field("controller kind")
-    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+    type: Literal["pd_gravity"] = setting("controller kind")
+    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
                                     "two-link closed form); none: the controller's model is "
                                     "model", default=None)
-    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
+    Kp: Vector = setting("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
                         per_joint=True)
-    Kd: Vector = _field("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
+    Kd: Vector = setting("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
                         per_joint=True)
-    velocity_filter: float = _field("1/s, cutoff of the first-order low-pass on the finite "
+    velocity_filter: float = setting("1/s, cutoff of the first-order low-pass on the finite "
                                     "difference (y(i) - y(i-1)) / Delta", check="positive")
-    gravity_payload: Optional[float] = _field("kg, the payload assumed in the gravity term G(q); "
+    gravity_payload: Optional[float] = setting("kg, the payload assumed in the gravity term G(q); "
                                               "none: no gravity compensation", default=None)
-    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
                                    "believes the arm is (n joints; its dynamics from MuJoCo); "
                                    "wins over known; default when known is absent: plant.model "
                                    "as written", default=None)
-    payload_body: str = _field("the body of model whose mass is the payload",
+    payload_body: str = setting("the body of model whose mass is the payload",
                                default="payload")
 
 
@@ -276,27 +206,27 @@ class ErlicLuPD:
     """The reduced-order adaptive observer (64)-(65) feeding a PD law with the estimated gravity
     term (Erlic and Lu, IEEE T-RA 11(2), 1995: the paper's reference [1])."""
 
-    type: Literal["erlic_lu_pd"] = _field("controller kind")
-    known: Optional[Known] = _field("the parameters of eq. (38) the controller knows (the "
+    type: Literal["erlic_lu_pd"] = setting("controller kind")
+    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
                                     "two-link closed form); none: the controller's model is "
                                     "model", default=None)
-    K: Vector = _field("1/s, observer gain of (64)", check="positive", length=JOINTS,
+    K: Vector = setting("1/s, observer gain of (64)", check="positive", length=JOINTS,
                        per_joint=True)
-    Gamma: float = _field("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
-    Kp: Vector = _field("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
+    Gamma: float = setting("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
+    Kp: Vector = setting("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
                         per_joint=True)
-    Kd: Vector = _field("Nm s/rad, derivative gains on qdot_d - v_hat", check="nonnegative",
+    Kd: Vector = setting("Nm s/rad, derivative gains on qdot_d - v_hat", check="nonnegative",
                         length=JOINTS, per_joint=True)
-    qdot_hat0: Vector = _field("rad/s, initial velocity estimate", length=JOINTS,
+    qdot_hat0: Vector = setting("rad/s, initial velocity estimate", length=JOINTS,
                                per_joint=True)
-    theta_hat0: float = _field("kg, initial payload estimate")
-    adaptation: Adaptation = _field("the adaptation law and its robust options",
+    theta_hat0: float = setting("kg, initial payload estimate")
+    adaptation: Adaptation = setting("the adaptation law and its robust options",
                                     default=Adaptation())
-    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
                                    "believes the arm is (n joints; its dynamics from MuJoCo); "
                                    "wins over known; default when known is absent: plant.model "
                                    "as written", default=None)
-    payload_body: str = _field("the body of model whose mass is the payload",
+    payload_body: str = setting("the body of model whose mass is the payload",
                                default="payload")
 
 
@@ -305,19 +235,19 @@ class ComputedTorqueOracle:
     """The ideal reference: computed torque given the TRUE velocity and payload (an oracle
     baseline; the only controller allowed ground truth)."""
 
-    type: Literal["computed_torque_true_velocity"] = _field("controller kind")
-    known: Optional[Known] = _field("the parameters of eq. (38) besides the payload (the "
+    type: Literal["computed_torque_true_velocity"] = setting("controller kind")
+    known: Optional[Known] = setting("the parameters of eq. (38) besides the payload (the "
                                     "two-link closed form); none: the controller's model is "
                                     "model", default=None)
-    Kp: Vector = _field("1/s^2, position gains of the error dynamics", check="nonnegative",
+    Kp: Vector = setting("1/s^2, position gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
-    Kd: Vector = _field("1/s, velocity gains of the error dynamics", check="nonnegative",
+    Kd: Vector = setting("1/s, velocity gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
-    model: Optional[Path] = _field("path, relative to the scenario file: the MJCF the controller "
+    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
                                    "believes the arm is (n joints; its dynamics from MuJoCo); "
                                    "wins over known; default when known is absent: plant.model "
                                    "as written", default=None)
-    payload_body: str = _field("the body of model whose mass is set to the true payload",
+    payload_body: str = setting("the body of model whose mass is set to the true payload",
                                default="payload")
 
 
@@ -328,18 +258,18 @@ ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOr
 class Reference:
     """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
 
-    type: Literal["step", "square", "sine", "file"] = _field("command shape")
-    filter_pole: float = _field("1/s, the filter pole a of (44)", check="positive")
-    amplitude: Optional[Vector] = _field("rad, per joint (step, square, sine)", length=JOINTS,
+    type: Literal["step", "square", "sine", "file"] = setting("command shape")
+    filter_pole: float = setting("1/s, the filter pole a of (44)", check="positive")
+    amplitude: Optional[Vector] = setting("rad, per joint (step, square, sine)", length=JOINTS,
                                          per_joint=True, default=None)
-    period: Optional[float] = _field("s, for square and sine", check="positive", default=None)
-    path: Optional[Path] = _field("for file: a CSV of samples held between them, relative to "
+    period: Optional[float] = setting("s, for square and sine", check="positive", default=None)
+    path: Optional[Path] = setting("for file: a CSV of samples held between them, relative to "
                                   "the scenario file, rows "
                                   "t (s), then one command per joint (rad); an optional header "
                                   "row; t increasing", default=None)
-    offset: Vector = _field("rad, added to the command", length=JOINTS, per_joint=True,
+    offset: Vector = setting("rad, added to the command", length=JOINTS, per_joint=True,
                             default=(0.0, 0.0))
-    start: Vector = _field("rad, filter state at t = 0 (at rest)", length=JOINTS,
+    start: Vector = setting("rad, filter state at t = 0 (at rest)", length=JOINTS,
                            per_joint=True, default=(0.0, 0.0))
 
 
@@ -347,29 +277,29 @@ class Reference:
 class Divergence:
     """When a run counts as diverged (besides any non-finite value or MuJoCo warning)."""
 
-    max_velocity: float = _field("rad/s, |qdot| of any joint", check="positive", default=1.0e3)
-    max_torque: float = _field("Nm, |tau| of any joint", check="positive", default=1.0e6)
-    max_theta_hat: float = _field("kg, |theta_hat|", check="positive", default=1.0e6)
+    max_velocity: float = setting("rad/s, |qdot| of any joint", check="positive", default=1.0e3)
+    max_torque: float = setting("Nm, |tau| of any joint", check="positive", default=1.0e6)
+    max_theta_hat: float = setting("kg, |theta_hat|", check="positive", default=1.0e6)
 
 
 @dataclass(frozen=True)
 class Scenario:
     """One run: plant, sensor, controller, reference, and how long and how fast."""
 
-    name: str = _field("run name; the default recording is runs/<name>.rrd")
-    duration: float = _field("s, a whole number of control periods", check="positive")
-    control_period: float = _field("s, Delta: the controller's sampling period",
+    name: str = setting("run name; the default recording is runs/<name>.rrd")
+    duration: float = setting("s, a whole number of control periods", check="positive")
+    control_period: float = setting("s, Delta: the controller's sampling period",
                                    check="positive")
-    physics_substeps: typing.Union[int, Literal["auto"]] = _field(
+    physics_substeps: typing.Union[int, Literal["auto"]] = setting(
         "MuJoCo steps per control period, or auto: the plant chooses them (at least 2) to keep "
         "its estimated error within plant.tolerance (RK4 only)", check="at least 1")
-    plant: Plant = _field("the true plant")
-    controller: ControllerSpec = _field("the controller; its fields depend on its type")
-    reference: Reference = _field("the reference generator")
-    seed: int = _field("seed of every random generator", check="nonnegative", default=0)
-    sensor: Sensor = _field("the measurement", default=Sensor())
-    divergence: Divergence = _field("runaway bounds", default=Divergence())
-    events: tuple[PayloadEvent, ...] = _field("payload changes during the run", default=())
+    plant: Plant = setting("the true plant")
+    controller: ControllerSpec = setting("the controller; its fields depend on its type")
+    reference: Reference = setting("the reference generator")
+    seed: int = setting("seed of every random generator", check="nonnegative", default=0)
+    sensor: Sensor = setting("the measurement", default=Sensor())
+    divergence: Divergence = setting("runaway bounds", default=Divergence())
+    events: tuple[PayloadEvent, ...] = setting("payload changes during the run", default=())
     source: Optional[Path] = field(default=None, compare=False, repr=False)
 
     @property
@@ -387,7 +317,7 @@ class Scenario:
 
     def to_dict(self) -> dict:
         """The resolved scenario as plain data (the model path made absolute)."""
-        out = _plain(dataclasses.asdict(self))
+        out = plain(dataclasses.asdict(self))
         out.pop("source")
         return out
 
@@ -421,12 +351,12 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         if _INDEX.fullmatch(key):          # one joint's entry: once the model's n is known
             indexed[key] = value
         else:
-            _apply_override(raw, key, _plain_value(value), label)
+            _apply_override(raw, key, plain_value(value), label)
         set_keys |= {key, key.split("[", 1)[0]}
     arm = _plant_arm(raw, path.parent, label)
     for key, value in indexed.items():
-        _apply_override(raw, key, _plain_value(value), label, arm[:2])
-    parser = _Parser(label, path.parent, set_keys, arm[:2])
+        _apply_override(raw, key, plain_value(value), label, arm[:2])
+    parser = Parser(label, path.parent, set_keys, arm[:2])
     scenario = parser.build(Scenario, raw, "")
     scenario = dataclasses.replace(scenario, source=path)
     try:
@@ -439,7 +369,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         raise CrossFieldError(str(exc)) from None
 
 
-def _resolve_bodies(s: Scenario, parser: _Parser) -> Scenario:
+def _resolve_bodies(s: Scenario, parser: Parser) -> Scenario:
     """The fields given once per unknown body: ``controller.unknown_bodies`` defaults to
     [payload_body] (the closed form of (38) and the baselines have the payload alone);
     ``theta_hat0`` takes one number per body (a number when there is one), ``Gamma`` a number
@@ -513,7 +443,7 @@ def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
     return int(m.njnt), path.name, home
 
 
-def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario:
+def _resolve_arm(s: Scenario, parser: Parser, home, q0_given: bool) -> Scenario:
     """The defaults that depend on the plant model, and what its joint count n rules out:
     q0 the model's home keyframe unless given; the observer-backstepping controller's model
     (``controller.model`` wins over ``known``; without either, the plant's MJCF file as
@@ -538,7 +468,7 @@ def _resolve_arm(s: Scenario, parser: _Parser, home, q0_given: bool) -> Scenario
     return s
 
 
-def _check_controller_model(c: ControllerSpec, n: int, plant_name: str, parser: _Parser) -> None:
+def _check_controller_model(c: ControllerSpec, n: int, plant_name: str, parser: Parser) -> None:
     """controller.model: an MJCF MuJoCo loads, with the plant model's joint count and the body
     controller.payload_body (``nominal.NominalModel`` checks the rest when it is built)."""
     import mujoco
@@ -553,7 +483,7 @@ def _check_controller_model(c: ControllerSpec, n: int, plant_name: str, parser: 
                                                f"body named {excerpt(c.payload_body, quoted=True)}")
 
 
-def _check_unknown_bodies(c: Controller, plant: Plant, parser: _Parser) -> None:
+def _check_unknown_bodies(c: Controller, plant: Plant, parser: Parser) -> None:
     """controller.unknown_bodies: bodies of the controller's model whose masses the dynamics
     can tell apart (``nominal.NominalModel`` refuses a body fixed to the world, one listed
     twice and linearly dependent regressor columns), each one a body of the plant model (its
@@ -571,54 +501,6 @@ def _check_unknown_bodies(c: Controller, plant: Plant, parser: _Parser) -> None:
                                f"{excerpt(body, quoted=True)} (the unknown body's true mass)")
 
 
-def _plain_value(value: Any) -> Any:
-    """Tuples and numpy values from Python callers, as the YAML types the schema checks."""
-    if hasattr(value, "tolist"):          # numpy arrays and scalars
-        value = value.tolist()
-    if isinstance(value, tuple):
-        value = list(value)
-    if isinstance(value, list):
-        return [_plain_value(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _plain_value(v) for k, v in value.items()}
-    return value
-
-
-def read_yaml_mapping(path: Path, what: str) -> dict:
-    """A YAML file that must hold a mapping; ``ScenarioError`` with one line otherwise."""
-    label = str(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ScenarioError(f"{label}: no such file") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{label}: is a directory, not a YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{label}: cannot read it ({exc.__class__.__name__})") from None
-    try:
-        raw = parse_yaml(text)
-    except (yaml.YAMLError, ValueError, RecursionError) as exc:   # an int of > 4300 digits,
-        raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None   # nested too deep
-        raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{label}: {what}, got {_kind(raw)}")
-    return raw
-
-
-def yaml_problem(exc: Exception) -> str:
-    """What is wrong with a YAML text, on one short line (never the text itself)."""
-    mark = getattr(exc, "problem_mark", None)
-    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-    if isinstance(exc, RecursionError):
-        return "YAML error: nested too deeply to read"
-    if not isinstance(exc, yaml.YAMLError):
-        return f"YAML error: {excerpt(exc, 2 * EXCERPT)}"
-    problem = excerpt(getattr(exc, "problem", None) or "invalid YAML", 2 * EXCERPT)
-    kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else \
-        "YAML syntax error"
-    return f"{kind}{where}: {problem}"
-
-
 def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
     """Merge the scenario named by ``base:`` (relative to this file) under this file's fields.
 
@@ -629,7 +511,7 @@ def _with_base(raw: dict, path: Path, label: str, seen: tuple) -> dict:
     base = raw.pop("base")
     if not isinstance(base, str) or not base:
         raise ScenarioError(f"{label}: base: must be the path of a scenario file, "
-                            f"got {_kind(base)}")
+                            f"got {describe(base)}")
     base_path = (path.parent / base).resolve()
     if base_path in seen:
         raise ScenarioError(f"{label}: base: {excerpt(base)} includes itself")
@@ -719,176 +601,14 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
     if old is None:
         raise ScenarioError(f"{where}: {excerpt(key)} is not given, so there are no other "
                             f"entries to keep; give the whole list")
-    if _every_entry(meta, old):
+    if every_entry(meta, old):
         old = [old] * length
     if not isinstance(old, list) or int(index) >= len(old):
         return old                        # not a list of n: the schema's check reports it
     return [*old[:int(index)], value, *old[int(index) + 1:]]
 
 
-class _Parser:
-    """Builds the frozen dataclasses from plain YAML data, checking every field."""
-
-    def __init__(self, label: str, base_dir: Path, set_keys: set[str],
-                 arm: tuple[int, str] = (JOINTS, "")):
-        self.label, self.base_dir, self.set_keys = label, base_dir, set_keys
-        #: the plant model's joint count n (per-joint lists take n entries) and its file name
-        self.joints, self.model_name = arm
-
-    def fail(self, name: str, message: str) -> typing.NoReturn:
-        base = name.split("[", 1)[0]
-        from_set = any(base == k or base.startswith(k + ".") or k.startswith(base + ".")
-                       for k in self.set_keys)
-        origin = " (from --set)" if from_set else ""
-        raise ScenarioError(f"{self.label}: {excerpt(name)}{origin}: {message}")
-
-    def build(self, cls: type, raw: Any, prefix: str) -> Any:
-        if not isinstance(raw, dict):
-            self.fail(prefix.rstrip("."), f"must be a mapping of fields, got {_kind(raw)}")
-        fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
-        for key in raw:
-            if key not in fields:
-                self.fail(prefix + str(key), f"unknown field; allowed: {', '.join(fields)}")
-        hints = typing.get_type_hints(cls)
-        values = {}
-        for name, f in fields.items():
-            dotted = prefix + name
-            if name in raw:
-                values[name] = self.value(hints[name], raw[name], dotted, f.metadata)
-            elif (f.default is dataclasses.MISSING
-                  and f.default_factory is dataclasses.MISSING):
-                self.fail(dotted, f"required field is missing ({f.metadata['unit']})")
-            elif self.joints != JOINTS and dataclasses.is_dataclass(f.default):
-                values[name] = self.build(type(f.default), {}, dotted + ".")  # n-joint defaults
-            elif self.joints != JOINTS and f.metadata.get("per_joint") and f.default:
-                values[name] = (f.default[0],) * self.length(f.metadata)       # all equal
-        return cls(**values)
-
-    def length(self, meta: Any) -> int:
-        """The entries of a list field: per joint, as many per joint of the plant model as
-        the schema declares per joint of JOINTS (``d``: 2 n); else the declared length."""
-        if meta["per_joint"]:
-            return meta["length"] // JOINTS * self.joints
-        return meta["length"]
-
-    def value(self, hint: Any, raw: Any, name: str, meta: Any) -> Any:
-        origin, args = typing.get_origin(hint), typing.get_args(hint)
-        if meta.get("per_body") and isinstance(raw, list) and (
-                hint is float or (raw and all(isinstance(x, list) for x in raw))):
-            one = {**meta, "per_body": False}          # one value per unknown body
-            return tuple(self.value(hint, x, f"{name}[{i}]", one) for i, x in enumerate(raw))
-        if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
-            kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
-            kind = raw.get("type") if isinstance(raw, dict) else None
-            if kind not in kinds:
-                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got "
-                                          f"{excerpt(kind, quoted=True)}")
-            if f"{name}.type" in self.set_keys:
-                self.check_retyped(kinds[kind], raw, name)
-            return self.build(kinds[kind], raw, name + ".")
-        if origin is typing.Union and int in args:   # an integer or a word (physics_substeps)
-            words = [w for a in args if typing.get_origin(a) is Literal
-                     for w in typing.get_args(a)]
-            if isinstance(raw, str) and raw not in words:
-                self.fail(name, f"must be an integer >= 1 or {' or '.join(words)}, "
-                                f"got {_kind(raw)}")
-            return raw if isinstance(raw, str) else self.value(int, raw, name, meta)
-        if origin is typing.Union:  # Optional[X]
-            if raw is None:
-                return None
-            return self.value(args[0], raw, name, meta)
-        if dataclasses.is_dataclass(hint):
-            return self.build(hint, raw, name + ".")
-        if origin is Literal:
-            if raw not in args:
-                self.fail(name, f"must be one of {', '.join(map(str, args))}, got "
-                                f"{excerpt(raw, quoted=True)}")
-            return raw
-        if hint is Path:
-            if not isinstance(raw, str) or not raw:
-                self.fail(name, f"must be a file path, got {_kind(raw)}")
-            resolved = (self.base_dir / raw).resolve()
-            if resolved.is_dir():
-                self.fail(name, f"must be a file, got the directory {resolved}")
-            if not resolved.is_file():
-                self.fail(name, f"no such file: {resolved}")
-            return resolved
-        if hint is bool:
-            if not isinstance(raw, bool):
-                self.fail(name, f"must be true or false, got {_kind(raw)}")
-            return raw
-        if hint is str:
-            if not isinstance(raw, str) or not raw.strip():
-                self.fail(name, f"must be a non-empty string, got {_kind(raw)}")
-            return raw
-        if hint is int:
-            if isinstance(raw, bool) or not isinstance(raw, int):
-                self.fail(name, f"must be an integer, got {_kind(raw)}")
-            return self.checked(raw, name, meta, "an integer")
-        if hint is float:
-            return self.checked(self.number(raw, name), name, meta, "a number")
-        if origin is tuple and args[0] is str:
-            if not isinstance(raw, list) or not raw:
-                self.fail(name, f"must be a non-empty list of names, got {_kind(raw)}")
-            return tuple(self.value(str, x, f"{name}[{i}]", meta) for i, x in enumerate(raw))
-        if origin is tuple and dataclasses.is_dataclass(args[0]):
-            if not isinstance(raw, list):
-                self.fail(name, f"must be a list of mappings, got {_kind(raw)}")
-            return tuple(self.build(args[0], x, f"{name}[{i}].") for i, x in enumerate(raw))
-        if origin is tuple:
-            length, per_joint = self.length(meta), meta["per_joint"]
-            if _every_entry(meta, raw):          # one number for every joint
-                return (self.checked(self.number(raw, name), name, meta, "a number"),) * length
-            every = "" if not per_joint else " (or one number for every joint)" \
-                if length == self.joints else f" (or one number for all {length})"
-            if not isinstance(raw, list):
-                self.fail(name, f"must be a list of {length} numbers{every}, got {_kind(raw)}")
-            if len(raw) != length:
-                model = (f" for the {self.joints} joints of the model {self.model_name}"
-                         if per_joint and self.model_name else "")
-                self.fail(name, f"must be a list of {length} numbers{model}, got "
-                                f"{len(raw)}{every}")
-            return tuple(self.checked(self.number(x, f"{name}[{i}]"), f"{name}[{i}]", meta,
-                                      "a number") for i, x in enumerate(raw))
-        raise TypeError(f"unsupported schema type {hint!r} for {name}")  # a schema bug
-
-    def check_retyped(self, cls: type, raw: dict, name: str) -> None:
-        """A ``--set NAME.type`` onto a block of another type: the block's other fields are
-        the old type's; say so, and how to give the whole block."""
-        fields = [f for f in dataclasses.fields(cls) if f.name != "type"]
-        stray = [k for k in raw if k not in {f.name for f in fields} | {"type"}]
-        if stray:
-            needed = ", ".join(f"{f.name}: ..." for f in fields
-                               if f.default is dataclasses.MISSING)
-            self.fail(f"{name}.type", f"a {raw['type']} {name} has other fields than the block "
-                                      f"it replaces ({name}.{excerpt(stray[0])} is not one "
-                                      f"of them); set the whole block instead, e.g. --set "
-                                      f"'{name}={{type: {raw['type']}, {needed}}}'")
-
-    def number(self, raw: Any, name: str) -> float:
-        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-            self.fail(name, f"must be a number, got {_kind(raw)}")
-        try:
-            value = float(raw)
-        except OverflowError:
-            self.fail(name, "must be a finite number, got an integer too large for a float")
-        if not math.isfinite(value):
-            self.fail(name, f"must be a finite number, got {raw}")
-        return value
-
-    def checked(self, x: Any, name: str, meta: Any, what: str) -> Any:
-        check = meta["check"]
-        bad = ((check == "positive" and not x > 0) or (check == "nonnegative" and not x >= 0)
-               or (check == "at least 1" and not x >= 1)
-               or (check == "probability" and not 0 <= x <= 1))
-        if bad:
-            allowed = {"positive": "> 0", "nonnegative": ">= 0", "at least 1": ">= 1",
-                       "probability": "in [0, 1]"}[check]
-            self.fail(name, f"must be {what} {allowed}, got {excerpt(x)}")
-        return x
-
-
-def _check_whole(s: Scenario, parser: _Parser) -> None:
+def _check_whole(s: Scenario, parser: Parser) -> None:
     """Checks that involve more than one field."""
     if not _NAME.fullmatch(s.name):
         parser.fail("name", f"must be a file-name-safe word (letters, digits, _ . -, not "
@@ -940,7 +660,7 @@ def _check_whole(s: Scenario, parser: _Parser) -> None:
                                              f"the run ends before it, got {e.time:g} s")
 
 
-def _check_command(r: Reference, parser: _Parser) -> None:
+def _check_command(r: Reference, parser: Parser) -> None:
     """The fields each command type needs, and none it would ignore; a file command's file is
     read and checked here (``reference.read_command``), so a bad row stops the load."""
     if r.type == "file":
@@ -1002,44 +722,5 @@ def broadcast(dotted: str, value: Any) -> Any:
         _, meta = field_info(dotted)
     except KeyError:
         return value
-    return [value] * meta["length"] if _every_entry(meta, value) else value
+    return [value] * meta["length"] if every_entry(meta, value) else value
 
-
-def _every_entry(meta: Any, value: Any) -> bool:
-    """Whether ``value`` is one number given for a per-joint field: it means every entry."""
-    return bool(meta.get("per_joint")) and isinstance(value, (int, float)) \
-        and not isinstance(value, bool)
-
-
-def excerpt(x: Any, limit: int = EXCERPT, *, quoted: bool = False) -> str:
-    """``str(x)`` (``repr`` if ``quoted``) on one line, cut to ``limit`` characters and its
-    length: no message quotes more of a value or a file."""
-    try:
-        text = (repr(x) if quoted else str(x)).replace("\n", " ")
-    except ValueError:                   # an int of more than 4300 digits
-        return f"an integer of more than {sys.get_int_max_str_digits()} digits"
-    if len(text) <= limit:
-        return text
-    return f"{text[:limit]}... ({len(text)} characters)"
-
-
-def _kind(x: Any) -> str:
-    if x is None:
-        return "nothing"
-    if isinstance(x, bool):
-        return f"a boolean ({x})"
-    if isinstance(x, (dict, list)):
-        return "a mapping" if isinstance(x, dict) else "a list"
-    if isinstance(x, str):
-        return f"the string {excerpt(x, quoted=True)}"
-    return f"{type(x).__name__} {excerpt(x, quoted=True)}"
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, Path):
-        return str(x)
-    return x
