@@ -32,7 +32,7 @@ from mujoco import batch
 
 import robobs
 from robobs import reference
-from robobs.controller import ReferenceSample
+from robobs.controllers import ReferenceSample
 from robobs.model_controller import BatchModelObserverBackstepping
 from robobs.plant import MujocoPlant
 

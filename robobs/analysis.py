@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .nominal import NominalModel
-from .scenario import Controller
+from .controllers.observer_backstepping import Controller
 
 
 def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:

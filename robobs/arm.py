@@ -31,6 +31,18 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .schema import setting
+
+
+@dataclass(frozen=True)
+class Known:
+    """Plant parameters the controller knows (everything but the payload m2)."""
+
+    m1: float = setting("kg, tip mass of link 1", check="positive")
+    l1: float = setting("m, length of link 1", check="positive")
+    l2: float = setting("m, length of link 2", check="positive")
+    g: float = setting("m/s^2, gravitational acceleration", check="positive")
+
 
 class Trig(NamedTuple):
     """cos q1, cos q2, sin q2, cos(q1 + q2) of one configuration q."""

@@ -140,9 +140,12 @@ def _plots(joints: tuple[str, ...], bodies: tuple[str, ...]):
 
 
 def default_blueprint(joints: tuple[str, ...], bodies: tuple[str, ...] = (),
-                      camera: rrb.EyeControls3D | None = None) -> rrb.Blueprint:
+                      camera: rrb.EyeControls3D | None = None,
+                      own: bool = False) -> rrb.Blueprint:
     """The layout for an arm with ``joints`` (names) and unknown ``bodies``; ``camera``: the
-    3D view's initial eye (``world.ArmScene.camera``), else Rerun's own."""
+    3D view's initial eye (``world.ArmScene.camera``), else Rerun's own; ``own``: a user
+    controller records signals of its own (``controller/``), shown in a tab beside the
+    events."""
     trail = rrb.VisibleTimeRanges(
         timeline="time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_SECONDS),
         end=rrb.TimeRangeBoundary.cursor_relative())
@@ -159,7 +162,9 @@ def default_blueprint(joints: tuple[str, ...], bodies: tuple[str, ...] = (),
     scenario = rrb.TextDocumentView(name="scenario", origin=f"/{SCENARIO_DOCUMENT}")
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(arm, rrb.Tabs(events, scenario), row_shares=[3, 2]),
+            rrb.Vertical(arm, rrb.Tabs(events, scenario, *(
+                [rrb.TimeSeriesView(name="controller", origin="/controller")] if own else [])),
+                row_shares=[3, 2]),
             _plots(joints, bodies),
             column_shares=[2, 3]),
         rrb.TimePanel(timeline="time", state="collapsed"),

@@ -580,14 +580,15 @@ def _boundary(args, spec) -> int:
 
 
 def cmd_compare_controllers(args) -> int:
-    from .baselines import DEFAULTS, DEFAULTS_N
+    from . import controllers
 
     label = str(args.scenario)
     overrides = parse_overrides(args.overrides, label)
     base = load_scenario(args.scenario, overrides)
     args.after = check_after(args.after, base.duration, label)
     kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
-    choices = controller_choices()
+    choices = controller_choices() + [base.controller.type] * (
+        base.controller.type not in controller_choices())   # a user's, as the scenario has it
     for k in kinds:
         if k not in choices:
             raise ScenarioError(f"--controllers {k}: must be among {', '.join(choices)}")
@@ -611,13 +612,12 @@ def cmd_compare_controllers(args) -> int:
             block = {**own, "Gamma": 0.0}
         elif own["type"] == kind:
             block = own
-        elif kind == "observer_backstepping":
+        elif controllers.kind(kind).compare is None:
             raise ScenarioError(f"--controllers {kind}: the scenario's controller is "
-                                f"{own['type']}; the paper's needs its own gains (use a "
-                                f"scenario with an observer_backstepping controller)")
+                                f"{own['type']}; {kind} needs its own gains (use a "
+                                f"scenario with a {kind} controller)")
         else:
-            block = _baseline_block(kind, shared, DEFAULTS if len(base.plant.q0) == 2
-                                    else DEFAULTS_N)
+            block = {"type": kind, **controllers.kind(kind).compare(shared, len(base.plant.q0))}
         scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))
     rows = []
     for kind, scenario in scenarios:
@@ -653,27 +653,11 @@ NON_ADAPTIVE = "observer_backstepping_nonadaptive"
 
 
 def controller_choices() -> list[str]:
-    """What ``--controllers`` accepts (its help lists the same): every controller type of the
-    schema, and NON_ADAPTIVE."""
-    import typing
+    """What ``--controllers`` accepts (its help lists the same): every built-in controller
+    type (``robobs.controllers``), and NON_ADAPTIVE."""
+    from .controllers import BUILT_IN
 
-    from .scenario import ControllerSpec
-
-    return [typing.get_args(typing.get_type_hints(c)["type"])[0]
-            for c in typing.get_args(ControllerSpec)] + [NON_ADAPTIVE]
-
-
-def _baseline_block(kind: str, shared: dict, defaults: dict) -> dict:
-    """The controller block of baseline ``kind``: the scenario controller's model (``known``,
-    or ``model`` and ``payload_body``) and estimates, ``defaults`` for the rest."""
-    block = {"type": kind, **{k: shared[k] for k in ("known", "model", "payload_body")
-                              if shared.get(k) is not None}, **defaults.get(kind, {})}
-    if kind == "erlic_lu_pd":
-        block.update({k: shared[k] for k in ("K", "Gamma", "qdot_hat0", "theta_hat0",
-                                             "adaptation") if k in shared})
-    if kind == "pd_gravity":
-        block["gravity_payload"] = shared.get("theta_hat0")
-    return block
+    return [*BUILT_IN, NON_ADAPTIVE]
 
 
 def _pair(x, fmt: str = ".4f") -> str:

@@ -3,7 +3,8 @@
 
 The runs of a sweep do the same arithmetic on different numbers. ``run_batch`` advances the
 observer (64)-(65) and the law (21) of all of them at once (``controller.InLockstep``:
-``ObserverBackstepping.step`` itself on numpy arrays holding one value per run) and their
+``controllers.observer_backstepping.ObserverBackstepping.step`` itself on numpy arrays holding
+one value per run) and their
 plants in one ``mujoco.batch.Batch`` (``plant.BatchPlant``). Numpy's float64 arithmetic is IEEE
 arithmetic, as Python's floats are, the formulas are evaluated in the same order, the sines and
 cosines come from the same ``math`` functions and the Batch is bit-identical to one MjData per
@@ -14,8 +15,7 @@ from __future__ import annotations
 
 import time as wallclock
 
-from .controller import BatchObserverBackstepping, InLockstep, ModelInLockstep, _clip  # noqa: F401
-from .controller import batchable as controller_batchable
+from . import controllers
 from .plant import BatchPlant, MujocoPlant, Plants, captured_warnings
 from .runner import Loop, NoInterrupts, Result
 from .scenario import Scenario
@@ -39,34 +39,27 @@ def batches(items: list, key) -> list[list]:
 
 
 def batchable(scenario: Scenario) -> bool:
-    """Whether ``run_batch`` advances ``scenario`` in lockstep with its batch: the
-    observer-backstepping controller with the closed form of (38) (``known``), on a two-joint
-    arm (``controller.BatchObserverBackstepping``)."""
-    return controller_batchable(scenario.controller, len(scenario.plant.q0))
-
-
-def model_batchable(scenario: Scenario) -> bool:
-    """Whether ``run_batch`` can advance ``scenario`` with the MuJoCo-model controller over a
-    batch (``model_controller.BatchModelObserverBackstepping``, where it exists): the
-    observer-backstepping controller with a ``model``."""
-    from . import model_controller
-
+    """Whether ``run_batch`` advances ``scenario`` in lockstep with its batch: its controller
+    type has a batch form that takes it (``controllers.Kind.batchable``: the
+    observer-backstepping controller, on the closed form of (38) with two joints or on a
+    MuJoCo ``model``)."""
     spec = scenario.controller
-    return (hasattr(model_controller, "BatchModelObserverBackstepping")
-            and spec.type == "observer_backstepping" and getattr(spec, "model", None) is not None)
+    return spec.type in controllers.BUILT_IN and \
+        controllers.kind(spec.type).batchable(spec, len(scenario.plant.q0))
+
+
+#: kept for callers of the name: a batch of MuJoCo-model controllers is ``batchable`` too
+model_batchable = batchable
 
 
 def _controller(scenarios: list[Scenario], dts, trajectories, steps):
-    """The batch controller that serves every run of ``scenarios``, or None (each run steps
-    its own): the closed form's, or the MuJoCo-model controller's for runs of one model."""
-    specs = [s.controller for s in scenarios]
-    if all(map(batchable, scenarios)):
-        return InLockstep(BatchObserverBackstepping(specs, dts), trajectories, steps)
-    if all(map(model_batchable, scenarios)) and len({
-            (s.model, tuple(s.unknown_bodies or (s.payload_body,))) for s in specs}) == 1:
-        from .model_controller import BatchModelObserverBackstepping
-        return ModelInLockstep(BatchModelObserverBackstepping(specs, dts), trajectories, steps)
-    return None
+    """The batch controller that serves every run of ``scenarios`` (their type's
+    ``Kind.lockstep``), or None (each run steps its own)."""
+    types = {s.controller.type for s in scenarios}
+    if len(types) != 1 or not types <= set(controllers.BUILT_IN):
+        return None
+    make = controllers.kind(types.pop()).lockstep
+    return make(scenarios, dts, trajectories, steps) if make else None
 
 
 def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:

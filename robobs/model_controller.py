@@ -31,7 +31,7 @@ on the innovation, shared.
 evaluations of all of them in one ``mujoco.batch.Batch``; each run's numbers equal that run
 alone bit for bit, and ``ModelObserverBackstepping`` (one run) is it with R = 1.
 
-``controller.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
+``controllers.observer_backstepping.ObserverBackstepping`` (the closed form of (38), two links) stays the paper's fast
 path and this class's independent check (tests/test_model_controller.py).
 """
 
@@ -44,7 +44,6 @@ import numpy as np
 from .arm import SingularMatrixError
 from .backstepping import BacksteppingGains
 from .nominal import NominalModel, determinant, matvec, per_matrix, solve_many
-from .scenario import ControllerSpec
 
 
 def errors(a, y, v_hat, qd, qdot_d):
@@ -92,7 +91,7 @@ class ModelObserver:
     of one value per run (v_hat (R, n), theta_hat (R, p)); the arithmetic is the same,
     element-wise per run.
 
-    Shared by ``ModelObserverBackstepping`` and ``baselines.ModelErlicLuPD``: per step,
+    Shared by ``ModelObserverBackstepping`` and ``controllers.erlic_lu_pd.ModelErlicLuPD``: per step,
     ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
     ``terms(y)`` and ``remember`` stores psi(i) and phi(i) for the next step. One run raises
     ``arm.SingularMatrixError`` where M_hat(y) is numerically singular; a batch marks those
@@ -207,7 +206,7 @@ class BatchModelObserverBackstepping:
 
     oracle = False
 
-    def __init__(self, specs: Sequence[ControllerSpec], dts: Sequence[float],
+    def __init__(self, specs: Sequence, dts: Sequence[float],
                  nthread: int = 1):
         spec = specs[0]
         bodies = spec.unknown_bodies or (spec.payload_body,)
@@ -256,12 +255,12 @@ class ModelObserverBackstepping(BatchModelObserverBackstepping):
     ``BatchModelObserverBackstepping`` with R = 1 (one code path).
 
     Built from the scenario's ``controller`` block and the control period only, like
-    ``controller.ObserverBackstepping``; its ``NominalModel`` is compiled from
+    ``controllers.observer_backstepping.ObserverBackstepping``; its ``NominalModel`` is compiled from
     ``spec.model`` here, its own copy. ``step`` raises ``arm.SingularMatrixError`` where
     M_hat(y) is numerically singular.
     """
 
-    def __init__(self, spec: ControllerSpec, dt: float):
+    def __init__(self, spec, dt: float):
         super().__init__([spec], [dt])
 
     def step(self, t: float, y, ref) -> tuple[float, ...]:

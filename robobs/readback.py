@@ -1,7 +1,7 @@
 """Reading a robobs recording back from its ``.rrd`` file, with Rerun's own reader.
 
-``read_recording`` returns every per-step ``Scalars`` signal of ``recording.SIGNALS`` (sorted by
-step), the recording properties, and whether the file is complete. A file whose writer was
+``read_recording`` returns every per-step ``Scalars`` signal of ``recording.SIGNALS`` and a user
+controller's own (``controller/<name>``) (sorted by step), the recording properties, and whether the file is complete. A file whose writer was
 killed has no footer and may end inside a message: it is read up to its last whole message and
 flagged ``complete = False``. Anything that is not a readable robobs recording raises
 ``RecordingError`` with a one-line message; for a missing ``OUT.rrd`` whose run left
@@ -131,6 +131,12 @@ def read_recording(path: str | Path) -> RecordingData:
     joints = sorted_parts["truth/q"][2].shape[1] if "truth/q" in sorted_parts else 2
     signals = {p: (sorted_parts[p][2][:n] if p in sorted_parts else np.zeros((0, w or joints)))
                for p, w in SIGNALS}
+    own = sorted(p for p in sorted_parts if p.startswith("controller/"))   # a user controller's
+    n_own = min((len(sorted_parts[p][0]) for p in own), default=n)
+    if n_own < n:                                  # a cut file: the steps all of them have
+        n = n_own
+        signals = {p: v[:n] for p, v in signals.items()}
+    signals.update({p: sorted_parts[p][2][:n] for p in own})
     return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete,
                          not complete and being_written(path))
 

@@ -204,7 +204,9 @@ class Recorder:
 
     def __init__(self, path: str | Path, *, name: str, scenario_yaml: str, model_path: Path,
                  joint_names: tuple[str, ...], run_info: dict, payload_body: str = "payload",
-                 unknown_bodies: tuple[str, ...] = ()):
+                 unknown_bodies: tuple[str, ...] = (), own: tuple[tuple[str, int], ...] = ()):
+        """``own``: (path, width) of a user controller's own signals (``controller/<name>``),
+        recorded after ``SIGNALS``."""
         self.path = Path(path)
         joints = tuple(j.removesuffix("_joint") for j in joint_names)
         self._scene = ArmScene(model_path, payload_body)
@@ -224,7 +226,9 @@ class Recorder:
         if url is not None:
             sinks.append(rr.GrpcSink(url))
         blueprint = default_blueprint(joints, unknown_bodies,
-                                      rr.blueprint.EyeControls3D(**self._scene.camera()))
+                                      rr.blueprint.EyeControls3D(**self._scene.camera()),
+                                      own=bool(own))
+        self._own = tuple(path for path, _ in own)
         self._rec.set_sinks(*sinks, default_blueprint=blueprint)
         self._rec.send_recording_name(name)
         self._rec.send_property("scenario", rr.AnyValues(yaml=scenario_yaml))
@@ -237,6 +241,11 @@ class Recorder:
         self._rec.send_property("run", rr.AnyValues(**self._run_info))
         for path_, width in (*SIGNALS, *((p, w) for p, w, _ in DERIVED)):
             self._rec.log(path_, series_style(path_, joints, width, unknown_bodies), static=True)
+        for path_, width in own:
+            name = path_.removeprefix("controller/")
+            self._rec.log(path_, rr.SeriesLines(names=[name] if width == 1 else
+                                                [f"{name} {j}" for j in range(width)]),
+                          static=True)
         self._scene.log_static(self._rec)
         # Properties and static data first in the file, so a file cut anywhere after them is
         # still recognisably a robobs recording (Rerun's batcher would write them later).
@@ -272,7 +281,7 @@ class Recorder:
             self._pace(time, upto)
         index = [rr.TimeColumn("step", sequence=np.arange(lo, upto)),
                  rr.TimeColumn("time", duration=_ns(time[lo:upto]))]
-        for path_, _ in SIGNALS:
+        for path_ in (*(p for p, _ in SIGNALS), *self._own):
             self._rec.send_columns(path_, indexes=index,
                                    columns=rr.Scalars.columns(scalars=signals[path_][lo:upto]))
         for path_, _, source in DERIVED:

@@ -33,16 +33,19 @@ import rerun
 from . import __version__, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
-from .controller import OneByOne, make_controller
+from .controllers import built_in, is_oracle, make_controller
+from .controllers.drive import OneByOne
+from .controllers.plugin import ControllerFailure, from_object
 from .nominal import NominalModel
 from .plant import MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
-from .scenario import MIN_AUTO_SUBSTEPS, Scenario
+from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario
 from .sensor import PositionSensor
 
 
-#: controller types given ground truth (marked as oracle baselines everywhere)
-ORACLES = ("computed_torque_true_velocity",)
+#: controller types given ground truth (marked as oracle baselines everywhere): the
+#: registry's oracles (``robobs.controllers``)
+ORACLES = tuple(k.name for k in built_in() if k.oracle)
 
 
 #: indices into SIGNALS of what the loop itself collects each step, in its tuple's order (the
@@ -132,8 +135,13 @@ class Result:
 
 
 def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
-        overrides: dict | None = None) -> Result:
+        overrides: dict | None = None, controller=None) -> Result:
     """Run ``scenario`` and return its ``Result``; write an ``.rrd`` file if ``recording``.
+
+    ``controller``: an object that meets the plug-in contract (``controllers.plugin``:
+    ``step(t, y, ref)``, optionally ``signals()``) to run instead of the scenario's
+    controller, as it is (give a fresh one per run: it keeps its state); the run's scenario
+    records it as ``controller.type`` ``module:ClassName``.
 
     The recording is written at ``recording + ".partial"`` and renamed onto ``recording`` when
     the run completes or diverges (see ``recording``). ``overrides``: the ``--set`` fields the
@@ -150,11 +158,16 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
     MuJoCo's own warning printout is captured for the run (the plant reports what it means).
     """
     with captured_warnings(), _Interrupts() as interrupts:
-        return _run(scenario, recording, plant, overrides or {}, interrupts)
+        return _run(scenario, recording, plant, overrides or {}, interrupts, controller)
 
 
-def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> Result:
+def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
+         controller=None) -> Result:
     plant = MujocoPlant(scenario) if plant is None else plant
+    if controller is not None:                       # a user's object, from Python
+        scenario = dataclasses.replace(scenario, controller=from_object(
+            controller, len(scenario.plant.q0), tuple(plant.joint_names),
+            scenario.control_period, scenario.plant.model))
     loop = Loop([scenario], Plants([plant]))         # before the recording: bad input first
     recorder = None
     if recording is not None:
@@ -163,7 +176,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts) -> R
                             run_info=_run_info(scenario, plant, overrides),
                             payload_body=scenario.plant.payload_body,
                             unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
-                                                         None) or ()))
+                                                         None) or ()),
+                            own=loop.controller.layout)
         loop.record(recorder)
     start = wallclock.perf_counter()
     loop.advance(interrupts)
@@ -218,8 +232,7 @@ class Loop:
         self.joints = joints.pop()
         trajectories = [reference.trajectory(s.reference, s.control_period, s.steps)
                         for s in scenarios]
-        self.logs = [Table(s, t) for s, t in zip(scenarios, trajectories)]
-        estimates = {log.estimates for log in self.logs}
+        estimates = {len(truth_theta(s)) for s in scenarios}
         controller = lockstep and lockstep(scenarios, self.dts, trajectories, self.steps)
         if controller is None:
             if len(estimates) != 1:
@@ -228,6 +241,7 @@ class Loop:
                                    for s in scenarios], self.dts, trajectories, self.joints,
                                   estimates.pop())
         self.controller = controller
+        self.logs = [Table(s, t, controller.layout) for s, t in zip(scenarios, trajectories)]
         self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
         self.events: list[list[Event]] = [[] for _ in range(runs)]
         self.done, self.failure = [0] * runs, [None] * runs
@@ -327,9 +341,10 @@ class Loop:
                     stop(k, Diverged(i, step_failure(None, tau[:, k].tolist(),
                                                      float(theta_hat[k]), bounds[k])), i)
             applied = physics.applied(tau) if limited else tau
-            qdot_hat, theta, z1, z2 = controller.signals
+            qdot_hat, theta, z1, z2, own = controller.signals
             row = np.concatenate((physics.q.T, physics.qdot.T, payload[None], y, qdot_hat,
-                                  theta, tau, applied, z1, z2))   # the _ROW order
+                                  theta, tau, applied, z1, z2, own))   # the _ROW order, then
+            # a user controller's own signals (``layout``)
             if self.store is None:
                 self.store = np.full((min(max(steps), WINDOW), *row.shape), np.nan)
             self.store[i - self._first] = row
@@ -372,28 +387,32 @@ class Loop:
 # -- a run's log, and the loop's messages -----------------------------------------------------
 
 class Table:
-    """One run's signals, a row per step with every signal of SIGNALS side by side;
+    """One run's signals, a row per step with every signal of SIGNALS side by side, then a
+    user controller's own (``layout``: (path, width) of each, ``controller/<name>``);
     ``buf[path]`` are its columns. Rows not filled yet hold NaN."""
 
-    def __init__(self, scenario: Scenario, trajectory):
+    def __init__(self, scenario: Scenario, trajectory, layout=()):
         n, joints = scenario.steps, len(scenario.plant.q0)
         #: per unknown body, its true mass (None: the payload, ``truth/payload_mass``)
         self._truth_theta = truth_theta(scenario)
         self.estimates = len(self._truth_theta)     # theta_hat's width
         widths = [len(self._truth_theta) if path in PER_BODY else width or joints
-                  for path, width in SIGNALS]
+                  for path, width in SIGNALS] + [width for _, width in layout]
         edges = np.cumsum([0] + widths)
         self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
         self.table = np.full((n, sum(widths)), np.nan)
+        paths = [path for path, _ in (*SIGNALS, *layout)]
         self.buf = {path: self.table[:, a:b]
-                    for (path, _), a, b in zip(SIGNALS, edges[:-1], edges[1:])}
-        self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in _ROW])
+                    for path, a, b in zip(paths, edges[:-1], edges[1:])}
+        rows = [*_ROW, *range(len(SIGNALS), len(paths))]
+        self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in rows])
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
                                     trajectory))
         self._spec = spec = scenario.controller
         model = getattr(spec, "model", None)       # the controller's MuJoCo model, or eq. (38)
-        self._arm = NominalModel(model, (spec.payload_body,)) if model is not None else \
-            TwoLinkArm(**dataclasses.asdict(spec.known))
+        self._arm = None if not isinstance(spec, Controller) else \
+            NominalModel(model, (spec.payload_body,)) if model is not None else \
+            TwoLinkArm(**dataclasses.asdict(spec.known))         # V of (30) needs it
         self.done = 0
 
     def fill(self, rows, upto: int, first: int = 0) -> None:
@@ -463,11 +482,14 @@ def definite_text(definite: bool, theta_hat: float) -> tuple[str, str]:
     return f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)", "WARN"
 
 
-def step_failure(singular: SingularMatrixError | None, tau, theta_hat: float,
-                 bounds) -> str:
-    """Why a control step stops the run, in the order the loop checks: a numerically singular
-    M_hat (reported as the estimate's divergence when theta_hat is beyond its bound, which
-    makes M_hat so), then the torque, then theta_hat (``bounds``: ``scenario.divergence``)."""
+def step_failure(singular: SingularMatrixError | ControllerFailure | None, tau,
+                 theta_hat: float, bounds) -> str:
+    """Why a control step stops the run, in the order the loop checks: a user controller's
+    failure (its message), a numerically singular M_hat (reported as the estimate's
+    divergence when theta_hat is beyond its bound, which makes M_hat so), then the torque,
+    then theta_hat (``bounds``: ``scenario.divergence``)."""
+    if isinstance(singular, ControllerFailure):
+        return str(singular)
     if singular is not None and abs(theta_hat) <= bounds.max_theta_hat:
         return singular_reason(singular)
     if singular is None and not all(abs(t) <= bounds.max_torque for t in tau):
@@ -516,7 +538,7 @@ def _run_info(scenario: Scenario, plant, overrides: dict | None = None) -> dict:
             "physics_error_control": "auto" if auto else "off",
             **({"physics_tolerance": scenario.plant.tolerance} if auto else {}),
             "controller": scenario.controller.type,
-            "oracle": scenario.controller.type in ORACLES,
+            "oracle": is_oracle(scenario.controller.type),
             "overrides": json.dumps(overrides or {}, default=str)}
 
 

@@ -21,6 +21,8 @@ from typing import Any, Literal, Optional
 
 import yaml
 
+from .arm import Known  # noqa: F401  (the settings of eq. (38), importable here as before)
+from .observer import Adaptation  # noqa: F401  (the adaptation law's settings, as before)
 from .schema import (EXCERPT, JOINTS, CrossFieldError, Parser, ScenarioError, Vector,  # noqa: F401
                      YamlLoader, every_entry, excerpt, describe, parse_yaml, plain, plain_value,
                      read_yaml_mapping, setting, yaml_problem)
@@ -106,21 +108,6 @@ class Sensor:
 
 
 @dataclass(frozen=True)
-class Adaptation:
-    """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
-
-    law: Literal["gradient"] = setting("the update (65)", default="gradient")
-    theta_bounds: Optional[Vector] = setting("kg [lo, hi]: project theta_hat onto this interval; "
-                                            "one [lo, hi] per unknown body when there are "
-                                            "several", length=2, per_joint=False,
-                                            per_body=True, default=None)
-    sigma: float = setting("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
-                          check="nonnegative", default=0.0)
-    dead_zone: float = setting("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
-                              "joint is below this", check="nonnegative", default=0.0)
-
-
-@dataclass(frozen=True)
 class PayloadEvent:
     """A change of the true payload, unknown to the controller."""
 
@@ -129,129 +116,17 @@ class PayloadEvent:
     payload_mass: float = setting("kg, the new true payload", check="positive")
 
 
-@dataclass(frozen=True)
-class Known:
-    """Plant parameters the controller knows (everything but the payload m2)."""
+# the controllers' settings live with them (robobs.controllers); their names stay importable here
+from .controllers import built_in as _built_in_controllers  # noqa: E402
+from .controllers.computed_torque import ComputedTorqueOracle  # noqa: E402,F401
+from .controllers.erlic_lu_pd import ErlicLuPD  # noqa: E402,F401
+from .controllers.interface import Context  # noqa: E402
+from .controllers.observer_backstepping import Controller  # noqa: E402
+from .controllers.pd_gravity import PDGravity  # noqa: E402,F401
+from .controllers.plugin import Plugin, parse_block as _plugin_block  # noqa: E402
 
-    m1: float = setting("kg, tip mass of link 1", check="positive")
-    l1: float = setting("m, length of link 1", check="positive")
-    l2: float = setting("m, length of link 2", check="positive")
-    g: float = setting("m/s^2, gravitational acceleration", check="positive")
-
-
-@dataclass(frozen=True, kw_only=True)
-class Controller:
-    """The discrete adaptive observer (64)-(65) with the backstepping law (21)."""
-
-    type: Literal["observer_backstepping"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "controller.model", default=None)
-    K: Vector = setting("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
-                       length=JOINTS, per_joint=True)
-    Gamma: float = setting("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat; "
-                          "one number, or one per unknown body (the diagonal of Gamma)",
-                          check="nonnegative", per_body=True)
-    C1: Vector = setting("1/s, diagonal of C1 in (17)", check="positive", length=JOINTS,
-                        per_joint=True)
-    C2: Vector = setting("1/s, diagonal of C2 in (21)", check="positive", length=JOINTS,
-                        per_joint=True)
-    d: Vector = setting("damping gains d_1..d_2n of (18) and (24); one number: all 2n",
-                       check="positive", length=2 * JOINTS, per_joint=True)
-    qdot_hat0: Vector = setting("rad/s, initial velocity estimate", length=JOINTS,
-                               per_joint=True)
-    theta_hat0: float = setting("kg, initial payload estimate; one per unknown body when there "
-                               "are several", per_body=True)
-    adaptation: Adaptation = setting("the adaptation law and its robust options",
-                                    default=Adaptation())
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (M_hat, C_hat, G_hat of (40)-(42) from "
-                                   "MuJoCo); wins over known; default when known is absent: "
-                                   "plant.model as written", default=None)
-    payload_body: str = setting("the body of controller.model whose mass is theta_hat",
-                               default="payload")
-    unknown_bodies: Optional[tuple[str, ...]] = setting(
-        "the bodies of controller.model whose masses are theta, one entry of theta_hat per "
-        "body in this order (their true masses: the plant MJCF's, the payload's "
-        "plant.payload_mass); default: [payload_body]", default=None)
-
-
-@dataclass(frozen=True, kw_only=True)
-class PDGravity:
-    """A practitioner's baseline: PD on a low-pass-filtered finite difference of the measured
-    positions, plus gravity compensation with a nominal payload."""
-
-    type: Literal["pd_gravity"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
-    Kp: Vector = setting("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
-                        per_joint=True)
-    Kd: Vector = setting("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
-                        per_joint=True)
-    velocity_filter: float = setting("1/s, cutoff of the first-order low-pass on the finite "
-                                    "difference (y(i) - y(i-1)) / Delta", check="positive")
-    gravity_payload: Optional[float] = setting("kg, the payload assumed in the gravity term G(q); "
-                                              "none: no gravity compensation", default=None)
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is the payload",
-                               default="payload")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ErlicLuPD:
-    """The reduced-order adaptive observer (64)-(65) feeding a PD law with the estimated gravity
-    term (Erlic and Lu, IEEE T-RA 11(2), 1995: the paper's reference [1])."""
-
-    type: Literal["erlic_lu_pd"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
-    K: Vector = setting("1/s, observer gain of (64)", check="positive", length=JOINTS,
-                       per_joint=True)
-    Gamma: float = setting("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
-    Kp: Vector = setting("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
-                        per_joint=True)
-    Kd: Vector = setting("Nm s/rad, derivative gains on qdot_d - v_hat", check="nonnegative",
-                        length=JOINTS, per_joint=True)
-    qdot_hat0: Vector = setting("rad/s, initial velocity estimate", length=JOINTS,
-                               per_joint=True)
-    theta_hat0: float = setting("kg, initial payload estimate")
-    adaptation: Adaptation = setting("the adaptation law and its robust options",
-                                    default=Adaptation())
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is the payload",
-                               default="payload")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ComputedTorqueOracle:
-    """The ideal reference: computed torque given the TRUE velocity and payload (an oracle
-    baseline; the only controller allowed ground truth)."""
-
-    type: Literal["computed_torque_true_velocity"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) besides the payload (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
-    Kp: Vector = setting("1/s^2, position gains of the error dynamics", check="nonnegative",
-                        length=JOINTS, per_joint=True)
-    Kd: Vector = setting("1/s, velocity gains of the error dynamics", check="nonnegative",
-                        length=JOINTS, per_joint=True)
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is set to the true payload",
-                               default="payload")
-
-
-ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOracle]
+#: the built-in controllers' settings, one of them by ``type`` (a user's type: ``Plugin``)
+ControllerSpec = typing.Union[tuple(k.settings for k in _built_in_controllers())]
 
 
 @dataclass(frozen=True)
@@ -294,7 +169,10 @@ class Scenario:
         "MuJoCo steps per control period, or auto: the plant chooses them (at least 2) to keep "
         "its estimated error within plant.tolerance (RK4 only)", check="at least 1")
     plant: Plant = setting("the true plant")
-    controller: ControllerSpec = setting("the controller; its fields depend on its type")
+    controller: ControllerSpec = setting(
+        "the controller; its fields depend on its type: a built-in one, or a user's "
+        "(package.module:ClassName, or an entry point of robobs.controllers)",
+        other_types=_plugin_block)
     reference: Reference = setting("the reference generator")
     seed: int = setting("seed of every random generator", check="nonnegative", default=0)
     sensor: Sensor = setting("the measurement", default=Sensor())
@@ -317,7 +195,9 @@ class Scenario:
 
     def to_dict(self) -> dict:
         """The resolved scenario as plain data (the model path made absolute)."""
-        out = plain(dataclasses.asdict(self))
+        c = self.controller
+        out = plain(dataclasses.asdict(dataclasses.replace(self, controller=None)))
+        out["controller"] = plain(c.to_block() if isinstance(c, Plugin) else dataclasses.asdict(c))
         out.pop("source")
         return out
 
@@ -362,7 +242,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
     try:
         _check_whole(scenario, parser)
         scenario = _resolve_bodies(scenario, parser)
-        return _resolve_arm(scenario, parser, arm[2], "q0" in raw.get("plant", {}))
+        return _resolve_arm(scenario, parser, arm[2:], "q0" in raw.get("plant", {}))
     except CrossFieldError:
         raise
     except ScenarioError as exc:
@@ -423,14 +303,15 @@ def _resolve_bodies(s: Scenario, parser: Parser) -> Scenario:
     return dataclasses.replace(s, controller=c)
 
 
-def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
-    """(n, file name, home keyframe qpos or None) of the plant model named in ``raw``, a model
-    the plant takes (else ``ScenarioError``: MuJoCo cannot load it, or ``plant.arm_misfit``);
-    for a field that names no file (its own check reports it): (JOINTS, "", None)."""
+def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any, tuple]:
+    """(n, file name, home keyframe qpos or None, joint names) of the plant model named in
+    ``raw``, a model the plant takes (else ``ScenarioError``: MuJoCo cannot load it, or
+    ``plant.arm_misfit``); for a field that names no file (its own check reports it):
+    (JOINTS, "", None, ())."""
     plant = raw.get("plant")
     model = plant.get("model") if isinstance(plant, dict) else None
     if not isinstance(model, str) or not model or not (base_dir / model).is_file():
-        return JOINTS, "", None
+        return JOINTS, "", None, ()
     from .plant import arm_model             # the plant's compiled copy (plant imports us)
     body = plant.get("payload_body", "payload")
     path = (base_dir / model).resolve()
@@ -440,18 +321,28 @@ def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
     for k in range(m.nkey):
         if m.key(k).name == "home" and m.nq == m.njnt:      # hinges and slides only
             home = tuple(float(x) for x in m.key_qpos[k])
-    return int(m.njnt), path.name, home
+    return int(m.njnt), path.name, home, tuple(m.joint(j).name for j in range(m.njnt))
 
 
-def _resolve_arm(s: Scenario, parser: Parser, home, q0_given: bool) -> Scenario:
-    """The defaults that depend on the plant model, and what its joint count n rules out:
-    q0 the model's home keyframe unless given; the observer-backstepping controller's model
-    (``controller.model`` wins over ``known``; without either, the plant's MJCF file as
-    written), the same for the baselines; the two-link closed form (known) on n != 2."""
+def _resolve_arm(s: Scenario, parser: Parser, arm: tuple, q0_given: bool) -> Scenario:
+    """The defaults that depend on the plant model (``arm``: its home keyframe and joint
+    names), and what its joint count n rules out: q0 the model's home keyframe unless given;
+    the observer-backstepping controller's model (``controller.model`` wins over ``known``;
+    without either, the plant's MJCF file as written), the same for the baselines; the
+    two-link closed form (known) on n != 2; a user controller's ``Context``."""
     n, name = parser.joints, parser.model_name
+    home, joint_names = arm
     if home is not None and not q0_given:
         s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, q0=home))
     c = s.controller
+    if isinstance(c, Plugin):              # its model: its own model field, or the plant's file
+        own = c.params.get("model") if isinstance(c.params, dict) else getattr(c.params, "model",
+                                                                                None)
+        model = own if isinstance(own, Path) else (parser.base_dir / own).resolve() \
+            if isinstance(own, str) else s.plant.model
+        context = Context(n, joint_names or tuple(f"joint{j + 1}" for j in range(n)),
+                          s.control_period, model)
+        return dataclasses.replace(s, controller=dataclasses.replace(c, context=context))
     if c.model is not None and c.known is not None:
         c = dataclasses.replace(c, known=None)
     elif c.model is None and c.known is None:

@@ -84,7 +84,7 @@ def _parse_yaml(text: str):
 
 def setting(unit: str, *, check: str | None = None, length: int | None = None,
            per_joint: bool | None = None, per_body: bool = False,
-           default: Any = dataclasses.MISSING) -> Any:
+           default: Any = dataclasses.MISSING, other_types=None) -> Any:
     """A schema field: its ``unit`` (and meaning), the ``check`` of its value(s), ``length``
     for a list of numbers. ``per_joint``: the list holds entries per joint (``length`` of them:
     ``JOINTS``, or ``2 * JOINTS`` for ``d``), and one number stands for that number in every
@@ -92,11 +92,14 @@ def setting(unit: str, *, check: str | None = None, length: int | None = None,
     that is not (``theta_bounds``) says ``per_joint=False``. ``per_body``: the value may also
     be given once per unknown body (``controller.unknown_bodies``), as a list of them: a number
     or a list of numbers (``theta_hat0``, ``Gamma``), a pair or a list of pairs
-    (``theta_bounds``); ``_resolve_bodies`` checks the count."""
+    (``theta_bounds``); ``_resolve_bodies`` checks the count. ``other_types``: for a union of
+    settings told apart by their ``type``, ``other_types(parser, raw, name)`` reads a block of a
+    type none of them has (a user's controller) or fails."""
     if per_joint is None:
         per_joint = length == JOINTS
     return field(default=default, metadata={"unit": unit, "check": check, "length": length,
-                                            "per_joint": per_joint, "per_body": per_body})
+                                            "per_joint": per_joint, "per_body": per_body,
+                                            "other_types": other_types})
 
 
 def plain_value(value: Any) -> Any:
@@ -178,7 +181,7 @@ class Parser:
                 values[name] = self.value(hints[name], raw[name], dotted, f.metadata)
             elif (f.default is dataclasses.MISSING
                   and f.default_factory is dataclasses.MISSING):
-                self.fail(dotted, f"required field is missing ({f.metadata['unit']})")
+                self.fail(dotted, f"required field is missing ({f.metadata.get('unit', f.type)})")
             elif self.joints != JOINTS and dataclasses.is_dataclass(f.default):
                 values[name] = self.build(type(f.default), {}, dotted + ".")  # n-joint defaults
             elif self.joints != JOINTS and f.metadata.get("per_joint") and f.default:
@@ -188,9 +191,9 @@ class Parser:
     def length(self, meta: Any) -> int:
         """The entries of a list field: per joint, as many per joint of the plant model as
         the schema declares per joint of JOINTS (``d``: 2 n); else the declared length."""
-        if meta["per_joint"]:
+        if meta.get("per_joint"):
             return meta["length"] // JOINTS * self.joints
-        return meta["length"]
+        return meta.get("length")
 
     def value(self, hint: Any, raw: Any, name: str, meta: Any) -> Any:
         origin, args = typing.get_origin(hint), typing.get_args(hint)
@@ -201,13 +204,19 @@ class Parser:
         if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
             kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
             kind = raw.get("type") if isinstance(raw, dict) else None
+            if kind not in kinds and meta.get("other_types") and isinstance(kind, str) \
+                    and kind.strip():
+                return meta["other_types"](self, raw, name)
             if kind not in kinds:
-                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}, got "
+                other = ", a user's 'package.module:ClassName' or an entry point" \
+                    if meta.get("other_types") else ""
+                self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}{other}, got "
                                           f"{excerpt(kind, quoted=True)}")
             if f"{name}.type" in self.set_keys:
                 self.check_retyped(kinds[kind], raw, name)
             return self.build(kinds[kind], raw, name + ".")
-        if origin is typing.Union and int in args:   # an integer or a word (physics_substeps)
+        if origin is typing.Union and int in args and any(
+                typing.get_origin(a) is Literal for a in args):   # an integer or a word
             words = [w for a in args if typing.get_origin(a) is Literal
                      for w in typing.get_args(a)]
             if isinstance(raw, str) and raw not in words:
@@ -257,14 +266,15 @@ class Parser:
                 self.fail(name, f"must be a list of mappings, got {describe(raw)}")
             return tuple(self.build(args[0], x, f"{name}[{i}].") for i, x in enumerate(raw))
         if origin is tuple:
-            length, per_joint = self.length(meta), meta["per_joint"]
+            length, per_joint = self.length(meta), meta.get("per_joint", False)
             if every_entry(meta, raw):          # one number for every joint
                 return (self.checked(self.number(raw, name), name, meta, "a number"),) * length
             every = "" if not per_joint else " (or one number for every joint)" \
                 if length == self.joints else f" (or one number for all {length})"
             if not isinstance(raw, list):
-                self.fail(name, f"must be a list of {length} numbers{every}, got {describe(raw)}")
-            if len(raw) != length:
+                count = "" if length is None else f"{length} "
+                self.fail(name, f"must be a list of {count}numbers{every}, got {describe(raw)}")
+            if length is not None and len(raw) != length:
                 model = (f" for the {self.joints} joints of the model {self.model_name}"
                          if per_joint and self.model_name else "")
                 self.fail(name, f"must be a list of {length} numbers{model}, got "
@@ -298,7 +308,7 @@ class Parser:
         return value
 
     def checked(self, x: Any, name: str, meta: Any, what: str) -> Any:
-        check = meta["check"]
+        check = meta.get("check")
         bad = ((check == "positive" and not x > 0) or (check == "nonnegative" and not x >= 0)
                or (check == "at least 1" and not x >= 1)
                or (check == "probability" and not 0 <= x <= 1))

@@ -45,7 +45,8 @@ import numpy as np
 from . import reference
 from .arm import Trig, TwoLinkArm
 from .backstepping import BacksteppingGains
-from .scenario import Controller, Scenario, ScenarioError
+from .controllers.observer_backstepping import Controller
+from .scenario import Scenario, ScenarioError
 
 _GRID = 4001   # grid points before the golden-section refinement
 

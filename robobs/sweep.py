@@ -308,8 +308,7 @@ def run_batch_jobs(jobs: list[Job]) -> list[dict]:
         except Exception:
             rows.append(run_job(job))                 # it makes the row of a run that fails
             continue
-        if job.recording is None and (lockstep.batchable(scenario)
-                                      or lockstep.model_batchable(scenario)):
+        if job.recording is None and lockstep.batchable(scenario):
             together.append((job, scenario))
         else:
             rows.append(run_job(job, scenario))

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 import robobs
+from robobs.controllers.observer_backstepping import closed_form_batch
 from robobs import lockstep
 from robobs.plant import MujocoPlant
 from robobs.scenario import ScenarioError
@@ -163,7 +164,7 @@ def test_an_explicit_model_wins_over_an_inherited_known_and_known_null_removes_i
         path = _scenario(tmp_path, {"base": str(PAPER), "controller": top})
         c = robobs.load_scenario(path).controller
         assert c.known is None and c.model == model
-        assert not lockstep.batchable(robobs.load_scenario(path))
+        assert not closed_form_batch(robobs.load_scenario(path).controller, 2)
     # a base's relative controller.model stays relative to the base
     (tmp_path / "sub").mkdir()
     (tmp_path / "arm.xml").write_text(two_link.read_text())
@@ -173,9 +174,11 @@ def test_an_explicit_model_wins_over_an_inherited_known_and_known_null_removes_i
     assert robobs.load_scenario(top).controller.model == (tmp_path / "arm.xml").resolve()
 
 
-def test_lockstep_batches_only_the_two_link_closed_form():
-    assert lockstep.batchable(robobs.load_scenario(PAPER))
-    assert not lockstep.batchable(robobs.load_scenario(PLANAR))
+def test_the_closed_form_batch_takes_only_the_two_link_closed_form():
+    paper, planar = robobs.load_scenario(PAPER), robobs.load_scenario(PLANAR)
+    assert closed_form_batch(paper.controller, 2)
+    assert not closed_form_batch(planar.controller, 3)
+    assert lockstep.batchable(paper) and lockstep.batchable(planar)   # the model's batch
 
 
 # -- the controller on its MuJoCo model ----------------------------------------------------
@@ -206,7 +209,7 @@ def test_the_mujoco_model_controller_equals_the_closed_form(scenario, overrides)
 def test_the_model_controller_holds_its_own_model(tmp_path):
     """Its NominalModel is compiled from controller.model: the plant's payload and options
     never reach it."""
-    from robobs.controller import make_controller
+    from robobs.controllers import make_controller
 
     s = robobs.load_scenario(PLANAR, {"plant.joint_damping": 0.5})
     controller = make_controller(s.controller, s.control_period)

@@ -11,8 +11,7 @@ import yaml
 
 import robobs
 from robobs import metrics
-from robobs.baselines import DEFAULTS_N
-from robobs.cli import _baseline_block
+from robobs import controllers
 
 from conftest import PAPER, ROOT
 from test_controller import ORACLE, ORACLE_FREE
@@ -49,13 +48,13 @@ RMS_BOUND = {("planar", "pd_gravity"): 0.6, ("planar", "erlic_lu_pd"): 0.45,
 @pytest.mark.parametrize("arm", ["planar", "panda"])
 @pytest.mark.parametrize("kind", BASELINES)
 def test_each_baseline_tracks_on_every_arm(arm, kind, tmp_path):
-    """The block compare-controllers builds (``DEFAULTS_N`` plus the scenario controller's
+    """The block compare-controllers builds (its ``Kind.compare`` defaults plus the scenario controller's
     model and estimates) runs to the end and tracks within the measured bound; erlic_lu_pd's
     observer finds the payload (within 2 % at the end), the oracle is handed it."""
     path = PLANAR if arm == "planar" else _panda(tmp_path)
     base = robobs.load_scenario(path)
     own = base.to_dict()["controller"]
-    block = _baseline_block(kind, own, DEFAULTS_N)
+    block = {"type": kind, **controllers.kind(kind).compare(own, len(base.plant.q0))}
     s = robobs.load_scenario(path, {"controller": block})
     assert s.controller.type == kind and s.controller.model == base.plant.model
     r = robobs.run(s)

@@ -2,15 +2,16 @@
 
 import gc
 import inspect
+import sys
 
 import mujoco
 import numpy as np
 import pytest
 
-from robobs import controller as controller_mod
+from robobs import controllers as controller_mod
 from robobs import plant as plant_mod
 from robobs import scenario as scenario_mod
-from robobs.controller import ReferenceSample, make_controller
+from robobs.controllers import ReferenceSample, make_controller
 
 
 def plain_controller(spec, dt, ys, qd, qdot_d, qddot_d):
@@ -90,8 +91,8 @@ def test_the_controller_is_built_without_the_plant():
 
     params = list(inspect.signature(make_controller).parameters)
     assert params == ["spec", "dt"]
-    hints = inspect.get_annotations(make_controller, eval_str=True)
-    assert hints["spec"] == scenario_mod.ControllerSpec
+    assert typing.get_args(scenario_mod.ControllerSpec) == tuple(
+        k.settings for k in controller_mod.built_in())          # the registry's, every one
     for spec in typing.get_args(scenario_mod.ControllerSpec):   # no true payload in any spec
         names = {f.name for f in scenario_mod.dataclasses.fields(spec)}
         assert not names & {"payload_mass", "plant", "qdot0", "q0"}, spec
@@ -112,8 +113,11 @@ ORACLE = {"type": "computed_torque_true_velocity", "known": {"m1": 1, "l1": 1, "
 
 def _reachable(obj, own=()):
     """(ids seen, forbidden types found) walking from ``obj``; ``own``: objects it may hold
-    though their type is forbidden (a controller's own compiled MuJoCo model)."""
+    though their type is forbidden (a controller's own compiled MuJoCo model). The walk stops
+    at a module's globals (a method reaches its module's ``__dict__``, and from there the whole
+    interpreter, pytest's fixtures included): what a controller holds, not what Python does."""
     seen, todo, found = {id(o) for o in own}, [obj], []
+    seen |= {id(vars(m)) for m in list(sys.modules.values()) if m is not None}
     forbidden = (plant_mod.MujocoPlant, plant_mod.Truth, mujoco.MjModel, mujoco.MjData,
                  scenario_mod.Plant, scenario_mod.Scenario)
     while todo:
@@ -144,6 +148,20 @@ def _run_capturing(scenario, overrides):
     finally:
         runner_mod.make_controller = original
     return captured[0]
+
+
+def test_the_walk_finds_what_an_object_holds_by_attribute_or_closure(paper_scenario):
+    """The walk that the boundary tests rely on can fail: a scenario held in a list attribute
+    or in a method's closure is found, though module globals are not walked."""
+    class Holder:
+        pass
+
+    by_attribute, by_closure = Holder(), Holder()
+    by_attribute.things = [{"deep": (paper_scenario,)}]
+    by_closure.step = (lambda s: (lambda: s))(paper_scenario)
+    assert _reachable(by_attribute)[1][:2] == ["Scenario", "Plant"]   # and its plant settings
+    assert _reachable(by_closure)[1][:2] == ["Scenario", "Plant"]
+    assert _reachable(Holder())[1] == []
 
 
 def test_no_ground_truth_is_reachable_from_the_mujoco_model_controller(paper_scenario):
@@ -205,7 +223,9 @@ def test_no_ground_truth_is_reachable_from_a_running_lockstep_controller(paper_s
     import robobs
     from robobs import lockstep
 
-    captured, original = [], lockstep.BatchObserverBackstepping
+    from robobs.controllers import observer_backstepping as home
+
+    captured, original = [], home.BatchObserverBackstepping
 
     class Spy(original):
         def __init__(self, specs, dts):
@@ -214,11 +234,11 @@ def test_no_ground_truth_is_reachable_from_a_running_lockstep_controller(paper_s
 
     scenarios = [robobs.load_scenario(paper_scenario.source, {"duration": 0.05, "seed": k})
                  for k in range(3)]
-    lockstep.BatchObserverBackstepping = Spy
+    home.BatchObserverBackstepping = Spy
     try:
         lockstep.run_batch(scenarios)
     finally:
-        lockstep.BatchObserverBackstepping = original
+        home.BatchObserverBackstepping = original
     seen, found = _reachable(captured[0])
     assert not found, f"the batch controller reaches {found}"
     assert len(seen) > 20

@@ -9,7 +9,7 @@ import pytest
 
 import robobs
 from robobs.arm import SingularMatrixError
-from robobs.controller import ReferenceSample
+from robobs.controllers import ReferenceSample
 from robobs.model_controller import BatchModelObserverBackstepping, ModelObserverBackstepping
 from robobs.nominal import matvec, solve, solve_many
 

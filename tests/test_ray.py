@@ -9,6 +9,7 @@ the task (``robobs.ray_executor.TASK``) and acts at a chosen job, never a timed 
 
 import csv
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -56,8 +57,24 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def token():
+    """Ray's authentication token for this module's clusters, in a file of its own: since Ray
+    2.5x a cluster runs with token authentication by default, and `ray start` refuses to start
+    without a token (a bare `ray.init` makes one in ~/.ray). Older Rays ignore the variable."""
+    path = Path(tempfile.mkdtemp(prefix="rb", dir="/tmp")) / "auth_token"
+    path.write_text(secrets.token_hex(32))
+    before = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(path)          # the head and every driver read it
+    yield path
+    if before is None:
+        os.environ.pop("RAY_AUTH_TOKEN_PATH")
+    else:
+        os.environ["RAY_AUTH_TOKEN_PATH"] = before
+
+
 @pytest.fixture(scope="module")
-def cluster():
+def cluster(token):
     """The address of a local Ray cluster of 2 CPUs, stopped after the module."""
     port, tmp = _free_port(), tempfile.mkdtemp(prefix="rb", dir="/tmp")   # short socket paths
     log = open(Path(tmp) / "log", "w+")
@@ -73,7 +90,8 @@ def cluster():
             time.sleep(0.5)
         yield f"127.0.0.1:{port}"
     finally:
-        os.killpg(head.pid, signal.SIGTERM)       # `ray start --block` stops its processes
+        if head.poll() is None:                   # (a head that failed to start is gone)
+            os.killpg(head.pid, signal.SIGTERM)   # `ray start --block` stops its processes
         head.wait(timeout=120)
         log.close()
 

@@ -99,7 +99,9 @@ CASES = {
                                "diagonal of K in (6) and (64))"),
     "unknown controller type": (_with("controller.type", "pid"),
                                 "controller.type: must be one of observer_backstepping, pd_gravity, "
-                                "erlic_lu_pd, computed_torque_true_velocity, got 'pid'"),
+                                "erlic_lu_pd, computed_torque_true_velocity, a user's "
+                                "'package.module:ClassName' or the name of an entry point of "
+                                "the group robobs.controllers, got 'pid'"),
     "unknown reference type": (_with("reference.type", "ramp"),
                                "reference.type: must be one of step, square, sine, file, got 'ramp'"),
     "unknown integrator": (_with("plant.integrator", "rk4"),

@@ -1,0 +1,73 @@
+"""Plug-ins for tests/test_plugins.py: broken ones of each kind, and a plain-dict one."""
+
+import math
+
+
+class DictPD:
+    """A plug-in without declared settings: ``params`` is the block as a plain dict."""
+
+    def __init__(self, params, dt):
+        self.kp, self.kd, self.dt = float(params["kp"]), float(params["kd"]), dt
+        self.last = None
+        self.params = params
+
+    def step(self, t, y, ref):
+        v = [0.0] * len(y) if self.last is None else \
+            [(a - b) / self.dt for a, b in zip(y, self.last)]
+        self.last = y
+        return [self.kp * (qd - q) + self.kd * (vd - vj) for qd, q, vd, vj in
+                zip(ref.q, y, ref.qdot, v)]
+
+
+class NoStep:
+    def __init__(self, params, dt):
+        pass
+
+
+class RaisesInInit:
+    def __init__(self, params, dt):
+        raise RuntimeError("no gains given")
+
+    def step(self, t, y, ref):
+        return [0.0] * len(y)
+
+
+class WrongCount:
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y, ref):
+        return [0.0] * (len(y) + 1)
+
+
+class RaisesInStep:
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y, ref):
+        if t >= 0.5:
+            raise ValueError(f"lost the bus at t = {t:g} s")
+        return [0.0] * len(y)
+
+
+class GrowingSignals:
+    def __init__(self, params, dt):
+        self.k = 0
+
+    def step(self, t, y, ref):
+        self.k += 1
+        return [0.0] * len(y)
+
+    def signals(self):
+        return {"x": [math.nan] * (1 if self.k < 10 else 2)}
+
+
+class NotNumbers:
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y, ref):
+        return "zero"
+
+
+not_a_class = 3

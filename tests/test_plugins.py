@@ -1,0 +1,251 @@
+"""User controllers (issue 12, items 1-2): the worked example ``examples/pd_observer`` by
+``module:Class``, by entry point and as an object from Python, checked against the law it
+states (its observer discretised independently with scipy's matrix exponential, its gravity
+term from the closed form of eq. (38)); and every kind of broken plug-in, one line each."""
+
+import importlib
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+import yaml
+
+import robobs
+from robobs import cli
+from robobs.arm import Trig, TwoLinkArm
+from robobs.controllers import make_controller
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "scenarios" / "paper.yaml"
+EXAMPLE = ROOT / "examples" / "pd_observer"
+TESTS = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def example(monkeypatch):
+    """The example's module importable, as ``pip install -e examples/pd_observer`` makes it."""
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    yield
+    sys.modules.pop("pd_observer", None)
+
+
+@pytest.fixture
+def entry_point(example, tmp_path, monkeypatch):
+    """The example's entry point installed: the dist-info that pip writes, from the entry
+    points its pyproject.toml declares."""
+    declared = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())
+    points = declared["project"]["entry-points"]["robobs.controllers"]
+    info = tmp_path / "site" / "robobs_pd_observer-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: robobs-pd-observer\n"
+                                   "Version: 0.1.0\n")
+    (info / "entry_points.txt").write_text(
+        "[robobs.controllers]\n" + "".join(f"{k} = {v}\n" for k, v in points.items()))
+    monkeypatch.syspath_prepend(str(tmp_path / "site"))
+    importlib.invalidate_caches()
+    return points
+
+
+def _scenario(tmp_path: Path, controller: dict, name: str = "s.yaml", **top) -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump({"base": str(PAPER), "controller": controller, **top}))
+    return path
+
+
+def _law(s, r) -> tuple[np.ndarray, np.ndarray]:
+    """(v_hat, tau) of the example's law recomputed from the run's measurements: the observer
+    discretised with scipy's expm, gravity from the closed form of (38)."""
+    p, dt = s.controller.params, s.control_period
+    e = p.epsilon
+    A = np.array([[-2.0 / e, 1.0], [-1.0 / e**2, 0.0]])
+    B = np.array([2.0 / e, 1.0 / e**2])
+    Phi = scipy.linalg.expm(A * dt)
+    Gam = np.linalg.solve(A, (Phi - np.eye(2)) @ B)
+    y = r["sensor/q"]
+    x = np.stack([y[0], np.zeros(2)])
+    v = np.empty_like(y)
+    for i in range(len(y)):
+        v[i] = x[1]
+        x = Phi @ x + np.outer(Gam, y[i])
+    known = robobs.load_scenario(PAPER).controller.known
+    arm = TwoLinkArm(known.m1, known.l1, known.l2, known.g)
+    g = np.array([arm.gravity_terms(Trig.of(*q), p.gravity_payload) for q in y])
+    tau = np.array(p.Kp) * (r["reference/q"] - y) + np.array(p.Kd) * (r["reference/qdot"] - v) + g
+    return v, tau
+
+
+def _close(a, b, rel=1e-9):
+    assert np.max(np.abs(a - b)) <= rel * np.max(np.abs(b)), np.max(np.abs(a - b))
+
+
+def test_the_example_by_module_and_class_is_the_law_it_states(example):
+    s = robobs.load_scenario(EXAMPLE / "scenario.yaml", {"duration": 5.0})
+    assert s.controller.type == "pd_observer:PDHighGainObserver"
+    r = robobs.run(s)
+    assert r.outcome.value == "completed"
+    v, tau = _law(s, r)
+    _close(r["controller/qdot_hat"], v)
+    _close(r["control/tau"], tau)
+    # the observer follows the true velocity (measured: RMS 0.07 rad/s after 2 s), and the
+    # paper's own signals are NaN: it has no such quantities
+    late = r.time >= 2.0
+    error = r["controller/qdot_hat"][late] - r["truth/qdot"][late]
+    assert np.all(np.sqrt((error ** 2).mean(axis=0)) < 0.1)
+    assert np.isnan(r["observer/qdot_hat"]).all() and np.isnan(r["analysis/lyapunov"]).all()
+
+
+def test_by_entry_point_and_as_an_object_it_gives_the_same_numbers(entry_point):
+    assert entry_point == {"pd_observer": "pd_observer:PDHighGainObserver"}
+    by_class = robobs.load_scenario(EXAMPLE / "scenario.yaml", {"duration": 2.0})
+    by_name = robobs.load_scenario(EXAMPLE / "scenario_entry_point.yaml", {"duration": 2.0})
+    assert by_name.controller.type == "pd_observer"
+    assert by_name.controller.params == by_class.controller.params
+    a, b = robobs.run(by_class), robobs.run(by_name)
+    import pd_observer
+    obj = pd_observer.PDHighGainObserver(by_class.controller.params, by_class.control_period,
+                                         context=by_class.controller.context)
+    paper = robobs.load_scenario(PAPER, {"duration": 2.0})
+    c = robobs.run(paper, controller=obj)
+    for other in (b, c):
+        assert other.keys() == a.keys()
+        for path in a.keys():
+            assert np.array_equal(a[path], other[path], equal_nan=True), path
+
+
+def test_an_object_from_python_is_recorded_as_what_ran(tmp_path):
+    sys.path.insert(0, str(TESTS))
+    from plugin_examples import DictPD
+    out = tmp_path / "obj.rrd"
+    r = robobs.run(robobs.load_scenario(PAPER, {"duration": 1.0}), out,
+                   controller=DictPD({"kp": 100, "kd": 10}, 0.01))
+    assert r.outcome.value == "completed"
+    data = robobs.read_recording(out)
+    assert data.properties["run"]["controller"] == "plugin_examples:DictPD"
+    assert yaml.safe_load(data.properties["scenario"]["yaml"])["controller"] == {
+        "type": "plugin_examples:DictPD"}
+    with pytest.raises(robobs.ScenarioError, match="no step"):
+        robobs.run(robobs.load_scenario(PAPER), controller=object())
+
+
+def test_a_plain_dict_plugin_gets_its_block_and_round_trips(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(TESTS))
+    path = _scenario(tmp_path, {"type": "plugin_examples:DictPD", "kp": 100, "kd": 10,
+                                "notes": {"who": "me"}}, duration=1.0)
+    s = robobs.load_scenario(path)
+    assert s.controller.params == {"kp": 100, "kd": 10, "notes": {"who": "me"}}
+    again = tmp_path / "again.yaml"
+    again.write_text(s.to_yaml())
+    assert robobs.load_scenario(again).controller == s.controller
+    c = make_controller(s.controller, s.control_period)
+    assert c.obj.params == {"kp": 100, "kd": 10, "notes": {"who": "me"}}
+    assert robobs.run(s).outcome.value == "completed"
+
+
+def test_the_cli_runs_the_example_in_a_fresh_interpreter(tmp_path):
+    out = tmp_path / "pd.rrd"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(EXAMPLE),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    p = subprocess.run([sys.executable, "-m", "robobs", "run", str(EXAMPLE / "scenario.yaml"),
+                        "--set", "duration=1", "-o", str(out)], capture_output=True, text=True,
+                       env=env, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    data = robobs.read_recording(out)
+    assert data["controller/qdot_hat"].shape == (101, 2)
+
+
+def test_the_plugin_holds_no_ground_truth(example):
+    from test_controller import _reachable
+
+    s = robobs.load_scenario(EXAMPLE / "scenario.yaml")
+    c = make_controller(s.controller, s.control_period)
+    c.step(0.0, (0.0, 0.0), robobs.controllers.ReferenceSample((0, 0), (0, 0), (0, 0)))
+    _, found = _reachable(c, own=(c.obj.model, c.obj.data))
+    assert found == []
+
+
+BROKEN_AT_LOAD = {
+    "no such module": ({"type": "no_such_module:X"},
+                       "controller.type: cannot import the module 'no_such_module'"),
+    "the module fails": ({"type": "plugin_broken_import:X"},
+                         "cannot import the module 'plugin_broken_import' of "
+                         "'plugin_broken_import:X' (ImportError: this module needs"),
+    "no such class": ({"type": "plugin_examples:Missing"},
+                      "the module plugin_examples has no 'Missing'"),
+    "not a class": ({"type": "plugin_examples:not_a_class"}, "must name a class, got int"),
+    "no step": ({"type": "plugin_examples:NoStep"},
+                "the class NoStep of plugin_examples:NoStep has no step(t, y, ref) method"),
+    "no such entry point": ({"type": "nobody_registered_this"},
+                            "must be one of observer_backstepping, pd_gravity, erlic_lu_pd, "
+                            "computed_torque_true_velocity, a user's 'package.module:ClassName' "
+                            "or the name of an entry point of the group robobs.controllers, "
+                            "got 'nobody_registered_this'"),
+    "constructor raises": ({"type": "plugin_examples:RaisesInInit"},
+                           "controller.type plugin_examples:RaisesInInit: RaisesInInit(params, "
+                           "dt) raised RuntimeError: no gains given"),
+    "settings typo": ({"type": "pd_observer:PDHighGainObserver", "Kp": 1, "Kd": 1,
+                       "epsilon": 0.02, "gravity_paylod": 0.7},
+                      "controller.gravity_paylod: unknown field; allowed: Kp, Kd, epsilon, "
+                      "gravity_payload, payload_body"),
+    "settings check": ({"type": "pd_observer:PDHighGainObserver", "Kp": 1, "Kd": 1,
+                        "epsilon": -1}, "controller.epsilon: must be a number > 0, got -1"),
+}
+
+
+@pytest.mark.parametrize("case", BROKEN_AT_LOAD)
+def test_a_plugin_broken_at_load_is_one_line_and_exit_2(case, example, tmp_path, monkeypatch,
+                                                         capsys):
+    monkeypatch.syspath_prepend(str(TESTS))
+    block, message = BROKEN_AT_LOAD[case]
+    path = _scenario(tmp_path, block)
+    out = tmp_path / "out.rrd"
+    assert cli.main(["run", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"robobs: error: {path}: "), err
+    assert message in err and "Traceback" not in err
+    assert not out.exists() and not Path(str(out) + ".partial").exists()
+
+
+BROKEN_AT_RUN = {
+    "wrong count": ("WrongCount", "controller.type plugin_examples:WrongCount: WrongCount.step "
+                                  "returned 3 torques, the arm has 2 joints", 0.0),
+    "raises": ("RaisesInStep", "RaisesInStep.step raised ValueError: lost the bus at t = 0.5 s",
+               0.5),
+    "not numbers": ("NotNumbers", "NotNumbers.step must return 2 torques (numbers), got zero",
+                    0.0),
+    "signals change": ("GrowingSignals", "GrowingSignals.signals() changed its names or sizes: "
+                                         "{x: 1} before the first step, now {x: 2}", 0.09),
+}
+
+
+@pytest.mark.parametrize("case", BROKEN_AT_RUN)
+def test_a_plugin_failing_at_run_time_diverges_with_its_message(case, tmp_path, monkeypatch,
+                                                                capsys):
+    monkeypatch.syspath_prepend(str(TESTS))
+    cls, message, at = BROKEN_AT_RUN[case]
+    path = _scenario(tmp_path, {"type": f"plugin_examples:{cls}"}, duration=1.0)
+    out = tmp_path / "out.rrd"
+    assert cli.main(["run", str(path), "-o", str(out)]) == cli.EXIT_DIVERGED
+    assert message in capsys.readouterr().out
+    data = robobs.read_recording(out)                       # kept, readable, says why
+    assert data.run_info["outcome"] == "diverged" and message in data.run_info["reason"]
+    assert abs(data.run_info["diverged_at"] - at) < 1e-9
+
+
+def test_a_sweep_of_a_plugin_gives_the_same_rows_on_one_and_two_workers(example, tmp_path):
+    from robobs import sweep as sw
+
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text(yaml.safe_dump({
+        "base": str(EXAMPLE / "scenario.yaml"), "set": {"duration": 1.0},
+        "axes": {"controller.Kp": [[100.0, 50.0], [60.0, 30.0]], "seed": [0, 1]}}))
+    rows = [sw.run_sweep(sw.load_sweep(spec), tmp_path / f"w{w}.csv", workers=w)
+            for w in (1, 2)]
+    for a, b in zip(*rows):
+        assert {k: v for k, v in a.items() if k != "wall_s"} == \
+            {k: v for k, v in b.items() if k != "wall_s"}
+    assert [r["outcome"] for r in rows[0]] == ["completed"] * 4
