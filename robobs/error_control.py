@@ -58,8 +58,6 @@ import math
 import mujoco
 import numpy as np
 
-from .scenario import MIN_AUTO_SUBSTEPS
-
 FIRST = 10                  # periods checked at the start of every run
 EVERY = 16                  # then every EVERY-th period
 MOVED = 1.0                 # a torque change beyond MOVED x the last checked torque: check
@@ -71,6 +69,7 @@ BUDGET = 0.24               # checking substeps / the run's substeps, at most
 SAFETY = 1.2                # n is set to SAFETY times what the estimate asks for
 GROW = 8                    # a rejected pass raises n by this factor at most
 AHEAD = 100                 # periods of the run ahead that checking may borrow from
+MIN_AUTO_SUBSTEPS = 2       # n never takes fewer (physics_substeps: auto)
 MAX_AUTO_SUBSTEPS = 1000    # n never goes beyond (a run that wants more is flying apart)
 
 

@@ -15,7 +15,7 @@ with psi(i-1) = M_hat^-1 (tau - C_hat v_hat - G_hat) and phi(i-1) = phi(q, v_hat
 step i-1 with that step's y, v_hat, tau and theta_hat (section 6). K is diagonal; the state is
 kept in Python floats, one per joint (see ``arm``).
 
-Robust variants of (65) (``scenario.Adaptation``; classic remedies for parameter drift, e.g.
+Robust variants of (65) (``Adaptation``; classic remedies for parameter drift, e.g.
 Ioannou and Sun, "Robust Adaptive Control", 1996, ch. 8), with e = Delta v_hat(i-1) - y(i) +
 y(i-1) the innovation of (65):
 
@@ -31,8 +31,26 @@ default, which is exactly (65)).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Literal, Optional
+
 from .arm import Trig, TwoLinkArm, solve2
-from .scenario import Adaptation
+from .schema import Vector, setting
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
+
+    law: Literal["gradient"] = setting("the update (65)", default="gradient")
+    theta_bounds: Optional[Vector] = setting("kg [lo, hi]: project theta_hat onto this interval; "
+                                            "one [lo, hi] per unknown body when there are "
+                                            "several", length=2, per_joint=False,
+                                            per_body=True, default=None)
+    sigma: float = setting("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
+                          check="nonnegative", default=0.0)
+    dead_zone: float = setting("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
+                              "joint is below this", check="nonnegative", default=0.0)
 
 
 class AdaptiveObserver:

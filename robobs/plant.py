@@ -15,12 +15,64 @@ import copy
 import functools
 import os
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal, Optional
 
 import mujoco
 import numpy as np
 
 from .error_control import StepDoubling
-from .scenario import Scenario, ScenarioError
+from .schema import JOINTS, ScenarioError, Vector, setting
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The true plant: an MJCF model run by MuJoCo."""
+
+    model: Path = setting("path, relative to the scenario file: an MJCF arm of n hinge or slide "
+                         "joints, each with one gear-1 unlimited motor and one jointpos sensor")
+    payload_mass: float = setting("kg, true tip mass m2 = theta (unknown to the controller)",
+                                 check="positive")
+    q0: Vector = setting("rad, initial joint angles; default: the model's home keyframe if it "
+                        "has one, else zeros", length=JOINTS, default=(0.0, 0.0))
+    qdot0: Vector = setting("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
+    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = setting(
+        "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
+    torque_limit: Optional[Vector] = setting(
+        "Nm per joint, |applied torque| limit (MuJoCo actuator force range); none: unlimited",
+        check="positive", length=JOINTS, default=None)
+    joint_damping: Vector = setting("N m s/rad per joint, viscous friction the controller does "
+                                   "not know", check="nonnegative", length=JOINTS,
+                                   default=(0.0, 0.0))
+    joint_friction: Vector = setting("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
+                                    "controller does not know", check="nonnegative",
+                                    length=JOINTS, default=(0.0, 0.0))
+    link_inertia: Vector = setting("kg m^2 per link about its joint axis, beyond the point "
+                                  "masses of eq. (38); the controller does not know it",
+                                  check="nonnegative", length=JOINTS, default=(0.0, 0.0))
+    tolerance: float = setting("rad, for physics_substeps: auto: the bound on the estimated "
+                              "error one control period adds (the larger of the position error "
+                              "and the velocity error times the control period); see "
+                              "robobs.error_control", check="positive", default=1e-14)
+    payload_body: str = setting("the model's body whose mass is payload_mass (its inertia "
+                               "scales with its mass)", default="payload")
+    torque_motors: bool = setting("replace the model's actuators by torque motors (gear 1, no "
+                                 "ctrl limits, one per joint) and add a jointpos sensor to "
+                                 "each joint without one: a model as MuJoCo Menagerie ships it "
+                                 "(position servos, no sensors) used as it is", default=False)
+
+
+@dataclass(frozen=True)
+class PayloadEvent:
+    """A change of the true payload, unknown to the controller."""
+
+    time: float = setting("s, applied at the first control step with t >= time",
+                         check="nonnegative")
+    payload_mass: float = setting("kg, the new true payload", check="positive")
+
 
 #: MuJoCo warnings that mean the state is no longer trustworthy. On a bad qpos, qvel or qacc
 #: MuJoCo resets the data and only raises the counter; the plant turns that into an error.

@@ -25,10 +25,57 @@ import csv
 import functools
 import math
 import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
 
 import numpy as np
 
-from .scenario import Reference
+from .schema import JOINTS, Parser, Vector, setting
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
+
+    type: Literal["step", "square", "sine", "file"] = setting("command shape")
+    filter_pole: float = setting("1/s, the filter pole a of (44)", check="positive")
+    amplitude: Optional[Vector] = setting("rad, per joint (step, square, sine)", length=JOINTS,
+                                         per_joint=True, default=None)
+    period: Optional[float] = setting("s, for square and sine", check="positive", default=None)
+    path: Optional[Path] = setting("for file: a CSV of samples held between them, relative to "
+                                  "the scenario file, rows "
+                                  "t (s), then one command per joint (rad); an optional header "
+                                  "row; t increasing", default=None)
+    offset: Vector = setting("rad, added to the command", length=JOINTS, per_joint=True,
+                            default=(0.0, 0.0))
+    start: Vector = setting("rad, filter state at t = 0 (at rest)", length=JOINTS,
+                           per_joint=True, default=(0.0, 0.0))
+
+    def check(self, parser: Parser) -> None:
+        """The fields each command type needs, and none it would ignore; a file command's file
+        is read and checked here (``read_command``), so a bad row stops the load."""
+        if self.type == "file":
+            for name in ("amplitude", "period"):
+                if getattr(self, name) is not None:
+                    parser.fail(f"reference.{name}", "not used by a file command (the file "
+                                                     "gives it); remove it (null if it comes "
+                                                     "from base:)")
+            if self.path is None:
+                parser.fail("reference.path", "required for a file command (a CSV file)")
+            try:
+                read_command(self.path, parser.joints)
+            except ValueError as exc:
+                parser.fail("reference.path", str(exc))
+            return
+        if self.amplitude is None:
+            parser.fail("reference.amplitude", f"required for a {self.type} command (rad, per "
+                                               f"joint)")
+        if self.path is not None:
+            parser.fail("reference.path", f"only for a file command, not {self.type}")
+        if self.type in ("square", "sine") and self.period is None:
+            parser.fail("reference.period", f"required for a {self.type} command (s)")
+
 
 #: Tolerance on the phase of a square command, in half periods: t = i * Delta lands on a flip up
 #: to rounding, and must count as past it (at t = 5 s a 10 s square is already -amplitude).

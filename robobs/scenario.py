@@ -1,9 +1,14 @@
-"""The scenario schema: typed, unit-commented, validated with one-line errors.
+"""The scenario: the parts' settings composed into one run, read from YAML.
 
 A scenario is a YAML file; ``load_scenario`` reads it, applies dotted overrides (``--set``) and
-returns a frozen ``Scenario``. Every field states its unit. A field that is wrong gives a
-``ScenarioError`` (a ``ValueError``) whose message is one line: the file, the dotted field and
-what is allowed (the engine that reads and checks the fields is ``schema``).
+returns a frozen ``Scenario``. Each part declares its own settings beside its code (``Plant``
+and ``PayloadEvent`` in ``plant``, ``Sensor`` in ``sensor``, ``Reference`` in ``reference``,
+``Adaptation`` in ``observer``); this module composes them with the run-level fields, checks
+what concerns more than one part (``_check_whole``), and re-exports every name, so
+``from robobs.scenario import Sensor`` works as it always has. Every field states its unit. A
+field that is wrong gives a ``ScenarioError`` (a ``ValueError``) whose message is one line: the
+file, the dotted field and what is allowed (the engine that reads and checks the fields is
+``schema``).
 
 The gains and initial values are those of Calugi, Robertsson, Johansson, IROS 2002, section 6;
 equation numbers below are the paper's.
@@ -21,112 +26,23 @@ from typing import Any, Literal, Optional
 
 import yaml
 
+# each part's settings, and the engine's names, re-exported (public as robobs.scenario.X)
+from .error_control import MIN_AUTO_SUBSTEPS  # noqa: F401
+from .observer import Adaptation
+from .plant import PayloadEvent, Plant, arm_model
+from .reference import Reference
 from .schema import (EXCERPT, JOINTS, CrossFieldError, Parser, ScenarioError, Vector,  # noqa: F401
                      YamlLoader, every_entry, excerpt, describe, parse_yaml, plain, plain_value,
                      read_yaml_mapping, setting, yaml_problem)
-
+from .sensor import Sensor
 
 #: Limits that keep a run inside what the machine and MuJoCo can represent.
 MAX_STEPS = 10_000_000          # control steps in one run (about 2 GB of signals)
 MAX_SUBSTEPS = 100_000          # MuJoCo steps per control period
-MIN_AUTO_SUBSTEPS = 2           # physics_substeps: auto never takes fewer
 MAX_NAME = 100                  # characters in a run name (file names stay within the OS's)
 MAX_SEED = 2**63 - 1            # seeds are stored as int64 in the recording
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
-
-
-@dataclass(frozen=True)
-class Plant:
-    """The true plant: an MJCF model run by MuJoCo."""
-
-    model: Path = setting("path, relative to the scenario file: an MJCF arm of n hinge or slide "
-                         "joints, each with one gear-1 unlimited motor and one jointpos sensor")
-    payload_mass: float = setting("kg, true tip mass m2 = theta (unknown to the controller)",
-                                 check="positive")
-    q0: Vector = setting("rad, initial joint angles; default: the model's home keyframe if it "
-                        "has one, else zeros", length=JOINTS, default=(0.0, 0.0))
-    qdot0: Vector = setting("rad/s, initial joint velocities", length=JOINTS, default=(0.0, 0.0))
-    integrator: Optional[Literal["Euler", "RK4", "implicit", "implicitfast", "discrete"]] = setting(
-        "MuJoCo integrator; default: the one in the MJCF <option>", default=None)
-    torque_limit: Optional[Vector] = setting(
-        "Nm per joint, |applied torque| limit (MuJoCo actuator force range); none: unlimited",
-        check="positive", length=JOINTS, default=None)
-    joint_damping: Vector = setting("N m s/rad per joint, viscous friction the controller does "
-                                   "not know", check="nonnegative", length=JOINTS,
-                                   default=(0.0, 0.0))
-    joint_friction: Vector = setting("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
-                                    "controller does not know", check="nonnegative",
-                                    length=JOINTS, default=(0.0, 0.0))
-    link_inertia: Vector = setting("kg m^2 per link about its joint axis, beyond the point "
-                                  "masses of eq. (38); the controller does not know it",
-                                  check="nonnegative", length=JOINTS, default=(0.0, 0.0))
-    tolerance: float = setting("rad, for physics_substeps: auto: the bound on the estimated "
-                              "error one control period adds (the larger of the position error "
-                              "and the velocity error times the control period); see "
-                              "robobs.error_control", check="positive", default=1e-14)
-    payload_body: str = setting("the model's body whose mass is payload_mass (its inertia "
-                               "scales with its mass)", default="payload")
-    torque_motors: bool = setting("replace the model's actuators by torque motors (gear 1, no "
-                                 "ctrl limits, one per joint) and add a jointpos sensor to "
-                                 "each joint without one: a model as MuJoCo Menagerie ships it "
-                                 "(position servos, no sensors) used as it is", default=False)
-
-
-@dataclass(frozen=True)
-class Sensor:
-    """The measurement chain, applied at the control rate in this order:
-    bias, gaussian noise, outliers, quantization, dropouts, delay."""
-
-    bias: Vector = setting("rad per joint, constant offset", length=JOINTS, per_joint=True,
-                          default=(0.0, 0.0))
-    noise_std: Vector = setting("rad, per-joint standard deviation", check="nonnegative",
-                               length=JOINTS, per_joint=True, default=(0.0, 0.0))
-    outlier_probability: float = setting("per sample and joint, chance of an outlier",
-                                        check="probability", default=0.0)
-    outlier_magnitude: float = setting("rad, an outlier adds +-this (random sign)",
-                                      check="nonnegative", default=0.0)
-    resolution: Optional[float] = setting("rad, quantization step (y = resolution * round(x / "
-                                         "resolution)); none: no quantization",
-                                         check="positive", default=None)
-    counts_per_rev: Optional[int] = setting("encoder counts per revolution: resolution = "
-                                           "2 pi / counts_per_rev (instead of resolution)",
-                                           check="at least 1", default=None)
-    dropout_probability: float = setting("per sample, chance that no new sample arrives (the "
-                                        "last delivered value is held)", check="probability",
-                                        default=0.0)
-    delay_steps: int = setting("control periods", check="nonnegative", default=0)
-
-    @property
-    def quantum(self) -> float | None:
-        """rad, the quantization step from ``resolution`` or ``counts_per_rev``."""
-        if self.counts_per_rev is not None:
-            return 2.0 * math.pi / self.counts_per_rev
-        return self.resolution
-
-
-@dataclass(frozen=True)
-class Adaptation:
-    """The adaptation law for theta_hat: the paper's gradient law (7)/(65) and robust options."""
-
-    law: Literal["gradient"] = setting("the update (65)", default="gradient")
-    theta_bounds: Optional[Vector] = setting("kg [lo, hi]: project theta_hat onto this interval; "
-                                            "one [lo, hi] per unknown body when there are "
-                                            "several", length=2, per_joint=False,
-                                            per_body=True, default=None)
-    sigma: float = setting("1/s, sigma-modification: leakage of theta_hat towards theta_hat0",
-                          check="nonnegative", default=0.0)
-    dead_zone: float = setting("rad, no update while |Delta v_hat - (y(i) - y(i-1))| of every "
-                              "joint is below this", check="nonnegative", default=0.0)
-
-
-@dataclass(frozen=True)
-class PayloadEvent:
-    """A change of the true payload, unknown to the controller."""
-
-    time: float = setting("s, applied at the first control step with t >= time",
-                         check="nonnegative")
-    payload_mass: float = setting("kg, the new true payload", check="positive")
 
 
 @dataclass(frozen=True)
@@ -252,25 +168,6 @@ class ComputedTorqueOracle:
 
 
 ControllerSpec = typing.Union[Controller, PDGravity, ErlicLuPD, ComputedTorqueOracle]
-
-
-@dataclass(frozen=True)
-class Reference:
-    """The command r(t) and the filter F(s) = a^2/(s+a)^2 of eq. (44)."""
-
-    type: Literal["step", "square", "sine", "file"] = setting("command shape")
-    filter_pole: float = setting("1/s, the filter pole a of (44)", check="positive")
-    amplitude: Optional[Vector] = setting("rad, per joint (step, square, sine)", length=JOINTS,
-                                         per_joint=True, default=None)
-    period: Optional[float] = setting("s, for square and sine", check="positive", default=None)
-    path: Optional[Path] = setting("for file: a CSV of samples held between them, relative to "
-                                  "the scenario file, rows "
-                                  "t (s), then one command per joint (rad); an optional header "
-                                  "row; t increasing", default=None)
-    offset: Vector = setting("rad, added to the command", length=JOINTS, per_joint=True,
-                            default=(0.0, 0.0))
-    start: Vector = setting("rad, filter state at t = 0 (at rest)", length=JOINTS,
-                           per_joint=True, default=(0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -431,7 +328,6 @@ def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any]:
     model = plant.get("model") if isinstance(plant, dict) else None
     if not isinstance(model, str) or not model or not (base_dir / model).is_file():
         return JOINTS, "", None
-    from .plant import arm_model             # the plant's compiled copy (plant imports us)
     body = plant.get("payload_body", "payload")
     path = (base_dir / model).resolve()
     m = arm_model(path, body if isinstance(body, str) else "payload", f"{label}: plant.model",
@@ -636,10 +532,8 @@ def _check_whole(s: Scenario, parser: Parser) -> None:
                                           f"got {excerpt(s.sensor.delay_steps)}")
     if s.seed > MAX_SEED:
         parser.fail("seed", f"must be at most 2**63 - 1, got {excerpt(s.seed)}")
-    if s.sensor.resolution is not None and s.sensor.counts_per_rev is not None:
-        parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
-                                             "sensor.counts_per_rev, not both")
-    _check_command(s.reference, parser)
+    s.sensor.check(parser)
+    s.reference.check(parser)
     dt = s.control_period
     # sampled every dt, a square needs at least two samples a period and a sine more than two
     # (at exactly two it is sampled at its zeros: a constant command)
@@ -658,30 +552,6 @@ def _check_whole(s: Scenario, parser: Parser) -> None:
         if e.time > last:
             parser.fail(f"events[{k}].time", f"must be at most the duration ({s.duration:g} s): "
                                              f"the run ends before it, got {e.time:g} s")
-
-
-def _check_command(r: Reference, parser: Parser) -> None:
-    """The fields each command type needs, and none it would ignore; a file command's file is
-    read and checked here (``reference.read_command``), so a bad row stops the load."""
-    if r.type == "file":
-        for name in ("amplitude", "period"):
-            if getattr(r, name) is not None:
-                parser.fail(f"reference.{name}", "not used by a file command (the file gives "
-                                                 "it); remove it (null if it comes from base:)")
-        if r.path is None:
-            parser.fail("reference.path", "required for a file command (a CSV file)")
-        from .reference import read_command
-        try:
-            read_command(r.path, parser.joints)
-        except ValueError as exc:
-            parser.fail("reference.path", str(exc))
-        return
-    if r.amplitude is None:
-        parser.fail("reference.amplitude", f"required for a {r.type} command (rad, per joint)")
-    if r.path is not None:
-        parser.fail("reference.path", f"only for a file command, not {r.type}")
-    if r.type in ("square", "sine") and r.period is None:
-        parser.fail("reference.period", f"required for a {r.type} command (s)")
 
 
 def field_info(dotted: str) -> tuple[Any, Any]:

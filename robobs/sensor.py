@@ -21,10 +21,51 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
-from .scenario import Sensor
+from .schema import JOINTS, Parser, Vector, setting
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """The measurement chain, applied at the control rate in this order:
+    bias, gaussian noise, outliers, quantization, dropouts, delay."""
+
+    bias: Vector = setting("rad per joint, constant offset", length=JOINTS, per_joint=True,
+                          default=(0.0, 0.0))
+    noise_std: Vector = setting("rad, per-joint standard deviation", check="nonnegative",
+                               length=JOINTS, per_joint=True, default=(0.0, 0.0))
+    outlier_probability: float = setting("per sample and joint, chance of an outlier",
+                                        check="probability", default=0.0)
+    outlier_magnitude: float = setting("rad, an outlier adds +-this (random sign)",
+                                      check="nonnegative", default=0.0)
+    resolution: Optional[float] = setting("rad, quantization step (y = resolution * round(x / "
+                                         "resolution)); none: no quantization",
+                                         check="positive", default=None)
+    counts_per_rev: Optional[int] = setting("encoder counts per revolution: resolution = "
+                                           "2 pi / counts_per_rev (instead of resolution)",
+                                           check="at least 1", default=None)
+    dropout_probability: float = setting("per sample, chance that no new sample arrives (the "
+                                        "last delivered value is held)", check="probability",
+                                        default=0.0)
+    delay_steps: int = setting("control periods", check="nonnegative", default=0)
+
+    @property
+    def quantum(self) -> float | None:
+        """rad, the quantization step from ``resolution`` or ``counts_per_rev``."""
+        if self.counts_per_rev is not None:
+            return 2.0 * math.pi / self.counts_per_rev
+        return self.resolution
+
+    def check(self, parser: Parser) -> None:
+        """What this block's fields rule out together: two quantization steps."""
+        if self.resolution is not None and self.counts_per_rev is not None:
+            parser.fail("sensor.counts_per_rev", "give either sensor.resolution or "
+                                                 "sensor.counts_per_rev, not both")
+
 
 #: generator stream of each random stage (part of the seed: do not renumber)
 NOISE_STREAM, OUTLIER_STREAM, DROPOUT_STREAM = 0, 1, 2
