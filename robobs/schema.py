@@ -214,10 +214,29 @@ class Parser:
                 self.fail(name, f"must be an integer >= 1 or {' or '.join(words)}, "
                                 f"got {describe(raw)}")
             return raw if isinstance(raw, str) else self.value(int, raw, name, meta)
+        if origin is typing.Union and type(None) not in args:   # a list or a mapping (an axis)
+            for kind in args:
+                if isinstance(raw, list) if _listlike(kind) else isinstance(raw, dict):
+                    return self.value(kind, raw, name, meta)
+            self.fail(name, f"must be {' or '.join(map(_kind, args))}, got {describe(raw)}")
         if origin is typing.Union:  # Optional[X]
             if raw is None:
                 return None
             return self.value(args[0], raw, name, meta)
+        if hint is Any:                 # plain data, as it is (a --set value in a sweep file)
+            return raw
+        if origin is dict:              # names -> values, each checked as args[1]
+            if not isinstance(raw, dict):
+                self.fail(name, f"must be {_kind(hint)}, got {describe(raw)}")
+            for key in raw:
+                if not isinstance(key, str) or not key.strip():
+                    self.fail(name, f"must be {_kind(hint)}, got the key {describe(key)}")
+            return {k: self.value(args[1], v, f"{name}.{k}", meta) for k, v in raw.items()}
+        if hint is list:                # values of any kind, as they are (an axis's values)
+            if not isinstance(raw, list) or not raw:
+                got = "an empty list" if raw == [] else describe(raw)
+                self.fail(name, f"must be {_kind(hint)}, got {got}")
+            return list(raw)
         if dataclasses.is_dataclass(hint):
             return self.build(hint, raw, name + ".")
         if origin is Literal:
@@ -307,6 +326,22 @@ class Parser:
                        "probability": "in [0, 1]"}[check]
             self.fail(name, f"must be {what} {allowed}, got {excerpt(x)}")
         return x
+
+
+def _listlike(hint: Any) -> bool:
+    return hint is list or typing.get_origin(hint) in (list, tuple)
+
+
+def _kind(hint: Any) -> str:
+    """What a value of the schema type ``hint`` is, for a message: "a list of values"."""
+    if dataclasses.is_dataclass(hint):
+        names = [f.name for f in dataclasses.fields(hint) if f.name != "source"]
+        return f"a mapping of {', '.join(names)}"
+    if typing.get_origin(hint) is dict:
+        return "a mapping of names to values"
+    if hint is list:
+        return "a non-empty list of values"
+    return getattr(hint, "__name__", str(hint))
 
 
 def every_entry(meta: Any, value: Any) -> bool:

@@ -32,7 +32,7 @@ import traceback
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal, Optional
 
 import numpy as np
 
@@ -40,7 +40,8 @@ from . import metrics
 from .outputs import PartialFile
 from .scenario import broadcast  # noqa: F401  (robobs.sweep.broadcast, as before)
 from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, field_info, \
-    load_scenario, read_yaml_mapping
+    load_scenario
+from .schema import Parser, read_yaml_mapping, setting
 
 #: inspect metrics in the CSV, per joint where they have one value per joint
 METRIC_COLUMNS = ("tracking_rms_rad", "tracking_max_rad", "theta_hat_final_kg",
@@ -109,6 +110,59 @@ class Sweep:
         return out
 
 
+@dataclass(frozen=True)
+class RandomAxis:
+    """An axis in random mode: each run draws its value uniformly from [low, high] (an integer
+    with ``integer: true``), or one of ``choices``, each as likely."""
+
+    low: Optional[float] = setting("the field's unit: the least value drawn", default=None)
+    high: Optional[float] = setting("the field's unit: the greatest value drawn (>= low)",
+                                    default=None)
+    integer: bool = setting("draw the integers low..high (low and high whole numbers)",
+                            default=False)
+    choices: Optional[list] = setting("the values drawn from, instead of low and high",
+                                      default=None)
+
+    def check(self, parser: Parser, name: str) -> None:
+        """Either choices, or low <= high (whole numbers with integer: true)."""
+        bounds = (self.low, self.high)
+        if self.choices is not None and (bounds != (None, None) or self.integer):
+            parser.fail(name, "give either {choices: [...]} or {low: x, high: y[, integer: "
+                              "true]}, not both")
+        whole = not self.integer or all(x is None or x.is_integer() for x in bounds)
+        if self.choices is None and (None in bounds or not self.low <= self.high or not whole):
+            parser.fail(name, "must be {low: x, high: y[, integer: true]} (x <= y, integers "
+                              "with integer: true) or {choices: [...]} in random mode")
+
+    def plain(self) -> dict:
+        """As ``Sweep.axes`` holds it: {"choices": [...]}, or {"low", "high"[, "integer"]}
+        (integers with ``integer``)."""
+        if self.choices is not None:
+            return {"choices": self.choices}
+        if self.integer:
+            return {"low": int(self.low), "high": int(self.high), "integer": True}
+        return {"low": self.low, "high": self.high}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepFile:
+    """A sweep file as written (``FILE_FORMAT``), read by the scenario's engine
+    (``schema.Parser``); ``load_sweep`` checks what its fields rule out together."""
+
+    base: Path = setting("the scenario every run starts from, relative to the sweep file")
+    set: Optional[dict[str, Any]] = setting("dotted fields set in every run (not an axis)",
+                                            default=None)
+    mode: Literal["grid", "random"] = setting("grid: every combination of the axes' values; "
+                                              "random: samples runs, each drawing every axis",
+                                              default="grid")
+    samples: Optional[int] = setting("random mode only: the number of runs", check="at least 1",
+                                     default=None)
+    seed: int = setting("random mode only: the seed of the draws", check="nonnegative",
+                        default=0)
+    axes: dict[str, typing.Union[list, RandomAxis]] = setting(
+        "dotted field -> its values: a list of them (grid mode) or a random axis (random mode)")
+
+
 def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
     """Read and check a sweep file; ``ScenarioError`` (one line) on anything wrong. A scenario
     file (no ``axes``) is accepted as a sweep of one run, for ``find_boundary``. ``extra``: the
@@ -118,63 +172,45 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
     path = Path(path)
     raw = read_yaml_mapping(path, "the file must be a mapping (a sweep or a scenario)")
     label = str(path)
-
-    def fail(key: str, message: str):
-        raise ScenarioError(f"{label}: {key}: {message}")
-
     if "axes" not in raw:      # a plain scenario
         _build(path, dict(extra or {}))
         return Sweep(path, path, dict(extra or {}), "grid", {}, name=path.stem)
-    allowed = {"base", "set", "mode", "samples", "seed", "axes"}
-    for key in raw:
-        if key not in allowed:
-            fail(key, f"unknown field; allowed: {', '.join(sorted(allowed))}")
-    if not isinstance(raw.get("base"), str):
-        fail("base", "required: the path of the base scenario, relative to this file")
-    base = (path.parent / raw["base"]).resolve()
-    overrides = raw.get("set") or {}
-    if not isinstance(overrides, dict):
-        fail("set", "must be a mapping of dotted fields to values")
-    mode = raw.get("mode", "grid")
-    if mode not in ("grid", "random"):
-        fail("mode", f"must be one of grid, random, got {mode!r}")
-    axes = raw["axes"]
-    if not isinstance(axes, dict) or not axes:
-        fail("axes", "must be a mapping of dotted fields to values")
+    parser = Parser(label, path.parent, set())
+    f = parser.build(SweepFile, raw, "")
+    overrides, axes = f.set or {}, f.axes
+    if not axes:
+        parser.fail("axes", "must be a mapping of dotted fields to values")
     for key, spec in axes.items():
+        where = f"axes.{key}"
         try:
-            field_info(str(key))
+            field_info(key)
         except KeyError:
-            fail(f"axes.{key}", "no such scenario field")
-        other = next((a for a in axes if a != key and _overlap(str(key), str(a))), None)
+            parser.fail(where, "no such scenario field")
+        other = next((a for a in axes if a != key and _overlap(key, a)), None)
         if other is not None:
-            fail(f"axes.{key}", f"overlaps the axis {other} (one sets what the other does); "
-                                f"give it one way")
-        if mode == "grid":
-            if not isinstance(spec, list) or not spec:
-                fail(f"axes.{key}", "must be a non-empty list of values in grid mode")
-        elif not (isinstance(spec, dict) and (("choices" in spec and isinstance(
-                spec["choices"], list) and spec["choices"]) or ("low" in spec and "high" in spec
-                                                                  and _numbers(spec)))):
-            fail(f"axes.{key}", "must be {low: x, high: y[, integer: true]} (x <= y, integers "
-                                "with integer: true) or {choices: [...]} in random mode")
-    samples, seed = raw.get("samples", 0), raw.get("seed", 0)
-    if mode == "random" and not (isinstance(samples, int) and not isinstance(samples, bool)
-                                 and samples >= 1):
-        fail("samples", f"must be an integer >= 1 in random mode, got {samples!r}")
-    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
-        fail("seed", f"must be an integer >= 0, got {seed!r}")
+            parser.fail(where, f"overlaps the axis {other} (one sets what the other does); "
+                               f"give it one way")
+        if f.mode == "grid" and not isinstance(spec, list):
+            parser.fail(where, "must be a non-empty list of values in grid mode")
+        if f.mode == "random" and isinstance(spec, list):
+            parser.fail(where, "must be {low: x, high: y[, integer: true]} (x <= y, integers "
+                               "with integer: true) or {choices: [...]} in random mode")
+        if isinstance(spec, RandomAxis):
+            spec.check(parser, where)
+    if f.mode == "random" and f.samples is None:
+        parser.fail("samples", "required in random mode: the number of runs, an integer >= 1")
     for where, fields in (("set.", overrides), ("--set ", extra or {})):
         for key in fields:
-            axis = next((a for a in axes if _overlap(str(key), str(a))), None)
+            axis = next((a for a in axes if _overlap(str(key), a)), None)
             if axis is not None:
-                fail(f"{where}{key}", f"is also the axis {axis}, which would override it in "
-                                      f"every run; give it one way")
+                parser.fail(f"{where}{key}", f"is also the axis {axis}, which would override "
+                                             f"it in every run; give it one way")
     overrides = {**overrides, **(extra or {})}
-    _build(base, overrides)
+    axes = {k: v if isinstance(v, list) else v.plain() for k, v in axes.items()}
+    _build(f.base, overrides)
     for key in axes:
-        _check_axis(label, base, overrides, key, axes)
-    return Sweep(path, base, overrides, mode, dict(axes), samples, seed, name=path.stem)
+        _check_axis(label, f.base, overrides, key, axes)
+    return Sweep(path, f.base, overrides, f.mode, axes, f.samples or 0, f.seed, name=path.stem)
 
 
 def _check_axis(label: str, base: Path, overrides: dict, key: str, axes: dict) -> None:
@@ -261,13 +297,6 @@ def _overlap(a: str, b: str) -> bool:
     """Whether the dotted fields ``a`` and ``b`` are the same field or one holds the other
     (``controller.K`` holds ``controller.K[3]``)."""
     return a == b or a.startswith((b + ".", b + "[")) or b.startswith((a + ".", a + "["))
-
-
-def _numbers(spec: dict) -> bool:
-    kind = int if spec.get("integer") else (int, float)
-    ok = all(isinstance(spec[k], kind) and not isinstance(spec[k], bool)
-             for k in ("low", "high"))
-    return ok and spec["low"] <= spec["high"]
 
 
 # -- running -------------------------------------------------------------------------------
