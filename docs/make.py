@@ -129,13 +129,13 @@ def arm_numbers() -> str:
     return "```\n" + "\n".join(lines) + "\n```\n"
 
 
-def scenario_reference() -> str:
-    """docs/scenarios.md's field tables, from the schema's own metadata (robobs/scenario.py):
-    every field of every section and controller type, its type, default and unit."""
+def field_tables(root) -> str:
+    """The field tables of the settings dataclass ``root`` and of every section below it, from
+    the fields' own metadata (``robobs.schema.setting``): each field's type, default and unit."""
     import dataclasses
     import typing
 
-    from robobs import scenario as sc
+    from robobs import schema
 
     def kind(hint, meta) -> str:
         args = [a for a in typing.get_args(hint) if a is not type(None)]
@@ -145,16 +145,21 @@ def scenario_reference() -> str:
             return kind(args[0], meta) + " or null"
         if typing.get_origin(hint) is typing.Union:
             return " or ".join(kind(a, meta) for a in args)
+        if typing.get_origin(hint) is dict:
+            return f"mapping (name -> {kind(args[1], meta)})"
+        if dataclasses.is_dataclass(hint):
+            return "mapping, below"
         if meta.get("per_joint"):
-            per = "per joint" if meta["length"] == sc.JOINTS else \
-                f"{meta['length'] // sc.JOINTS} per joint"
+            per = "per joint" if meta["length"] == schema.JOINTS else \
+                f"{meta['length'] // schema.JOINTS} per joint"
             return f"numbers, {per} (one number: all)"
         if typing.get_origin(hint) is tuple and meta.get("length"):
             return f"{meta['length']} numbers"
-        if typing.get_origin(hint) is tuple:
+        if typing.get_origin(hint) is tuple or hint is list:
             return "list"
         return {float: "number", int: "integer", bool: "true/false", str: "text",
-                sc.Path: "file path"}.get(hint, getattr(hint, "__name__", str(hint)))
+                schema.Path: "file path", typing.Any: "any value"}.get(
+                    hint, getattr(hint, "__name__", str(hint)))
 
     def default(f) -> str:
         if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
@@ -179,7 +184,7 @@ def scenario_reference() -> str:
         title = (f"`{prefix.rstrip('.')}`" if prefix else "the top level") + \
             (f", type `{kinds[0]}`" if len(kinds) == 1 else "")
         rows = [f"### {title}",
-                "", (cls.__doc__ or "").strip().split("\n\n")[0].replace("\n", " "), "",
+                "", " ".join((cls.__doc__ or "").split("\n\n")[0].split()), "",
                 "| field | value | default | unit and meaning |", "|---|---|---|---|"]
         nested = []
         for f in dataclasses.fields(cls):
@@ -202,6 +207,10 @@ def scenario_reference() -> str:
                 rows.append(f"| `{f.name}` | list of mappings, below | {default(f)} | "
                             f"{f.metadata.get('unit', '')} |")
                 continue
+            if typing.get_origin(hint) is dict:         # name -> value, or -> a mapping below
+                values = typing.get_args(typing.get_args(hint)[1]) or (typing.get_args(hint)[1],)
+                nested += [(a, f"{prefix}{f.name}.NAME") for a in values
+                           if dataclasses.is_dataclass(a)]
             rows.append(f"| `{f.name}` | {kind(hint, f.metadata)} | {default(f)} | "
                         f"{cell(f.metadata.get('unit', ''))} |")
         out = rows + [""]
@@ -212,7 +221,21 @@ def scenario_reference() -> str:
         return out
 
     seen: set = set()
-    return "\n".join(table(sc.Scenario, "")).rstrip() + "\n"
+    return "\n".join(table(root, "")).rstrip() + "\n"
+
+
+def scenario_reference() -> str:
+    """docs/scenarios.md's field tables: every field of every section and controller type."""
+    from robobs import scenario
+
+    return field_tables(scenario.Scenario)
+
+
+def sweep_reference() -> str:
+    """docs/sweeps.md's field tables: every field of a sweep file and of a random axis."""
+    from robobs import sweep
+
+    return field_tables(sweep.SweepFile)
 
 
 def stability_check() -> str:
@@ -255,6 +278,7 @@ BLOCKS = {
     "scenario-table": (("docs/robustness.md",), scenario_table),
     "arm-numbers": (("docs/arms.md",), arm_numbers),
     "scenario-reference": (("docs/scenarios.md",), scenario_reference),
+    "sweep-reference": (("docs/sweeps.md",), sweep_reference),
     "stability-check": (("docs/stability.md",), stability_check),
     "baselines-table": (("docs/baselines.md",), baselines_table),
 }

@@ -146,8 +146,11 @@ class RandomAxis:
 
 @dataclass(frozen=True, kw_only=True)
 class SweepFile:
-    """A sweep file as written (``FILE_FORMAT``), read by the scenario's engine
-    (``schema.Parser``); ``load_sweep`` checks what its fields rule out together."""
+    """A sweep file: one base scenario run many times, each run with its own values of the
+    fields named under axes.
+
+    As written (``FILE_FORMAT``), read by the scenario's engine (``schema.Parser``);
+    ``load_sweep`` checks what its fields rule out together."""
 
     base: Path = setting("the scenario every run starts from, relative to the sweep file")
     set: Optional[dict[str, Any]] = setting("dotted fields set in every run (not an axis)",
