@@ -27,7 +27,7 @@ from typing import Any, Literal, Optional
 import yaml
 
 # each part's settings, and the engine's names, re-exported (public as robobs.scenario.X)
-from .error_control import MIN_AUTO_SUBSTEPS  # noqa: F401
+from .error_control import MIN_AUTO_SUBSTEPS
 from .observer import Adaptation
 from .plant import PayloadEvent, Plant, arm_model
 from .reference import Reference

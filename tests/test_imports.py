@@ -11,9 +11,6 @@ from conftest import ROOT
 
 PACKAGE = ROOT / "robobs"
 
-#: module-level cycles known and being removed elsewhere: (module, module) pairs, either order
-KNOWN: set[frozenset] = set()
-
 
 def _module(path, root=ROOT) -> str:
     parts = path.relative_to(root).with_suffix("").parts
@@ -72,9 +69,9 @@ def _graph() -> dict[str, set[str]]:
     return {_module(p): _edges(p, modules) for p in paths}
 
 
-def _cycle(graph: dict[str, set[str]], known: set[frozenset]) -> list[str] | None:
-    """One cycle of ``graph`` (its modules in import order, the first repeated at the end),
-    ignoring the edges of the ``known`` pairs; None if there is none."""
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of ``graph`` (its modules in import order, the first repeated at the end), or
+    None if there is none."""
     state: dict[str, int] = {}               # 1: on the current path, 2: done
     path: list[str] = []
 
@@ -82,8 +79,6 @@ def _cycle(graph: dict[str, set[str]], known: set[frozenset]) -> list[str] | Non
         state[m] = 1
         path.append(m)
         for n in sorted(graph.get(m, ())):
-            if frozenset((m, n)) in known:
-                continue
             if state.get(n) == 1:
                 return path[path.index(n):] + [n]
             if n not in state and (found := visit(n)):
@@ -101,16 +96,16 @@ def _cycle(graph: dict[str, set[str]], known: set[frozenset]) -> list[str] | Non
 def test_the_package_has_no_module_level_import_cycle():
     graph = _graph()
     assert "robobs.scenario" in graph and "robobs.schema" in graph["robobs.scenario"]
-    cycle = _cycle(graph, KNOWN)
+    cycle = _cycle(graph)
     assert cycle is None, f"module-level import cycle: {' -> '.join(cycle)}"
 
 
 def test_the_cycle_finder_finds_a_cycle_and_skips_hints_and_functions(tmp_path):
     """On a made-up graph, and on source with each kind of import that does or does not run
     on import (the graph of the package is only as good as the edges it is given)."""
-    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}, set()) == ["a", "b", "c", "a"]
-    assert _cycle({"a": {"b"}, "b": {"a"}}, {frozenset(("a", "b"))}) is None
-    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}, set()) is None
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set(), "d": {"d"}}) == ["d", "d"]
+    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
     pkg = tmp_path / "robobs"
     (pkg / "sub").mkdir(parents=True)
     for name in ("__init__", "a", "b", "c", "d", "e", "sub/__init__", "sub/f"):
