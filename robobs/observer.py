@@ -15,7 +15,7 @@ with psi(i-1) = M_hat^-1 (tau - C_hat v_hat - G_hat) and phi(i-1) = phi(q, v_hat
 step i-1 with that step's y, v_hat, tau and theta_hat (section 6). K is diagonal; the state is
 kept in Python floats, one per joint (see ``arm``).
 
-Robust variants of (65) (``Adaptation``, the scenario's ``controller.adaptation``; classic remedies for parameter drift, e.g.
+Robust variants of (65) (``Adaptation``; classic remedies for parameter drift, e.g.
 Ioannou and Sun, "Robust Adaptive Control", 1996, ch. 8), with e = Delta v_hat(i-1) - y(i) +
 y(i-1) the innovation of (65):
 

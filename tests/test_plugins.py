@@ -249,3 +249,31 @@ def test_a_sweep_of_a_plugin_gives_the_same_rows_on_one_and_two_workers(example,
         assert {k: v for k, v in a.items() if k != "wall_s"} == \
             {k: v for k, v in b.items() if k != "wall_s"}
     assert [r["outcome"] for r in rows[0]] == ["completed"] * 4
+
+
+def test_a_sweep_axis_may_be_a_field_of_the_plugins_own_settings(example, tmp_path):
+    """controller.epsilon is no built-in controller's field: on a plug-in's base it is an axis,
+    its values checked against the plug-in's settings; on a built-in's base it is no field."""
+    from robobs import sweep as sw
+
+    def sweep(base, values, name="sweep.yaml"):
+        spec = tmp_path / name
+        spec.write_text(yaml.safe_dump({"base": str(base), "set": {"duration": 0.5},
+                                        "axes": {"controller.epsilon": values}}))
+        return spec
+
+    rows = sw.run_sweep(sw.load_sweep(sweep(EXAMPLE / "scenario.yaml", [0.02, 0.05])),
+                        str(tmp_path / "eps.csv"), workers=1)        # (a str path will do)
+    alone = [robobs.run(robobs.load_scenario(EXAMPLE / "scenario.yaml",
+                                             {"duration": 0.5, "controller.epsilon": e}))
+             for e in (0.02, 0.05)]
+    assert [r["controller.epsilon"] for r in rows] == [0.02, 0.05], rows
+    assert [[r["tau_peak_nm[0]"], r["tau_peak_nm[1]"]] for r in rows] == \
+        [robobs.metrics.summarize(r.time, r.signals)["tau_peak_nm"] for r in alone]
+    assert rows[0]["tau_peak_nm[0]"] != rows[1]["tau_peak_nm[0]"]
+    with pytest.raises(robobs.ScenarioError, match=r"axes\.controller\.epsilon: -1 is invalid "
+                                                   r"\(must be a number > 0, got -1\.0\)$"):
+        sw.load_sweep(sweep(EXAMPLE / "scenario.yaml", [0.02, -1], "bad.yaml"))
+    with pytest.raises(robobs.ScenarioError, match=r"axes\.controller\.epsilon: no such "
+                                                   r"scenario field"):
+        sw.load_sweep(sweep(PAPER, [0.02], "paper.yaml"))
