@@ -43,7 +43,7 @@ from mujoco import batch
 from numpy.linalg import _umath_linalg     # numpy.linalg's own gufuncs (``per_matrix``)
 
 from .arm import SINGULAR_RCOND, SingularMatrixError
-from .scenario import ScenarioError
+from .schema import ScenarioError
 
 #: The masses (kg) the model is evaluated at: every unknown body at BASE_MASS, and body k at
 #: BASE_MASS + 1 kg in the k-th extra evaluation. Robot-scale, positive, one unit apart.
