@@ -1,6 +1,7 @@
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import robobs
@@ -37,3 +38,13 @@ def ctrl_c_as_at_a_terminal():
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
+
+
+def assert_same_run(a, b):
+    """Two results are the same run, bit for bit: outcome, events, time and every signal."""
+    assert (a.outcome, a.diverged_at, a.reason) == (b.outcome, b.diverged_at, b.reason)
+    assert a.events == b.events
+    np.testing.assert_array_equal(a.time, b.time)
+    assert a.keys() == b.keys()
+    for path in a.keys():
+        np.testing.assert_array_equal(a[path], b[path], err_msg=path)

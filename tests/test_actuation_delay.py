@@ -14,18 +14,9 @@ import robobs
 from robobs import lockstep, metrics, stability, sweep as sw
 from robobs.plant import BatchPlant, MujocoPlant
 
-from conftest import PAPER, ROOT
+from conftest import PAPER, ROOT, assert_same_run
 
 SATURATION = ROOT / "scenarios" / "saturation.yaml"
-
-
-def _assert_same(a, b):
-    assert (a.outcome, a.diverged_at, a.reason) == (b.outcome, b.diverged_at, b.reason)
-    assert a.events == b.events
-    np.testing.assert_array_equal(a.time, b.time)
-    assert a.keys() == b.keys()
-    for path in a.keys():
-        np.testing.assert_array_equal(a[path], b[path], err_msg=path)
 
 
 def test_no_delay_is_the_run_without_the_field():
@@ -37,7 +28,7 @@ def test_no_delay_is_the_run_without_the_field():
         assert plain.plant.actuation_delay_steps == 0 and "actuation_delay_steps: 0" in \
             zero.to_yaml()
         a, b = robobs.run(plain), robobs.run(zero)
-        _assert_same(a, b)
+        assert_same_run(a, b)
     limit = 50.0
     np.testing.assert_array_equal(b["control/tau_applied"],
                                   np.clip(b["control/tau"], -limit, limit))
@@ -104,11 +95,11 @@ def test_a_run_in_a_batch_equals_the_run_alone():
     assert BatchPlant.takes([MujocoPlant(s) for s in scenarios])
     batch = lockstep.run_batch(scenarios)
     for s, b in zip(scenarios, batch):
-        _assert_same(robobs.run(s), b)
+        assert_same_run(robobs.run(s), b)
     assert any("torque saturated" in e.text for e in batch[3].events)
     reversed_batch = lockstep.run_batch(scenarios[::-1])
     for a, b in zip(batch, reversed_batch[::-1]):
-        _assert_same(a, b)
+        assert_same_run(a, b)
 
 
 @pytest.mark.parametrize("workers", [1, 2])

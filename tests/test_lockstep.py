@@ -8,7 +8,7 @@ import robobs
 from robobs import lockstep, runner, sweep as sw
 from robobs.controllers.observer_backstepping import _clip
 
-from conftest import PAPER, ROOT
+from conftest import PAPER, ROOT, assert_same_run
 
 SCENARIOS = ROOT / "scenarios"
 
@@ -45,21 +45,12 @@ def _mixed():
     return [robobs.load_scenario(SCENARIOS / name, overrides) for name, overrides in MIXED]
 
 
-def _assert_same(a, b):
-    assert (a.outcome, a.diverged_at, a.reason) == (b.outcome, b.diverged_at, b.reason)
-    assert a.events == b.events
-    np.testing.assert_array_equal(a.time, b.time)
-    assert a.keys() == b.keys()
-    for path in a.keys():
-        np.testing.assert_array_equal(a[path], b[path], err_msg=path)
-
-
 def test_a_mixed_batch_equals_the_runs_one_by_one():
     scenarios = _mixed()
     batch = lockstep.run_batch(scenarios)
     single = [robobs.run(s) for s in scenarios]
     for (name, overrides), a, b in zip(MIXED, batch, single):
-        _assert_same(a, b)
+        assert_same_run(a, b)
     outcomes = [r.outcome.value for r in single]
     reasons = " | ".join(r.reason for r in single)
     # the batch really holds every kind of ending, and the events worth comparing
@@ -76,7 +67,7 @@ def test_a_run_does_not_depend_on_its_batch():
     scenarios = _mixed()
     alone = lockstep.run_batch(scenarios[4:5])[0]
     reversed_batch = lockstep.run_batch(scenarios[::-1])
-    _assert_same(alone, reversed_batch[len(scenarios) - 1 - 4])
+    assert_same_run(alone, reversed_batch[len(scenarios) - 1 - 4])
 
 
 def test_only_the_observer_backstepping_controller_is_batchable():
@@ -164,4 +155,4 @@ def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypat
         batch = lockstep.run_batch(scenarios, threads=threads)
         assert 2 <= len(steps) <= 2 * len(scenarios)   # one warning period per warning run
         for a, b in zip(batch, single):
-            _assert_same(a, b)
+            assert_same_run(a, b)

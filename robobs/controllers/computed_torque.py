@@ -16,7 +16,8 @@ import numpy as np
 
 from ..arm import Known, Trig
 from ..schema import JOINTS, Vector, setting
-from .interface import Kind, ReferenceSample, closed_form, gains, model_block, nominal
+from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
+                        model_setting, nominal, payload_body_setting)
 from .pd_gravity import _pd
 
 _NAN = (math.nan, math.nan)
@@ -28,19 +29,13 @@ class ComputedTorqueOracle:
     baseline; the only controller allowed ground truth)."""
 
     type: Literal["computed_torque_true_velocity"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) besides the payload (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
+    known: Optional[Known] = known_setting("the parameters of eq. (38) besides the payload")
     Kp: Vector = setting("1/s^2, position gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
     Kd: Vector = setting("1/s, velocity gains of the error dynamics", check="nonnegative",
                         length=JOINTS, per_joint=True)
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is set to the true payload",
-                               default="payload")
+    model: Optional[Path] = model_setting()
+    payload_body: str = payload_body_setting("is set to the true payload")
 
 
 class ComputedTorque:

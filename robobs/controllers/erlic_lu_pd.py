@@ -17,7 +17,8 @@ from ..arm import Known, Trig
 from ..model_controller import ModelObserver, definite
 from ..observer import Adaptation, AdaptiveObserver
 from ..schema import JOINTS, Vector, setting
-from .interface import Kind, ReferenceSample, closed_form, gains, model_block, nominal
+from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
+                        model_setting, nominal, payload_body_setting)
 from .pd_gravity import _pd
 
 _NAN = (math.nan, math.nan)
@@ -29,9 +30,7 @@ class ErlicLuPD:
     term (Erlic and Lu, IEEE T-RA 11(2), 1995: the paper's reference [1])."""
 
     type: Literal["erlic_lu_pd"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
+    known: Optional[Known] = known_setting()
     K: Vector = setting("1/s, observer gain of (64)", check="positive", length=JOINTS,
                        per_joint=True)
     Gamma: float = setting("kg s^2/m^2, adaptation gain of (65)", check="nonnegative")
@@ -44,12 +43,8 @@ class ErlicLuPD:
     theta_hat0: float = setting("kg, initial payload estimate")
     adaptation: Adaptation = setting("the adaptation law and its robust options",
                                     default=Adaptation())
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is the payload",
-                               default="payload")
+    model: Optional[Path] = model_setting()
+    payload_body: str = payload_body_setting()
 
 
 class ErlicLuPDController:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple, Optional, Protocol
 
 from ..arm import TwoLinkArm
+from ..schema import setting
 
 _NAN = (math.nan, math.nan)
 
@@ -77,6 +78,25 @@ class Kind:
     compare: Optional[Callable[[dict, int], dict]] = None
     lockstep: Optional[Callable[..., Any]] = None
     batchable: Callable[[Any, int], bool] = field(default=lambda spec, joints: False)
+
+
+def known_setting(what: str = "the parameters of eq. (38) the controller knows"):
+    """A controller block's ``known``: the closed form of (38) as its model (two links)."""
+    return setting(f"{what} (the two-link closed form); none: the controller's model is model",
+                   default=None)
+
+
+def model_setting(what: str = "n joints; its dynamics from MuJoCo"):
+    """A controller block's ``model``: the MJCF of the controller's own model."""
+    return setting("path, relative to the scenario file: the MJCF the controller believes the "
+                   f"arm is ({what}); wins over known; default when known is absent: "
+                   "plant.model as written", default=None)
+
+
+def payload_body_setting(role: str = "is the payload"):
+    """A controller block's ``payload_body``: the body of its model whose mass it adapts or
+    assumes."""
+    return setting(f"the body of model whose mass {role}", default="payload")
 
 
 def closed_form(spec) -> TwoLinkArm:

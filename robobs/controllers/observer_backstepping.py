@@ -22,7 +22,7 @@ from ..arm import SINGULAR_RCOND, Known, Trig, TwoLinkArm
 from ..backstepping import BacksteppingGains, BacksteppingLaw
 from ..observer import Adaptation, AdaptiveObserver
 from ..schema import JOINTS, Vector, setting
-from .interface import Kind, ReferenceSample
+from .interface import Kind, ReferenceSample, known_setting, model_setting, payload_body_setting
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -30,9 +30,7 @@ class Controller:
     """The discrete adaptive observer (64)-(65) with the backstepping law (21)."""
 
     type: Literal["observer_backstepping"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "controller.model", default=None)
+    known: Optional[Known] = known_setting()
     K: Vector = setting("1/s, observer gain, diagonal of K in (6) and (64)", check="positive",
                        length=JOINTS, per_joint=True)
     Gamma: float = setting("kg s^2/m^2, adaptation gain of (7) and (65); 0 freezes theta_hat; "
@@ -50,12 +48,8 @@ class Controller:
                                "are several", per_body=True)
     adaptation: Adaptation = setting("the adaptation law and its robust options",
                                     default=Adaptation())
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (M_hat, C_hat, G_hat of (40)-(42) from "
-                                   "MuJoCo); wins over known; default when known is absent: "
-                                   "plant.model as written", default=None)
-    payload_body: str = setting("the body of controller.model whose mass is theta_hat",
-                               default="payload")
+    model: Optional[Path] = model_setting("M_hat, C_hat, G_hat of (40)-(42) from MuJoCo")
+    payload_body: str = payload_body_setting("is theta_hat")
     unknown_bodies: Optional[tuple[str, ...]] = setting(
         "the bodies of controller.model whose masses are theta, one entry of theta_hat per "
         "body in this order (their true masses: the plant MJCF's, the payload's "

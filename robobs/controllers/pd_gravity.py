@@ -15,7 +15,8 @@ import numpy as np
 
 from ..arm import Known, Trig
 from ..schema import JOINTS, Vector, setting
-from .interface import Kind, ReferenceSample, closed_form, gains, model_block, nominal
+from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
+                        model_setting, nominal, payload_body_setting)
 
 _NAN = (math.nan, math.nan)
 
@@ -26,9 +27,7 @@ class PDGravity:
     positions, plus gravity compensation with a nominal payload."""
 
     type: Literal["pd_gravity"] = setting("controller kind")
-    known: Optional[Known] = setting("the parameters of eq. (38) the controller knows (the "
-                                    "two-link closed form); none: the controller's model is "
-                                    "model", default=None)
+    known: Optional[Known] = known_setting()
     Kp: Vector = setting("Nm/rad, proportional gains", check="nonnegative", length=JOINTS,
                         per_joint=True)
     Kd: Vector = setting("Nm s/rad, derivative gains", check="nonnegative", length=JOINTS,
@@ -37,12 +36,8 @@ class PDGravity:
                                     "difference (y(i) - y(i-1)) / Delta", check="positive")
     gravity_payload: Optional[float] = setting("kg, the payload assumed in the gravity term G(q); "
                                               "none: no gravity compensation", default=None)
-    model: Optional[Path] = setting("path, relative to the scenario file: the MJCF the controller "
-                                   "believes the arm is (n joints; its dynamics from MuJoCo); "
-                                   "wins over known; default when known is absent: plant.model "
-                                   "as written", default=None)
-    payload_body: str = setting("the body of model whose mass is the payload",
-                               default="payload")
+    model: Optional[Path] = model_setting()
+    payload_body: str = payload_body_setting()
 
 
 class PDGravityController:
