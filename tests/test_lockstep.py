@@ -164,3 +164,26 @@ def test_one_mujoco_batch_steps_a_batch_and_equals_the_runs_one_by_one(monkeypat
         assert 2 <= len(steps) <= 2 * len(scenarios)   # one warning period per warning run
         for a, b in zip(batch, single):
             _assert_same(a, b)
+
+
+def test_identical_plants_share_a_model_until_an_event_changes_one(monkeypatch):
+    """Plants whose models are byte-identical share one model in the ``Batch`` (the first
+    of them); a payload event gives its run its own model and never reaches the runs that
+    shared it, whichever of them came first: each run equals the run alone."""
+    from mujoco import batch as mjbatch
+
+    distinct = []
+    original = mjbatch.Batch.set_models
+    monkeypatch.setattr(mjbatch.Batch, "set_models", lambda self, models: distinct.append(
+        len({id(m) for m in models})) or original(self, models))
+    fixed = {"physics_substeps": 2, "duration": 7.0}
+    step = robobs.load_scenario(SCENARIOS / "payload_step.yaml",
+                                {**fixed, "events": [{"time": 6.0, "payload_mass": 3.0}]})
+    paper = robobs.load_scenario(PAPER, fixed)
+    single = [robobs.run(s) for s in (step, paper)]
+    for order in ((0, 1), (1, 0)):
+        distinct.clear()
+        batch = lockstep.run_batch([(step, paper)[k] for k in order])
+        assert distinct == [1, 2]             # shared, then apart from the event on
+        for k, result in zip(order, batch):
+            _assert_same(result, single[k])
