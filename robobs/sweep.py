@@ -496,11 +496,12 @@ BATCH = 128
 
 
 def _batches(jobs: list[Job], workers: int) -> list[list[Job]]:
-    """Jobs in batches of up to ``BATCH``, at least two per worker so the workers finish
-    together; single jobs where batches would be too small for lockstep to pay."""
+    """Jobs in batches of up to ``BATCH``, one per worker where they fit (the loop's cost per
+    step is shared by a batch's runs, so fewer, larger batches cost less: docs/performance.md);
+    single jobs where batches would be too small for lockstep to pay."""
     from .lockstep import MIN_BATCH
 
-    size = min(BATCH, math.ceil(len(jobs) / (2 * max(workers, 1))))
+    size = min(BATCH, math.ceil(len(jobs) / max(workers, 1)))
     size = size if size >= MIN_BATCH else 1
     return [jobs[k:k + size] for k in range(0, len(jobs), size)]
 

@@ -170,14 +170,14 @@ def test_a_worker_that_dies_hard_does_not_hang_the_sweep(monkeypatch, runs):
     monkeypatch.setattr(sw, "_scenario", _crashing_scenario)   # inherited by the forked workers
     jobs = [sw.Job(k, str(PAPER), {"duration": 0.2}, {"seed": k}) for k in range(runs)]
     if runs == 64:
-        assert [len(b) for b in sw._batches(jobs, 2)] == [16, 16, 16, 16]
+        assert [len(b) for b in sw._batches(jobs, 2)] == [32, 32]      # one per worker
     rows = []
     sw.run_jobs(jobs, 2, rows.append)
     assert sorted(r["run"] for r in rows) == list(range(runs))
     died = [r for r in rows if r["outcome"] == "error" and "worker process died" in r["reason"]]
     assert died and all(r["outcome"] in ("completed", "error") for r in rows)
     if runs == 64:
-        assert {r["run"] for r in died} >= set(range(16))         # the dead worker's batch
+        assert {r["run"] for r in died} >= set(range(32))         # the dead worker's batch
 
 
 _REAL_SCENARIO = sw._scenario
