@@ -555,7 +555,8 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
     ``outputs.partial_path(out)`` as they finish (locked: a second sweep given the same
     output is refused); at the end they are sorted by run and written onto ``out`` in one
     step. On an exception (``KeyboardInterrupt`` included) the rows finished so far are left
-    sorted in the partial file and ``out`` is untouched."""
+    sorted in the partial file and ``out`` is untouched; an error before any row leaves no
+    partial file."""
     workers = workers or os.cpu_count() or 1
     out, recordings = Path(out), None if recordings is None else Path(recordings)
     runs = sweep.runs()
@@ -584,7 +585,10 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
                 ray_executor.run_jobs(jobs, workers, on_row, address)
             else:
                 run_jobs(jobs, workers, on_row)
-    except BaseException:
+    except BaseException as exc:
+        if not rows and not isinstance(exc, KeyboardInterrupt):
+            part.discard()         # e.g. a Ray cluster out of reach: nothing ran, nothing left
+            raise
         rows.sort(key=lambda r: r["run"])
         if progress:               # an interrupt between a row's append and its progress
             progress.done = len(rows)  # update: the count said is the count the file holds

@@ -194,3 +194,21 @@ def test_without_ray_installed_the_executor_says_how_to_get_it(tmp_path):
     assert p.stderr.strip().splitlines()[-1] == (
         "robobs: error: --executor ray needs Ray: pip install 'robobs[ray]'")
     assert list(tmp_path.iterdir()) == [tmp_path / "sweep.yaml"]        # nothing written
+
+
+def test_a_cluster_reached_without_its_token_is_one_line_and_leaves_nothing(tmp_path, cluster):
+    """Ray 2.5x clusters authenticate by token: a sweep whose machine lacks the cluster's token
+    stops before any run, in one line naming the address, exit 2, with no partial CSV."""
+    sweep = _sweep(tmp_path, runs=2)
+    wrong = tmp_path / "not_the_token"
+    wrong.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(wrong)}
+    p = subprocess.run([sys.executable, "-m", "robobs", "sweep", str(sweep), "-o", "out.csv",
+                        "--executor", "ray", "--address", cluster], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2, p.stderr
+    header, *ray_log, error = p.stderr.splitlines()     # (Ray's C++ client logs its own line)
+    assert header.startswith("sweep: 2 runs") and all(line.startswith("[") for line in ray_log)
+    assert error.startswith(f"robobs: error: --executor ray: cannot start or reach Ray at "
+                            f"{cluster} (") and "token" in error
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["not_the_token", "sweep.yaml"]
