@@ -1,13 +1,11 @@
 """The MuJoCo-model controller over a batch in the one loop: every run equals the run alone."""
 
-import numpy as np
 import pytest
 
 import robobs
 from robobs import lockstep, model_controller
 
-from conftest import ROOT
-from test_lockstep import _assert_same
+from conftest import ROOT, assert_same_run
 
 SCENARIOS = ROOT / "scenarios"
 
@@ -49,4 +47,4 @@ def test_the_model_controller_batch_equals_the_runs_one_by_one(substeps):
     single = [robobs.run(s) for s in scenarios]
     assert [r.outcome.value for r in single].count("diverged") == 1
     for a, b in zip(batch, single):
-        _assert_same(a, b)
+        assert_same_run(a, b)

@@ -124,7 +124,7 @@ def test_ray_gives_the_rows_of_the_local_pool(tmp_path, cluster):
     rows = _rows(tmp_path / "ray.csv")
     assert len(rows) == 8 and rows == _rows(tmp_path / "local.csv")
     assert [r["outcome"] for r in rows] == ["completed"] * 8
-    assert on_ray.stdout.startswith(f"ray.csv: 8 rows (8 completed)")
+    assert on_ray.stdout.startswith("ray.csv: 8 rows (8 completed)")
 
 
 def test_a_dying_ray_worker_makes_error_rows_of_its_runs_only_and_is_not_retried(tmp_path,
