@@ -39,8 +39,8 @@ def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:
     e = qdot - v_hat
     arm = known_arm
     if isinstance(arm, NominalModel):                         # x1_tilde^T M(q) x1_tilde
-        quad = np.array([e[i] @ arm.dynamics(q[i], np.zeros(n)).inertia([m2[i]]) @ e[i]
-                         for i in range(len(q))]).reshape(len(q))
+        M = arm.inertias(q, m2[:, None])                      # (steps, n, n)
+        quad = np.array([e[i] @ M[i] @ e[i] for i in range(len(q))]).reshape(len(q))
     else:
         c2 = np.cos(q[:, 1])
         m22 = m2 * arm.l2 ** 2

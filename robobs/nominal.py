@@ -33,6 +33,7 @@ once for a batch of runs): it never shares the plant's, so nothing done to the p
 from __future__ import annotations
 
 import copy
+import functools
 import os
 from typing import NamedTuple, Sequence
 
@@ -284,6 +285,19 @@ class NominalModel:
         T[:, 1:] -= T[:, :1]                        # per kg: point k is body k 1 kg heavier
         return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
 
+    def inertias(self, q, theta) -> np.ndarray:
+        """M(q_i) at theta_i for any number r of states, ``runs`` of them per ``Batch``
+        evaluation: q (r, n), theta (r, p); (r, n, n). Each matrix has the bits of
+        ``dynamics(q_i, 0).inertia(theta_i)`` (the simulations are independent, ``at`` is
+        element-wise); for a trajectory, e.g. V of (30), at one evaluation per ``runs`` steps."""
+        q, theta = np.asarray(q, dtype=float), np.asarray(theta, dtype=float)
+        out = np.empty((len(q), self.n, self.n))
+        for a in range(0, len(q), self.runs):
+            part = q[a:a + self.runs]
+            out[a:a + len(part)] = self.dynamics(part, np.zeros_like(part)).inertia(
+                theta[a:a + len(part)])
+        return out
+
     def christoffel(self, q, v, w, theta) -> np.ndarray:
         """C(q, v) w for the Christoffel factorisation (Property 3's C, with C(q, v) v the
         vector of (38)), by polarisation of the quadratic form h(v) = C(q, v) v:
@@ -298,6 +312,23 @@ class NominalModel:
             down = self.dynamics(q, v - cols[:, j]).bias_force(theta)
             out[:, j] = (up - down) / 4.0
         return out.reshape(w.shape)
+
+
+#: states a ``shared`` model evaluates at once (``inertias``): (p + 1) x 64 small simulations
+SHARED_RUNS = 64
+
+
+def shared(mjcf: str | os.PathLike, unknown_bodies: Sequence[str]) -> NominalModel:
+    """A ``NominalModel`` of ``mjcf`` for reading (``inertias``, ``dynamics``) shared within
+    the process, compiled again if the file changes: for the analysis, never a controller
+    (each controller holds its own)."""
+    st = os.stat(mjcf)
+    return _shared(str(mjcf), st.st_mtime_ns, st.st_size, tuple(unknown_bodies))
+
+
+@functools.lru_cache(maxsize=8)
+def _shared(path: str, mtime_ns: int, size: int, bodies: tuple) -> NominalModel:
+    return NominalModel(path, bodies, runs=SHARED_RUNS)
 
 
 def _body_id(model: mujoco.MjModel, name: str, where: str) -> int:

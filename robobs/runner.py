@@ -31,13 +31,12 @@ import mujoco
 import numpy as np
 import rerun
 
-from . import __version__, reference
+from . import __version__, nominal, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, TwoLinkArm
 from .controllers import built_in, is_oracle, make_controller
 from .controllers.drive import OneByOne
 from .controllers.plugin import ControllerFailure, from_object
-from .nominal import NominalModel
 from .plant import ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario
@@ -416,7 +415,7 @@ class Table:
         self._spec = spec = scenario.controller
         model = getattr(spec, "model", None)       # the controller's MuJoCo model, or eq. (38)
         self._arm = None if not isinstance(spec, Controller) else \
-            NominalModel(model, (spec.payload_body,)) if model is not None else \
+            nominal.shared(model, (spec.payload_body,)) if model is not None else \
             TwoLinkArm(**dataclasses.asdict(spec.known))         # V of (30) needs it
         self.done = 0
 
