@@ -230,7 +230,9 @@ def cmd_run(args) -> int:
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)
         print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad')}")
-        if s["observer/theta_hat"].shape[1] == 1:
+        if not np.isfinite(s["observer/theta_hat"][-1]).any():
+            pass                             # no payload estimate (a plug-in, a PD law)
+        elif s["observer/theta_hat"].shape[1] == 1:
             print(f"  final theta_hat: {s['observer/theta_hat'][-1, 0]:.6f} kg "
                   f"(true payload {s['truth/payload_mass'][-1, 0]:g} kg)")
         else:                                # one per unknown body

@@ -204,10 +204,11 @@ class Parser:
         if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
             kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
             kind = raw.get("type") if isinstance(raw, dict) else None
-            if kind not in kinds and meta.get("other_types") and isinstance(kind, str) \
+            known = isinstance(kind, str) and kind in kinds       # (a list is no kind)
+            if not known and meta.get("other_types") and isinstance(kind, str) \
                     and kind.strip():
                 return meta["other_types"](self, raw, name)
-            if kind not in kinds:
+            if not known:
                 other = ", a user's 'package.module:ClassName' or an entry point" \
                     if meta.get("other_types") else ""
                 self.fail(f"{name}.type", f"must be one of {', '.join(kinds)}{other}, got "

@@ -154,6 +154,7 @@ def test_the_cli_runs_the_example_in_a_fresh_interpreter(tmp_path):
                         "--set", "duration=1", "-o", str(out)], capture_output=True, text=True,
                        env=env, cwd=tmp_path)
     assert p.returncode == 0, p.stderr
+    assert "RMS tracking error" in p.stdout and "theta_hat" not in p.stdout   # it has none
     data = robobs.read_recording(out)
     assert data["controller/qdot_hat"].shape == (101, 2)
 
@@ -187,6 +188,10 @@ BROKEN_AT_LOAD = {
     "constructor raises": ({"type": "plugin_examples:RaisesInInit"},
                            "controller.type plugin_examples:RaisesInInit: RaisesInInit(params, "
                            "dt) raised RuntimeError: no gains given"),
+    "type a list": ({"type": ["plugin_examples:DictPD"]},
+                    "controller.type: must be one of observer_backstepping, pd_gravity, "),
+    "type a mapping": ({"type": {"plugin_examples": None}},      # YAML's reading of 'pkg:'
+                       "controller.type: must be one of observer_backstepping, pd_gravity, "),
     "settings typo": ({"type": "pd_observer:PDHighGainObserver", "Kp": 1, "Kd": 1,
                        "epsilon": 0.02, "gravity_paylod": 0.7},
                       "controller.gravity_paylod: unknown field; allowed: Kp, Kd, epsilon, "
@@ -210,11 +215,15 @@ def test_a_plugin_broken_at_load_is_one_line_and_exit_2(case, example, tmp_path,
     assert not out.exists() and not Path(str(out) + ".partial").exists()
 
 
+#: where RaisesInStep raises: the message names the plug-in's own file and line
+_RAISE_LINE = next(k for k, line in enumerate(
+    (TESTS / "plugin_examples.py").read_text().splitlines(), 1) if "lost the bus" in line)
+
 BROKEN_AT_RUN = {
     "wrong count": ("WrongCount", "controller.type plugin_examples:WrongCount: WrongCount.step "
                                   "returned 3 torques, the arm has 2 joints", 0.0),
-    "raises": ("RaisesInStep", "RaisesInStep.step raised ValueError: lost the bus at t = 0.5 s",
-               0.5),
+    "raises": ("RaisesInStep", "RaisesInStep.step raised ValueError: lost the bus at t = 0.5 s "
+                               f"(at {TESTS / 'plugin_examples.py'}:{_RAISE_LINE})", 0.5),
     "not numbers": ("NotNumbers", "NotNumbers.step must return 2 torques (numbers), got zero",
                     0.0),
     "signals change": ("GrowingSignals", "GrowingSignals.signals() changed its names or sizes: "

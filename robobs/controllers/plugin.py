@@ -30,11 +30,13 @@ import importlib
 import importlib.metadata
 import inspect
 import math
+import os
 import re
+import traceback
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
-from ..schema import ScenarioError, excerpt
+from ..schema import EXCERPT, ScenarioError, excerpt
 from .interface import Context, Kind
 
 #: the entry-point group of user controllers (name -> class)
@@ -86,8 +88,7 @@ def load_class(type_name: str, where: str = "controller.type") -> type:
             obj = importlib.import_module(module)
         except Exception as exc:           # ModuleNotFoundError, or the module itself fails
             raise PluginError(f"{where}: cannot import the module {excerpt(module, quoted=True)} "
-                              f"of {excerpt(type_name, quoted=True)} ({type(exc).__name__}: "
-                              f"{excerpt(exc)})") from None
+                              f"of {excerpt(type_name, quoted=True)} ({raised(exc)})") from None
         for part in qualname.split("."):
             if not part or not hasattr(obj, part):
                 raise PluginError(f"{where}: the module {module} has no "
@@ -104,7 +105,7 @@ def load_class(type_name: str, where: str = "controller.type") -> type:
             obj = point.load()
         except Exception as exc:
             raise PluginError(f"{where}: the entry point {type_name} = {point.value} cannot be "
-                              f"loaded ({type(exc).__name__}: {excerpt(exc)})") from None
+                              f"loaded ({raised(exc)})") from None
     if not isinstance(obj, type):
         raise PluginError(f"{where}: {excerpt(type_name, quoted=True)} must name a class, got "
                           f"{type(obj).__name__}")
@@ -156,8 +157,23 @@ def build(spec: Plugin, dt: float) -> "PluginController":
     except Exception as exc:
         raise PluginError(f"{spec.label + ': ' if spec.label else ''}{spec.where}: "
                           f"{cls.__qualname__}(params, dt) raised "
-                          f"{type(exc).__name__}: {excerpt(exc)}") from None
+                          f"{raised(exc)}") from None
     return PluginController(obj, spec)
+
+
+#: frames of no interest to a plug-in's author: this package's and the import machinery's
+_OURS = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
+_IMPORTLIB = os.path.dirname(importlib.__file__) + os.sep
+
+
+def raised(exc: BaseException) -> str:
+    """What a plug-in's exception says in one line: its type, its message (up to 240
+    characters) and where it was raised (the innermost frame outside robobs and Python's
+    import machinery: usually the plug-in's own file and line)."""
+    frames = [f for f in traceback.extract_tb(exc.__traceback__)
+              if not f.filename.startswith(("<", _OURS, _IMPORTLIB))]   # robobs's, Python's
+    at = f" (at {frames[-1].filename}:{frames[-1].lineno})" if frames else ""
+    return f"{type(exc).__name__}: {excerpt(exc, 4 * EXCERPT)}{at}"
 
 
 def _numbers(value) -> tuple[float, ...]:
@@ -189,7 +205,7 @@ class PluginController:
                 first = self._extra()
             except Exception as exc:
                 raise PluginError(f"{self.where}: {self._name}.signals() before the first "
-                                  f"step: {type(exc).__name__}: {excerpt(exc)}") from None
+                                  f"step: {raised(exc)}") from None
             self.layout = tuple((path, len(v)) for path, v in first.items())
         nan = (math.nan,) * (self.n or 0)
         self._standard = {"observer/qdot_hat": nan, "observer/theta_hat": (math.nan,),
@@ -212,7 +228,7 @@ class PluginController:
             tau = self.obj.step(t, y, ref)
         except Exception as exc:
             raise ControllerFailure(f"{self.where}: {self._name}.step raised "
-                                    f"{type(exc).__name__}: {excerpt(exc)}") from None
+                                    f"{raised(exc)}") from None
         try:
             tau = _numbers(tau)
         except (TypeError, ValueError):
@@ -220,7 +236,8 @@ class PluginController:
                                     f"torques (numbers), got {excerpt(tau)}") from None
         if len(tau) != len(y):
             raise ControllerFailure(f"{self.where}: {self._name}.step returned {len(tau)} "
-                                    f"torques, the arm has {len(y)} joints")
+                                    f"torque{'' if len(tau) == 1 else 's'}, the arm has "
+                                    f"{len(y)} joints")
         return tau
 
     def signals(self) -> dict[str, tuple[float, ...]]:
@@ -230,7 +247,7 @@ class PluginController:
             extra = self._extra()
         except Exception as exc:
             raise ControllerFailure(f"{self.where}: {self._name}.signals() raised "
-                                    f"{type(exc).__name__}: {excerpt(exc)}") from None
+                                    f"{raised(exc)}") from None
         if tuple((p, len(v)) for p, v in extra.items()) != self.layout:
             raise ControllerFailure(f"{self.where}: {self._name}.signals() changed its names "
                                     f"or sizes: {_shape(self.layout)} before the first step, "
