@@ -16,11 +16,9 @@ import numpy as np
 
 from ..arm import Known, Trig
 from ..schema import JOINTS, Vector, setting
-from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
-                        model_setting, nominal, payload_body_setting)
+from .interface import (NAN_PAIR, Kind, ReferenceSample, closed_form, gains, known_setting,
+                        model_block, model_setting, nominal, payload_body_setting)
 from .pd_gravity import _pd
-
-_NAN = (math.nan, math.nan)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -48,7 +46,7 @@ class ComputedTorque:
         self.arm = closed_form(spec)
         self.Kp, self.Kd = tuple(spec.Kp), tuple(spec.Kd)
         self._qdot, self._m2 = (0.0, 0.0), math.nan
-        self.z1 = _NAN
+        self.z1 = NAN_PAIR
 
     def observe_truth(self, qdot, payload_mass: float) -> None:
         """Ground truth, for this oracle only: the true velocity (rad/s) and payload (kg)."""
@@ -66,7 +64,7 @@ class ComputedTorque:
 
     def signals(self):
         return {"observer/qdot_hat": self._qdot, "observer/theta_hat": (self._m2,),
-                "control/z1": self.z1, "control/z2": _NAN}
+                "control/z1": self.z1, "control/z2": NAN_PAIR}
 
     def inertia_definite(self) -> bool:
         return True

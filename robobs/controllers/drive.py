@@ -31,7 +31,8 @@ class InLockstep:
     def __init__(self, controller, trajectories, steps):
         self.controller = c = controller
         runs = len(trajectories)
-        self._ref = ref = np.zeros((3, 2, max(steps), runs))   # q_d, qdot_d, qddot_d; joint; step; run
+        # q_d, qdot_d, qddot_d; joint; step; run
+        self._ref = ref = np.zeros((3, 2, max(steps), runs))
         for k, t in enumerate(trajectories):
             ref[:, :, :steps[k], k] = np.stack(t).transpose(0, 2, 1)
         self.singular: dict = {}

@@ -17,11 +17,9 @@ from ..arm import Known, Trig
 from ..model_controller import ModelObserver, definite
 from ..observer import Adaptation, AdaptiveObserver
 from ..schema import JOINTS, Vector, setting
-from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
-                        model_setting, nominal, payload_body_setting)
+from .interface import (NAN_PAIR, Kind, ReferenceSample, closed_form, gains, known_setting,
+                        model_block, model_setting, nominal, payload_body_setting)
 from .pd_gravity import _pd
-
-_NAN = (math.nan, math.nan)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,7 +55,7 @@ class ErlicLuPDController:
         self.Kp, self.Kd = tuple(spec.Kp), tuple(spec.Kd)
         self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt, spec.qdot_hat0,
                                          spec.theta_hat0, spec.adaptation)
-        self.z1 = _NAN
+        self.z1 = NAN_PAIR
         self._trig = None
 
     def step(self, t: float, y, ref: ReferenceSample):
@@ -74,7 +72,7 @@ class ErlicLuPDController:
     def signals(self):
         obs = self.observer
         return {"observer/qdot_hat": obs.qdot_hat, "observer/theta_hat": (obs.theta_hat,),
-                "control/z1": self.z1, "control/z2": _NAN}
+                "control/z1": self.z1, "control/z2": NAN_PAIR}
 
     def inertia_definite(self) -> bool:
         m11, m12, m22 = self.arm.mass_matrix(self._trig, self.observer.theta_hat)

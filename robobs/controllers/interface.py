@@ -19,7 +19,8 @@ from typing import Any, Callable, NamedTuple, Optional, Protocol
 from ..arm import TwoLinkArm
 from ..schema import setting
 
-_NAN = (math.nan, math.nan)
+#: a two-joint signal a closed-form baseline does not have (z1, z2 of a PD law), per joint
+NAN_PAIR = (math.nan, math.nan)
 
 
 class ReferenceSample(NamedTuple):

@@ -15,10 +15,8 @@ import numpy as np
 
 from ..arm import Known, Trig
 from ..schema import JOINTS, Vector, setting
-from .interface import (Kind, ReferenceSample, closed_form, gains, known_setting, model_block,
-                        model_setting, nominal, payload_body_setting)
-
-_NAN = (math.nan, math.nan)
+from .interface import (NAN_PAIR, Kind, ReferenceSample, closed_form, gains, known_setting,
+                        model_block, model_setting, nominal, payload_body_setting)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,7 +50,7 @@ class PDGravityController:
         self.payload = spec.gravity_payload
         self.v = (0.0, 0.0)
         self._y = None
-        self.z1 = _NAN
+        self.z1 = NAN_PAIR
 
     def step(self, t: float, y, ref: ReferenceSample):
         if self._y is not None:
@@ -68,7 +66,7 @@ class PDGravityController:
     def signals(self):
         m = self.payload if self.payload is not None else math.nan
         return {"observer/qdot_hat": self.v, "observer/theta_hat": (m,), "control/z1": self.z1,
-                "control/z2": _NAN}
+                "control/z2": NAN_PAIR}
 
     def inertia_definite(self) -> bool:
         return True
