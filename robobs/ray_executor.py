@@ -24,6 +24,7 @@ Ray is an optional dependency: ``pip install 'robobs[ray]'``.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from typing import Callable
 
@@ -44,10 +45,13 @@ def require():
     return ray
 
 
-def run_jobs(jobs: list, workers: int, on_row: Callable[[dict], None],
-             address: str | None = None) -> None:
-    """Run ``jobs`` as Ray tasks, ``workers`` batches wide, calling ``on_row`` for every row
-    as each batch finishes."""
+@contextlib.contextmanager
+def session(workers: int, address: str | None = None):
+    """Ray for one sweep, entered before anything is written: joins the cluster at
+    ``address``, or starts a local Ray with ``workers`` CPUs (stopped on exit, ending the
+    sweep's job and its tasks and workers with it); a process that has already called
+    ``ray.init`` keeps its Ray as it is. Yields whether this sweep started Ray.
+    ``RecordingError`` (one line) if Ray cannot be reached or started."""
     ray = require()
     started = not ray.is_initialized()
     if started:
@@ -60,28 +64,37 @@ def run_jobs(jobs: list, workers: int, on_row: Callable[[dict], None],
             raise RecordingError(f"--executor ray: cannot start or reach Ray"
                                  f"{f' at {address}' if address else ''} ({exc})") from None
     try:
-        task = ray.remote(max_retries=0, num_cpus=1)(TASK)
-        batches = sw._batches(jobs, workers)
-        pending = {task.remote(batch): batch for batch in batches}
-        try:
-            while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
-                for ref in done:
-                    batch = pending.pop(ref)
-                    try:
-                        rows = ray.get(ref)
-                    except ray.exceptions.WorkerCrashedError:
-                        rows = sw._failed(batch, "a worker process died during the run")
-                    except ray.exceptions.RayError as exc:
-                        rows = sw._failed(batch, f"{type(exc).__name__}: "
-                                                 f"{str(exc).splitlines()[0][:200]}")
-                    for row in rows:
-                        on_row(row)
-        except BaseException:
-            if not started:              # the caller's own Ray: end just this sweep's tasks
-                for ref in pending:
-                    ray.cancel(ref)
-            raise
+        yield started
     finally:
-        if started:                      # ends the sweep's job, and its tasks and workers with it
+        if started:
             ray.shutdown()
+
+
+def run_jobs(jobs: list, workers: int, on_row: Callable[[dict], None],
+             started: bool = True) -> None:
+    """Run ``jobs`` as Ray tasks, ``workers`` batches wide, calling ``on_row`` for every row
+    as each batch finishes; within a ``session`` (``started``: whether it started Ray)."""
+    import ray
+
+    task = ray.remote(max_retries=0, num_cpus=1)(TASK)
+    batches = sw._batches(jobs, workers)
+    pending = {task.remote(batch): batch for batch in batches}
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                batch = pending.pop(ref)
+                try:
+                    rows = ray.get(ref)
+                except ray.exceptions.WorkerCrashedError:
+                    rows = sw._failed(batch, "a worker process died during the run")
+                except ray.exceptions.RayError as exc:
+                    rows = sw._failed(batch, f"{type(exc).__name__}: "
+                                             f"{str(exc).splitlines()[0][:200]}")
+                for row in rows:
+                    on_row(row)
+    except BaseException:
+        if not started:                  # the caller's own Ray: end just this sweep's tasks
+            for ref in pending:          # (a Ray the sweep started ends with its session)
+                ray.cancel(ref)
+        raise

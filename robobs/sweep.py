@@ -555,8 +555,8 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
     ``outputs.partial_path(out)`` as they finish (locked: a second sweep given the same
     output is refused); at the end they are sorted by run and written onto ``out`` in one
     step. On an exception (``KeyboardInterrupt`` included) the rows finished so far are left
-    sorted in the partial file and ``out`` is untouched; an error before any row leaves no
-    partial file."""
+    sorted in the partial file and ``out`` is untouched. Ray is reached before anything is
+    written: a cluster out of reach leaves no file."""
     workers = workers or os.cpu_count() or 1
     out, recordings = Path(out), None if recordings is None else Path(recordings)
     runs = sweep.runs()
@@ -567,37 +567,38 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
             for k, values in enumerate(runs)]
     cols = columns(list(sweep.axes), len(_build(sweep.base, sweep.overrides).plant.q0))
     rows: list[dict] = []
-    part = PartialFile(out, "the sweep's CSV", mkdir=True)   # locked: one writer of out
-    try:
-        with open(part.path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
-            writer.writeheader()
-
-            def on_row(row: dict) -> None:
-                rows.append(row)
-                writer.writerow(row)
-                f.flush()
-                if progress:
-                    progress.update(len(rows), row)
-
-            if executor == "ray":
-                from . import ray_executor
-                ray_executor.run_jobs(jobs, workers, on_row, address)
-            else:
-                run_jobs(jobs, workers, on_row)
-    except BaseException as exc:
-        if not rows and not isinstance(exc, KeyboardInterrupt):
-            part.discard()         # e.g. a Ray cluster out of reach: nothing ran, nothing left
-            raise
-        rows.sort(key=lambda r: r["run"])
-        if progress:               # an interrupt between a row's append and its progress
-            progress.done = len(rows)  # update: the count said is the count the file holds
+    session = contextlib.nullcontext()
+    if executor == "ray":
+        from . import ray_executor
+        session = ray_executor.session(workers, address)
+    with session as started:           # Ray joined or started before anything is written
+        part = PartialFile(out, "the sweep's CSV", mkdir=True)   # locked: one writer of out
         try:
-            _write_sorted(part.path, cols, rows)
-        except OSError:            # the unsorted rows stay: the first error is the one to see
-            pass
-        part.release()
-        raise
+            with open(part.path, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+                writer.writeheader()
+
+                def on_row(row: dict) -> None:
+                    rows.append(row)
+                    writer.writerow(row)
+                    f.flush()
+                    if progress:
+                        progress.update(len(rows), row)
+
+                if executor == "ray":
+                    ray_executor.run_jobs(jobs, workers, on_row, started)
+                else:
+                    run_jobs(jobs, workers, on_row)
+        except BaseException:
+            rows.sort(key=lambda r: r["run"])
+            if progress:               # an interrupt between a row's append and its progress
+                progress.done = len(rows)  # update: the count said is the count the file holds
+            try:
+                _write_sorted(part.path, cols, rows)
+            except OSError:            # the unsorted rows stay: the first error is the one to see
+                pass
+            part.release()
+            raise
     rows.sort(key=lambda r: r["run"])
     _write_sorted(out, cols, rows)
     part.discard()
