@@ -33,9 +33,10 @@ import rerun
 
 from . import __version__, nominal, reference
 from .analysis import lyapunov
-from .arm import SingularMatrixError, TwoLinkArm
+from .arm import SingularMatrixError
 from .controllers import built_in, is_oracle, make_controller
 from .controllers.drive import OneByOne
+from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
 from .plant import ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
@@ -399,7 +400,6 @@ class Table:
         n, joints = scenario.steps, len(scenario.plant.q0)
         #: per unknown body, its true mass (None: the payload, ``truth/payload_mass``)
         self._truth_theta = truth_theta(scenario)
-        self.estimates = len(self._truth_theta)     # theta_hat's width
         widths = [len(self._truth_theta) if path in PER_BODY else width or joints
                   for path, width in SIGNALS] + [width for _, width in layout]
         edges = np.cumsum([0] + widths)
@@ -416,7 +416,7 @@ class Table:
         model = getattr(spec, "model", None)       # the controller's MuJoCo model, or eq. (38)
         self._arm = None if not isinstance(spec, Controller) else \
             nominal.shared(model, (spec.payload_body,)) if model is not None else \
-            TwoLinkArm(**dataclasses.asdict(spec.known))         # V of (30) needs it
+            closed_form(spec)                                     # V of (30) needs it
         self.done = 0
 
     def fill(self, rows, upto: int, first: int = 0) -> None:

@@ -431,13 +431,11 @@ def _check_whole(s: Scenario, parser: Parser) -> None:
     elif s.physics_substeps > MAX_SUBSTEPS:
         parser.fail("physics_substeps", f"must be at most {MAX_SUBSTEPS}, "
                                         f"got {excerpt(s.physics_substeps)}")
-    if s.sensor.delay_steps >= s.steps:
-        parser.fail("sensor.delay_steps", f"must be less than the run's {s.steps} steps, "
-                                          f"got {excerpt(s.sensor.delay_steps)}")
-    if s.plant.actuation_delay_steps >= s.steps:
-        parser.fail("plant.actuation_delay_steps", f"must be less than the run's {s.steps} "
-                                                   f"steps, got "
-                                                   f"{excerpt(s.plant.actuation_delay_steps)}")
+    for name, delay in (("sensor.delay_steps", s.sensor.delay_steps),
+                        ("plant.actuation_delay_steps", s.plant.actuation_delay_steps)):
+        if delay >= s.steps:
+            parser.fail(name, f"must be less than the run's {s.steps} steps, "
+                              f"got {excerpt(delay)}")
     if s.seed > MAX_SEED:
         parser.fail("seed", f"must be at most 2**63 - 1, got {excerpt(s.seed)}")
     s.sensor.check(parser)

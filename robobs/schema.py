@@ -130,7 +130,6 @@ def read_yaml_mapping(path: Path, what: str) -> dict:
         raw = parse_yaml(text)
     except (yaml.YAMLError, ValueError, RecursionError) as exc:   # an int of > 4300 digits,
         raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None   # nested too deep
-        raise ScenarioError(f"{label}: {yaml_problem(exc)}") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{label}: {what}, got {describe(raw)}")
     return raw

@@ -286,3 +286,18 @@ def test_a_sweep_axis_may_be_a_field_of_the_plugins_own_settings(example, tmp_pa
     with pytest.raises(robobs.ScenarioError, match=r"axes\.controller\.epsilon: no such "
                                                    r"scenario field"):
         sw.load_sweep(sweep(PAPER, [0.02], "paper.yaml"))
+
+
+def test_a_plugin_block_made_by_hand_without_context_is_refused_in_one_line(monkeypatch):
+    """A ``Plugin`` put into a scenario by hand has no ``Context`` (n, joint names): the run
+    says how to give one instead of failing on the torques' width later."""
+    import dataclasses
+
+    from robobs.controllers.plugin import Plugin, PluginError
+
+    monkeypatch.syspath_prepend(str(TESTS))
+    s = robobs.load_scenario(PAPER, {"duration": 0.1})
+    bare = dataclasses.replace(s, controller=Plugin("plugin_examples:DictPD", {"kp": 1, "kd": 1}))
+    with pytest.raises(PluginError, match=r"^controller.type plugin_examples:DictPD: no "
+                                          r"Context \(the joints it drives\): give the block"):
+        robobs.run(bare)

@@ -22,7 +22,8 @@ from ..arm import SINGULAR_RCOND, Known, Trig, TwoLinkArm
 from ..backstepping import BacksteppingGains, BacksteppingLaw
 from ..observer import Adaptation, AdaptiveObserver
 from ..schema import JOINTS, Vector, setting
-from .interface import Kind, ReferenceSample, known_setting, model_setting, payload_body_setting
+from .interface import (Kind, ReferenceSample, closed_form, known_setting, model_setting,
+                        payload_body_setting)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,8 +69,7 @@ class ObserverBackstepping:
     _trig = staticmethod(Trig.of)       # sines and cosines of y, once per step
 
     def __init__(self, spec: Controller, dt: float):
-        k = spec.known
-        self.arm = TwoLinkArm(m1=k.m1, l1=k.l1, l2=k.l2, g=k.g)
+        self.arm = closed_form(spec)
         self.gains = BacksteppingGains.from_design(spec.C1, spec.C2, spec.d, spec.K)
         self.law = BacksteppingLaw(self.arm, self.gains)
         self.observer = AdaptiveObserver(self.arm, spec.K, spec.Gamma, dt, spec.qdot_hat0,

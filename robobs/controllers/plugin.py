@@ -145,6 +145,10 @@ def kind(type_name: str) -> Kind:
 
 def build(spec: Plugin, dt: float) -> "PluginController":
     """One run's user controller, from its block (``Plugin``) and the control period."""
+    if spec.context is None:              # a Plugin made by hand, not by the scenario loader
+        raise PluginError(f"controller.type {spec.type}: no Context (the joints it drives): give "
+                          f"the block in a scenario (robobs.load_scenario), or run an object "
+                          f"with robobs.run(scenario, controller=obj)")
     if spec.instance is not None:
         return PluginController(spec.instance, spec)
     cls = load_class(spec.type, f"{spec.label + ': ' if spec.label else ''}{spec.where}")
