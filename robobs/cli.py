@@ -230,13 +230,12 @@ def cmd_run(args) -> int:
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)
         print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad')}")
-        if not np.isfinite(s["observer/theta_hat"][-1]).any():
-            pass                             # no payload estimate (a plug-in, a PD law)
-        elif s["observer/theta_hat"].shape[1] == 1:
-            print(f"  final theta_hat: {s['observer/theta_hat'][-1, 0]:.6f} kg "
+        theta_hat = s["observer/theta_hat"][-1]     # all NaN: no estimate (a plug-in, a PD)
+        if len(theta_hat) == 1 and np.isfinite(theta_hat[0]):
+            print(f"  final theta_hat: {theta_hat[0]:.6f} kg "
                   f"(true payload {s['truth/payload_mass'][-1, 0]:g} kg)")
-        else:                                # one per unknown body
-            print(f"  final theta_hat: {_vec(s['observer/theta_hat'][-1], 'kg', '.6f')} "
+        elif np.isfinite(theta_hat).any():           # one per unknown body
+            print(f"  final theta_hat: {_vec(theta_hat, 'kg', '.6f')} "
                   f"(true {_vec(s['truth/theta'][-1], 'kg', 'g')})")
         print(f"  peak |tau|: {_vec(peak, 'Nm')} at t = {_vec(when, 's', '.2f')}")
     warnings = [e for e in result.events if e.level != "INFO"]
@@ -589,8 +588,9 @@ def cmd_compare_controllers(args) -> int:
     base = load_scenario(args.scenario, overrides)
     args.after = check_after(args.after, base.duration, label)
     kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
-    choices = controller_choices() + [base.controller.type] * (
-        base.controller.type not in controller_choices())   # a user's, as the scenario has it
+    choices = controller_choices()
+    if base.controller.type not in choices:          # a user's, as the scenario has it
+        choices.append(base.controller.type)
     for k in kinds:
         if k not in choices:
             raise ScenarioError(f"--controllers {k}: must be among {', '.join(choices)}")
