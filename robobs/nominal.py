@@ -265,6 +265,11 @@ class NominalModel:
         (21), (64) and (65) need at one control step, from p + 1 MuJoCo evaluations per state.
         ``q`` and ``v``: (n,), or (r, n) for r <= ``runs`` states at once (one per run); the
         terms are then (r, p + 1, n + 1, n)."""
+        return self._evaluate(q, v, mujoco.mjtStage.mjSTAGE_VEL)
+
+    def _evaluate(self, q, v, stage) -> AffineDynamics:
+        """``dynamics``, MuJoCo's stages up to ``stage``: mjSTAGE_VEL, or mjSTAGE_POS for M
+        alone (``inertias``: the bias rows are then not computed and hold anything)."""
         n, P = self.n, self.p + 1
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
         states = q.reshape(-1, n)
@@ -276,7 +281,7 @@ class NominalModel:
         if r < self.runs and self._ids[r] is None:
             self._ids[r] = np.arange(r * P)
         self._batch.forward(None if r == self.runs else self._ids[r],
-                            stage=mujoco.mjtStage.mjSTAGE_VEL)  # M(q), armature in; C v + G
+                            stage=stage)                 # M(q), armature in; C v + G (VEL)
         T = np.empty((r, P, n + 1, n))
         padded = self._padded[:r * P]
         padded[:, 1:] = self._M[:r * P]
@@ -289,13 +294,14 @@ class NominalModel:
         """M(q_i) at theta_i for any number r of states, ``runs`` of them per ``Batch``
         evaluation: q (r, n), theta (r, p); (r, n, n). Each matrix has the bits of
         ``dynamics(q_i, 0).inertia(theta_i)`` (the simulations are independent, ``at`` is
-        element-wise); for a trajectory, e.g. V of (30), at one evaluation per ``runs`` steps."""
+        element-wise; M is computed by MuJoCo's position stage, which the velocity stage does
+        not touch); for a trajectory, e.g. V of (30), at one evaluation per ``runs`` steps."""
         q, theta = np.asarray(q, dtype=float), np.asarray(theta, dtype=float)
         out = np.empty((len(q), self.n, self.n))
         for a in range(0, len(q), self.runs):
             part = q[a:a + self.runs]
-            out[a:a + len(part)] = self.dynamics(part, np.zeros_like(part)).inertia(
-                theta[a:a + len(part)])
+            dyn = self._evaluate(part, np.zeros_like(part), mujoco.mjtStage.mjSTAGE_POS)
+            out[a:a + len(part)] = dyn.inertia(theta[a:a + len(part)])
         return out
 
     def christoffel(self, q, v, w, theta) -> np.ndarray:

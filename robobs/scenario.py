@@ -42,7 +42,7 @@ from .plant import PayloadEvent, Plant, arm_model  # noqa: F401
 from .reference import Reference
 from .schema import (EXCERPT, JOINTS, CrossFieldError, Parser, ScenarioError, Vector,  # noqa: F401
                      YamlLoader, every_entry, excerpt, describe, parse_yaml, plain, plain_value,
-                     read_yaml_mapping, setting, yaml_problem)
+                     read_yaml_mapping, setting, type_hints, yaml_problem)
 from .sensor import Sensor
 
 #: Limits that keep a run inside what the machine and MuJoCo can represent.
@@ -476,7 +476,7 @@ def field_info(dotted: str) -> tuple[Any, Any]:
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
         if parts[0] not in fields:
             raise KeyError(dotted)
-        hint, meta = typing.get_type_hints(cls)[parts[0]], fields[parts[0]].metadata
+        hint, meta = type_hints(cls)[parts[0]], fields[parts[0]].metadata
         if len(parts) == 1:
             return hint, meta
         options = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]

@@ -36,6 +36,14 @@ Vector = tuple[float, ...]
 EXCERPT = 60                    # characters: no message quotes more of a value or a file
 
 
+@functools.lru_cache(maxsize=None)
+def type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, evaluated once per class: the annotations are strings
+    (``from __future__ import annotations``) that each call would compile again, most of the
+    time a scenario took to load. Read only."""
+    return typing.get_type_hints(cls)
+
+
 class ScenarioError(ValueError):
     """A scenario is invalid. The message is one line: file, field, what is allowed."""
 
@@ -172,7 +180,7 @@ class Parser:
         for key in raw:
             if key not in fields:
                 self.fail(prefix + str(key), f"unknown field; allowed: {', '.join(fields)}")
-        hints = typing.get_type_hints(cls)
+        hints = type_hints(cls)
         values = {}
         for name, f in fields.items():
             dotted = prefix + name
@@ -201,7 +209,7 @@ class Parser:
             one = {**meta, "per_body": False}          # one value per unknown body
             return tuple(self.value(hint, x, f"{name}[{i}]", one) for i, x in enumerate(raw))
         if origin is typing.Union and all(dataclasses.is_dataclass(a) for a in args):
-            kinds = {typing.get_args(typing.get_type_hints(a)["type"])[0]: a for a in args}
+            kinds = {typing.get_args(type_hints(a)["type"])[0]: a for a in args}
             kind = raw.get("type") if isinstance(raw, dict) else None
             known = isinstance(kind, str) and kind in kinds       # (a list is no kind)
             if not known and meta.get("other_types") and isinstance(kind, str) \

@@ -169,6 +169,20 @@ def test_armature_is_in_the_inertia_and_damping_is_not_in_the_bias(three_joints)
     assert abs(h[0]) < 1e-12
 
 
+
+def test_inertias_have_the_bits_of_dynamics_at_each_state(three_joints):
+    """``inertias`` (MuJoCo's position stage alone, ``runs`` states per Batch call, here 3 of
+    them so that 7 states take 3 calls) gives each state's M(q) at its theta with the bits of
+    ``dynamics(q, v).inertia(theta)`` at any velocity."""
+    path, _ = three_joints
+    model = NominalModel(path, ["payload", "tool"], runs=3)
+    rng = np.random.default_rng(5)
+    q, v = rng.uniform(-np.pi, np.pi, (2, 7, 3))
+    theta = rng.uniform(0.1, 3.0, (7, 2))
+    M = model.inertias(q, theta)
+    for i in range(7):
+        assert np.array_equal(M[i], model.dynamics(q[i], v[i] * 5).inertia(theta[i]))
+
 GANTRY = """
 <mujoco model="gantry">
   <compiler inertiafromgeom="false"/>
