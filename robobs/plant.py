@@ -214,13 +214,21 @@ def arm_model(path, payload_body: str, where: str, torque_motors: bool = False) 
     """``compiled_mjcf``, checked to be an arm the plant takes (``arm_misfit``). A misfit that
     ``torque_motors`` would mend says so."""
     m = compiled_mjcf(path, where, torque_motors)
-    misfit = arm_misfit(m, payload_body)
+    misfit = _compiled_misfit(*_file_key(path), torque_motors, payload_body)
     if misfit is not None:
         if not torque_motors and _mended(path, payload_body):
             misfit += ("; set plant.torque_motors: true to replace its actuators by torque "
                        "motors and add jointpos sensors")
         raise ScenarioError(f"{where}: {os.path.basename(path)}: {misfit}")
     return m
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_misfit(path: str, mtime_ns: int, size: int, torque_motors: bool,
+                     payload_body: str) -> str | None:
+    """``arm_misfit`` of the model ``_compiled`` holds for that file: checked once (a sweep
+    builds every run's plant from it)."""
+    return arm_misfit(_compiled(path, mtime_ns, size, torque_motors)[0], payload_body)
 
 
 def _mended(path, payload_body: str) -> bool:
@@ -334,7 +342,6 @@ class MujocoPlant:
         d.qvel[:] = spec.qdot0
         mujoco.mj_forward(m, d)
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
-        self._adr = [int(a) for a in self._sensor_qpos]
         self._warning_counts = d.warning.number                       # a view, kept current
         self._warnings = self._warning_counts.tolist()
         #: the step-doubling error control of ``physics_substeps: auto`` (None for a number)
@@ -382,8 +389,7 @@ class MujocoPlant:
 
     def measure(self) -> tuple[float, ...]:
         """Joint positions, rad: what the position sensors see now."""
-        qpos = self._qpos.tolist()
-        return tuple(qpos[a] for a in self._adr)
+        return tuple(self._qpos[self._sensor_qpos].tolist())
 
     @property
     def payload_mass(self) -> float:

@@ -212,6 +212,16 @@ class NoInterrupts:
     requested = False
 
 
+def _largest(x: np.ndarray) -> float:
+    """The largest entry of ``x`` (NaN if it holds one): ``x.max()`` without its Python-level
+    wrapper, a noticeable part of a single run's step."""
+    return np.maximum.reduce(x, axis=None)
+
+
+def _sum(x: np.ndarray) -> float:
+    return np.add.reduce(x, axis=None)
+
+
 class Loop:
     """The closed loop over a batch of runs (a single run is a batch of one), each advanced as
     the module's docstring says. The physics (``plant.Plants`` or one ``plant.BatchPlant``),
@@ -337,7 +347,7 @@ class Loop:
             theta_hat = controller.largest
             for k, exc in controller.singular.items():
                 stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
-            if not (np.abs(tau).max() <= min_tau and np.abs(theta_hat).max() <= min_theta):
+            if not (_largest(np.abs(tau)) <= min_tau and _largest(np.abs(theta_hat)) <= min_theta):
                 bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
                                  & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
                 for k in np.flatnonzero(bad).tolist():
@@ -346,12 +356,13 @@ class Loop:
             command = self.delay.delayed(i, tau)     # what reaches the plant in period i
             applied = physics.applied(command) if limited else command
             qdot_hat, theta, z1, z2, own = controller.signals
-            row = np.concatenate((physics.q.T, physics.qdot.T, payload[None], y, qdot_hat,
-                                  theta, tau, applied, z1, z2, own))   # the _ROW order, then
-            # a user controller's own signals (``layout``)
+            parts = (physics.q.T, physics.qdot.T, payload[None], y, qdot_hat, theta, tau,
+                     applied, z1, z2, own)   # the _ROW order, then a user controller's own
+            # signals (``layout``)
             if self.store is None:
-                self.store = np.full((min(max(steps), WINDOW), *row.shape), np.nan)
-            self.store[i - self._first] = row
+                width = sum(len(x) for x in parts)
+                self.store = np.full((min(max(steps), WINDOW), width, runs), np.nan)
+            np.concatenate(parts, out=self.store[i - self._first])
             if limited and (any_saturated or (applied != command).any()):   # saturation
                 # starts or ends: an event
                 changed = (applied != command) != saturated
@@ -362,7 +373,7 @@ class Loop:
                           "WARN")
                 any_saturated = bool(saturated.any())
             now_definite = controller.definite()
-            if (now_definite != definite).any():
+            if now_definite.tobytes() != definite.tobytes():     # (bools: one byte each)
                 for k in np.flatnonzero(active & (now_definite != definite)).tolist():
                     definite[k] = not definite[k]
                     event(k, i, *definite_text(definite[k], float(theta_hat[k])))
@@ -377,7 +388,7 @@ class Loop:
             for k, why in physics.step(live, command):
                 stop(k, Diverged(i + 1, why), i + 1)
             q, qdot = physics.q, physics.qdot
-            if not (np.abs(qdot).max() <= min_v and math.isfinite(q.sum())):
+            if not (_largest(np.abs(qdot)) <= min_v and math.isfinite(_sum(q))):
                 ids = np.array(live, dtype=np.intp)
                 bad = ~(np.all(np.abs(qdot[ids]) <= max_v[ids], axis=1)
                         & np.all(np.isfinite(q[ids]), axis=1))

@@ -43,8 +43,7 @@ class InLockstep:
         c, obs, ref = self.controller, self._obs, self._ref
         tau = np.array(c.step(None, tuple(y), ReferenceSample(*(tuple(ref[m, :, i])
                                                                  for m in range(3)))))
-        self.singular = {k: SingularMatrixError(float(obs.det[k]), float(obs.scale[k]))
-                         for k in np.flatnonzero(obs.singular & active).tolist()}
+        self.singular = _singular(obs, obs.singular, active)
         self.largest = obs.theta_hat
         self.signals = (obs.qdot_hat, (obs.theta_hat,), c.z1, c.z2, self._extra)
         return tau
@@ -126,10 +125,17 @@ class ModelInLockstep(InLockstep):
         c, ref = self.controller, self._ref
         tau = c.step(None, y.T, ReferenceSample(ref[0, i], ref[1, i], ref[2, i]))
         obs = c.observer
-        self.singular = {k: SingularMatrixError(float(obs.det[k]), float(obs.scale[k]))
-                         for k in np.flatnonzero(c.singular & active).tolist()}
+        self.singular = _singular(obs, c.singular, active)
         theta = obs.theta_hat
         self.largest = theta[:, 0] if theta.shape[1] == 1 else \
             np.array([max(row, key=abs) for row in theta.tolist()])     # as one run does
         self.signals = (obs.qdot_hat.T, theta.T, c.z1.T, c.z2.T, self._extra)
         return tau.T
+
+
+def _singular(obs, singular: np.ndarray, active: np.ndarray) -> dict:
+    """run: ``SingularMatrixError`` for the active runs whose M_hat(y) was singular."""
+    if not singular.any():
+        return {}
+    return {k: SingularMatrixError(float(obs.det[k]), float(obs.scale[k]))
+            for k in np.flatnonzero(singular & active).tolist()}

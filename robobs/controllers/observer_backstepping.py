@@ -195,10 +195,13 @@ class BatchObserverBackstepping(ObserverBackstepping):
 
     @staticmethod
     def _trig(y1, y2) -> Trig:
-        """``Trig.of`` per run, with the same ``math`` functions."""
-        return Trig(*(np.array(list(map(f, x.tolist())))
-                      for f, x in ((math.cos, y1), (math.cos, y2), (math.sin, y2),
-                                   (math.cos, y1 + y2))))
+        """``Trig.of`` per run, with the same ``math`` functions (numpy's own sin and cos
+        need not round as libm does)."""
+        n = len(y1)
+        cos = np.fromiter(map(math.cos, np.concatenate((y1, y2, y1 + y2)).tolist()), float,
+                          3 * n)
+        return Trig(cos[:n], cos[n:2 * n], np.fromiter(map(math.sin, y2.tolist()), float, n),
+                    cos[2 * n:])
 
     def inertia_definite(self) -> np.ndarray:
         m11, m12, m22 = self._mass
