@@ -56,15 +56,12 @@ IDENTIFIABLE_TOL = 1e-9
 
 
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), summed in the order j = 0..m-1,
-    element-wise, so that each run's sum is the same whatever the number of runs beside it
+    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), each entry summed by numpy's add
+    reduction over its own contiguous row of m products (the array of products is new and
+    C-ordered), so that each run's sum is the same whatever the number of runs beside it
     (numpy's matmul and einsum pick BLAS or their own loops, and so their summation order, by
-    the stack's size and layout)."""
-    terms = A * x[..., None, :]
-    out = terms[..., 0]
-    for j in range(1, terms.shape[-1]):
-        out = out + terms[..., j]
-    return out
+    the stack's size and layout). Tested against runs alone (tests/test_model_batch.py)."""
+    return np.add.reduce(A * x[..., None, :], axis=-1)
 
 
 def per_matrix(routine: str, M: np.ndarray) -> np.ndarray:

@@ -209,22 +209,21 @@ def test_one_batch_takes_one_controller_model():
 
 
 def test_matvec_and_solve_many_do_not_depend_on_the_stack():
-    """The two numerical kernels against numpy on each matrix alone: matvec equals the
-    ordered sum written out; solve_many's x equals M^-1 r (1e-12), its scale the squared
-    Frobenius norm, and each run's bits are the same in a stack of 1, 3 or 40."""
+    """The two numerical kernels against numpy on each matrix alone: matvec equals A x
+    (1e-14), solve_many's x equals M^-1 r (1e-12), its scale the squared Frobenius norm, and
+    each run's bits of both are the same in a stack of 1, 3 or 40 (n = 9 and 12: numpy's
+    pairwise summation)."""
     rng = np.random.default_rng(5)
-    for n in (2, 3, 7):
+    for n in (2, 3, 7, 9, 12):
         A = rng.normal(size=(40, n, n)) + 3 * n * np.eye(n)
         x = rng.normal(size=(40, n))
-        ordered = np.zeros((40, n))
-        for j in range(n):
-            ordered = ordered + A[..., j] * x[:, None, j]
-        np.testing.assert_array_equal(matvec(A, x), ordered)
-        full = solve_many(A, x)
+        np.testing.assert_allclose(matvec(A, x), np.einsum("rij,rj->ri", A, x), rtol=1e-14,
+                                   atol=1e-14 * n)
+        full = (*solve_many(A, x), matvec(A, x))
         for k in (0, 17, 39):
-            one = solve_many(A[k:k + 1], x[k:k + 1])
-            three = solve_many(A[k - 1:k + 2] if 0 < k < 39 else A[[k, 1, 2]],
-                               x[k - 1:k + 2] if 0 < k < 39 else x[[k, 1, 2]])
+            one = (*solve_many(A[k:k + 1], x[k:k + 1]), matvec(A[k:k + 1], x[k:k + 1]))
+            pick = slice(k - 1, k + 2) if 0 < k < 39 else [k, 1, 2]
+            three = (*solve_many(A[pick], x[pick]), matvec(A[pick], x[pick]))
             lane = 1 if 0 < k < 39 else 0
             for a, b, c in zip(full, one, three):
                 assert a[k].tobytes() == b[0].tobytes() == c[lane].tobytes()
