@@ -62,12 +62,16 @@ def _controller(scenarios: list[Scenario], dts, trajectories, steps):
     return make(scenarios, dts, trajectories, steps) if make else None
 
 
-def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
+def run_batch(scenarios: list[Scenario], threads: int = 1, *, analysis: bool = True
+              ) -> list[Result]:
     """Run every scenario in the one loop (``runner.Loop``) over the batch; their results, in
     order, equal ``runner.run``'s bit for bit, whatever the batch. Runs of one MJCF with a
     fixed number of substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); a batch
     controller serves them where one serves every run (``_controller``), else each steps its
-    own. No recording; ``wall_time`` is each run's share of the batch."""
+    own. No recording; ``wall_time`` is each run's share of the batch. ``analysis=False``:
+    ``analysis/lyapunov`` is not computed (NaN), every other signal is the same (a sweep's
+    rows do not read V, which costs the MuJoCo-model controller p + 1 evaluations of M per
+    step)."""
     with captured_warnings() as warnings:
         scenarios = list(scenarios)
         if not scenarios:
@@ -75,7 +79,7 @@ def run_batch(scenarios: list[Scenario], threads: int = 1) -> list[Result]:
         plants = [MujocoPlant(s) for s in scenarios]
         physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
             else Plants(plants)
-        loop = Loop(scenarios, physics, _controller)
+        loop = Loop(scenarios, physics, _controller, analysis)
         start = wallclock.perf_counter()
         loop.advance(NoInterrupts())
         results = []

@@ -229,10 +229,11 @@ class Loop:
     serving every run, ``controller.InLockstep``'s interface, or None: each run's own through
     ``controller.OneByOne``), the sensor chains (per run; a run without
     stages measures q itself), events and checks all hold one lane per run; every run's
-    numbers are those of the run alone, since nothing mixes lanes. ``record``: the recording
+    numbers are those of the run alone, since nothing mixes lanes. ``analysis=False`` leaves
+    V of (30) out (NaN; a sweep's rows do not read it). ``record``: the recording
     of run 0 (single runs only)."""
 
-    def __init__(self, scenarios: list[Scenario], physics, lockstep=None):
+    def __init__(self, scenarios: list[Scenario], physics, lockstep=None, analysis: bool = True):
         self.scenarios, self.physics, self.recorder = scenarios, physics, None
         runs = len(scenarios)
         self.dts = [s.control_period for s in scenarios]
@@ -252,7 +253,8 @@ class Loop:
                                    for s in scenarios], self.dts, trajectories, self.joints,
                                   estimates.pop())
         self.controller = controller
-        self.logs = [Table(s, t, controller.layout) for s, t in zip(scenarios, trajectories)]
+        self.logs = [Table(s, t, controller.layout, analysis)
+                     for s, t in zip(scenarios, trajectories)]
         self.sensors = [PositionSensor(s.sensor, s.seed) for s in scenarios]
         self.delay = ActuationDelay([s.plant.actuation_delay_steps for s in scenarios],
                                     self.joints)
@@ -405,9 +407,10 @@ class Loop:
 class Table:
     """One run's signals, a row per step with every signal of SIGNALS side by side, then a
     user controller's own (``layout``: (path, width) of each, ``controller/<name>``);
-    ``buf[path]`` are its columns. Rows not filled yet hold NaN."""
+    ``buf[path]`` are its columns. Rows not filled yet hold NaN, and V of (30) if ``analysis``
+    is False."""
 
-    def __init__(self, scenario: Scenario, trajectory, layout=()):
+    def __init__(self, scenario: Scenario, trajectory, layout=(), analysis: bool = True):
         n, joints = scenario.steps, len(scenario.plant.q0)
         #: per unknown body, its true mass (None: the payload, ``truth/payload_mass``)
         self._truth_theta = truth_theta(scenario)
@@ -423,7 +426,7 @@ class Table:
         self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in rows])
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
                                     trajectory))
-        self._spec = spec = scenario.controller
+        self._spec = spec = scenario.controller if analysis else None   # None: V is NaN
         model = getattr(spec, "model", None)       # the controller's MuJoCo model, or eq. (38)
         self._arm = None if not isinstance(spec, Controller) else \
             nominal.shared(model, (spec.payload_body,)) if model is not None else \

@@ -358,7 +358,8 @@ def run_batch_jobs(jobs: list[Job]) -> list[dict]:
             rows += [run_job(job, scenario) for job, scenario in batch]
             continue
         try:
-            results = lockstep.run_batch([scenario for _, scenario in batch])
+            results = lockstep.run_batch([scenario for _, scenario in batch],
+                                         analysis=False)      # a row holds no V of (30)
         except Exception as exc:  # e.g. a model MuJoCo cannot load: each run says so alone
             if not isinstance(exc, ScenarioError):
                 where = traceback.extract_tb(exc.__traceback__)[-1]

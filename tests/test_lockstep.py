@@ -70,6 +70,24 @@ def test_a_run_does_not_depend_on_its_batch():
     assert_same_run(alone, reversed_batch[len(scenarios) - 1 - 4])
 
 
+@pytest.mark.parametrize("model", [False, True], ids=["closed form", "MuJoCo model"])
+def test_a_batch_without_the_analysis_differs_only_in_v(model):
+    """``analysis=False`` (what a sweep asks for) leaves V of (30) NaN and every other signal,
+    the outcome and the events as they are with it."""
+    extra = {"duration": 1.0, **({"controller.known": None} if model else {})}
+    scenarios = [robobs.load_scenario(PAPER, {**extra, "plant.payload_mass": m})
+                 for m in (1.5, 2.5)]
+    full = lockstep.run_batch(scenarios)
+    bare = lockstep.run_batch(scenarios, analysis=False)
+    for a, b in zip(full, bare):
+        assert np.isfinite(a["analysis/lyapunov"]).all()
+        assert np.isnan(b["analysis/lyapunov"]).all()
+        assert (a.outcome, a.events) == (b.outcome, b.events)
+        for key in a.keys():
+            if key != "analysis/lyapunov":
+                assert a[key].tobytes() == b[key].tobytes(), key
+
+
 def test_only_the_observer_backstepping_controller_is_batchable():
     assert lockstep.batchable(robobs.load_scenario(PAPER))
     pd = robobs.load_scenario(PAPER, {"controller": {"type": "pd_gravity",
