@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .nominal import NominalModel, matvec
+from .nominal import NominalModel
 from .controllers.observer_backstepping import Controller
 
 
@@ -40,7 +40,7 @@ def lyapunov(spec, known_arm, signals: dict, lo: int, hi: int) -> np.ndarray:
     arm = known_arm
     if isinstance(arm, NominalModel):                         # x1_tilde^T M(q) x1_tilde
         M = arm.inertias(q, m2[:, None])                      # (steps, n, n)
-        quad = matvec(e[:, None, :], matvec(M, e))[:, 0]      # sums in a fixed order
+        quad = np.array([e[i] @ M[i] @ e[i] for i in range(len(q))]).reshape(len(q))
     else:
         c2 = np.cos(q[:, 1])
         m22 = m2 * arm.l2 ** 2

@@ -56,12 +56,12 @@ IDENTIFIABLE_TOL = 1e-9
 
 
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), each entry summed by numpy's add
-    reduction over its own contiguous row of m products (the array of products is new and
-    C-ordered), so that each run's sum is the same whatever the number of runs beside it
-    (numpy's matmul and einsum pick BLAS or their own loops, and so their summation order, by
-    the stack's size and layout). Tested against runs alone (tests/test_model_batch.py)."""
-    return np.add.reduce(A * x[..., None, :], axis=-1)
+    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), summed in the order j = 0..m-1,
+    element-wise (the last of numpy's running sums, which adds left to right at any m), so
+    that each run's sum is the same whatever the number of runs beside it (numpy's matmul and
+    einsum pick BLAS or their own loops, and its add reduction pairwise sums from 8 terms on,
+    so their order depends on the stack's size, layout or width)."""
+    return np.add.accumulate(A * x[..., None, :], axis=-1)[..., -1]
 
 
 def per_matrix(routine: str, M: np.ndarray) -> np.ndarray:

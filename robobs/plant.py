@@ -188,9 +188,9 @@ def _actuator_kind(m: mujoco.MjModel, a: int) -> str:
     return "general"
 
 
-def _load(path, where: str, torque_motors: bool) -> tuple[mujoco.MjModel, str]:
+def _load(path, where: str, torque_motors: bool, key=None) -> tuple[mujoco.MjModel, str]:
     try:
-        return _compiled(*_file_key(path), torque_motors)
+        return _compiled(*(key or _file_key(path)), torque_motors)
     except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
         lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
         text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
@@ -213,8 +213,9 @@ def torque_motors_note(path) -> str:
 def arm_model(path, payload_body: str, where: str, torque_motors: bool = False) -> mujoco.MjModel:
     """``compiled_mjcf``, checked to be an arm the plant takes (``arm_misfit``). A misfit that
     ``torque_motors`` would mend says so."""
-    m = compiled_mjcf(path, where, torque_motors)
-    misfit = _compiled_misfit(*_file_key(path), torque_motors, payload_body)
+    key = _file_key(path)           # once: the model checked is the model returned
+    m = _load(path, where, torque_motors, key)[0]
+    misfit = _compiled_misfit(*key, torque_motors, payload_body)
     if misfit is not None:
         if not torque_motors and _mended(path, payload_body):
             misfit += ("; set plant.torque_motors: true to replace its actuators by torque "

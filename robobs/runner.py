@@ -375,7 +375,7 @@ class Loop:
                           "WARN")
                 any_saturated = bool(saturated.any())
             now_definite = controller.definite()
-            if now_definite.tobytes() != definite.tobytes():     # (bools: one byte each)
+            if np.asarray(now_definite, bool).tobytes() != definite.tobytes():   # one byte each
                 for k in np.flatnonzero(active & (now_definite != definite)).tolist():
                     definite[k] = not definite[k]
                     event(k, i, *definite_text(definite[k], float(theta_hat[k])))

@@ -209,16 +209,20 @@ def test_one_batch_takes_one_controller_model():
 
 
 def test_matvec_and_solve_many_do_not_depend_on_the_stack():
-    """The two numerical kernels against numpy on each matrix alone: matvec equals A x
-    (1e-14), solve_many's x equals M^-1 r (1e-12), its scale the squared Frobenius norm, and
-    each run's bits of both are the same in a stack of 1, 3 or 40 (n = 9 and 12: numpy's
-    pairwise summation)."""
+    """The two numerical kernels against numpy on each matrix alone: matvec equals the
+    ordered sum written out, bit for bit (n = 9 and 12 too, where numpy's add reduction would
+    sum pairwise), also on a transposed stack; solve_many's x equals M^-1 r (1e-12), its
+    scale the squared Frobenius norm, and each run's bits of both are the same in a stack of
+    1, 3 or 40."""
     rng = np.random.default_rng(5)
     for n in (2, 3, 7, 9, 12):
         A = rng.normal(size=(40, n, n)) + 3 * n * np.eye(n)
         x = rng.normal(size=(40, n))
-        np.testing.assert_allclose(matvec(A, x), np.einsum("rij,rj->ri", A, x), rtol=1e-14,
-                                   atol=1e-14 * n)
+        for B in (A, np.swapaxes(A, -1, -2)):
+            ordered = B[..., 0] * x[:, None, 0]
+            for j in range(1, n):
+                ordered = ordered + B[..., j] * x[:, None, j]
+            assert matvec(B, x).tobytes() == ordered.tobytes()
         full = (*solve_many(A, x), matvec(A, x))
         for k in (0, 17, 39):
             one = (*solve_many(A[k:k + 1], x[k:k + 1]), matvec(A[k:k + 1], x[k:k + 1]))
