@@ -63,11 +63,16 @@ def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
     vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p);
     ``Gamma`` (..., p), the diagonal of Gamma; ``dt``, ``sigma`` and ``dead_zone`` numbers or
-    (..., 1) (one per run); ``bounds`` None or (lo, hi), each (..., p) (+-inf: unbounded)."""
+    (..., 1) (one per run), ``sigma`` and ``dead_zone`` None where every run has it off (the
+    same numbers as zeros, without their arithmetic); ``bounds`` None or (lo, hi), each
+    (..., p) (+-inf: unbounded)."""
     step = Gamma * matvec(np.swapaxes(phi, -1, -2), e)                           # (65)
-    moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)              # dead zone
-    out = theta + np.where(moving, step, 0.0)
-    if np.any(sigma):                                                            # sigma-mod.
+    if dead_zone is None:
+        out = theta + step
+    else:                                                                        # dead zone
+        moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)
+        out = theta + np.where(moving, step, 0.0)
+    if sigma is not None and np.any(sigma):                                      # sigma-mod.
         out = np.where(np.asarray(sigma) != 0, out - dt * sigma * (theta - theta0), out)
     if bounds is not None:                                                       # projection
         out = np.where(bounds[0] > out, bounds[0], out)
@@ -110,8 +115,10 @@ class ModelObserver:
         one = (lambda x: x) if batched else (lambda x: x[0])    # one run: no run axis
         self.K, self.dt = one(_per_run(K, (n,))), one(_per_run(dt, (1,)))
         self.Gamma = one(_per_run(Gamma, (p,)))                             # diag, (65)
-        self.sigma = one(_per_run([a.sigma for a in specs], (1,)))
-        self.dead_zone = one(_per_run([a.dead_zone for a in specs], (1,)))
+        # None: off in every run (``adapted`` skips it)
+        self.sigma, self.dead_zone = (
+            one(_per_run(x, (1,))) if any(x) else None
+            for x in ([a.sigma for a in specs], [a.dead_zone for a in specs]))
         if all(a.theta_bounds is None for a in specs):
             self.bounds = None
         else:                                   # lo, hi; a run without bounds: +-inf

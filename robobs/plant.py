@@ -470,6 +470,9 @@ class Plants:
         self.plants = list(plants)
         q, qdot = zip(*(p.truth_state() for p in self.plants))
         self.q, self.qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
+        #: plain ``MujocoPlant``s are read and driven through their MjData's arrays: the
+        #: numbers of ``measure``, ``step`` and ``truth_state`` without a detour through floats
+        self._direct = all(type(p) is MujocoPlant for p in self.plants)
         #: whether a plant may apply other torques than commanded (``applied``): a torque
         #: limit, or a plant that does not say (``torque_limit`` absent)
         self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
@@ -481,6 +484,8 @@ class Plants:
         self.plants[k].set_payload_mass(mass)
 
     def measure(self) -> np.ndarray:
+        if self._direct:
+            return np.array([p._qpos[p._sensor_qpos] for p in self.plants])
         return np.array([p.measure() for p in self.plants], dtype=float)
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
@@ -489,15 +494,18 @@ class Plants:
                         dtype=float).T
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
-        failed = []
+        failed, direct = [], self._direct
         for k in ids:
             plant = self.plants[k]
             try:
-                plant.step(tuple(tau[:, k].tolist()))
+                plant.step(tau[:, k] if direct else tuple(tau[:, k].tolist()))
             except PlantError as exc:
                 failed.append((k, str(exc)))
                 continue
-            self.q[k], self.qdot[k] = plant.truth_state()
+            if direct:
+                self.q[k], self.qdot[k] = plant._qpos, plant._qvel
+            else:
+                self.q[k], self.qdot[k] = plant.truth_state()
         return failed
 
 

@@ -136,6 +136,9 @@ class _Observer(AdaptiveObserver):
                             for j in range(2))
         self.sigma = _column(s.adaptation.sigma for s in specs)
         self.dead_zone = _column(s.adaptation.dead_zone for s in specs)
+        # which robust options any run has on: the others' masks are skipped (``_adapted``)
+        self._options = tuple(bool(x.any()) for x in (self.dead_zone, self.sigma,
+                                                      self.bounded))
         self._y = None
         zero = np.zeros(len(specs))
         self._psi = self._phi = (zero, zero)
@@ -147,15 +150,16 @@ class _Observer(AdaptiveObserver):
         phi1, phi2 = self._phi
         theta = self.theta_hat
         step = theta + self.Gamma * (phi1 * e1 + phi2 * e2)                                # (65)
-        if self.dead_zone.any():           # (a zero dead zone never holds back an update)
+        dead_zone, sigma, bounded = self._options
+        if dead_zone:                      # (a zero dead zone never holds back an update)
             step = np.where((np.abs(e1) < self.dead_zone) & (np.abs(e2) < self.dead_zone),
                             theta, step)
         theta = step
-        if self.sigma.any():
+        if sigma:
             theta = np.where(self.sigma != 0,
                              theta - self.dt * self.sigma * (self.theta_hat - self.theta_hat0),
                              theta)
-        if self.bounded.any():
+        if bounded:
             theta = np.where(self.bounded, _clip(theta, self.lo, self.hi), theta)
         return theta
 
