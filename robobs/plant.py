@@ -473,6 +473,9 @@ class Plants:
         #: plain ``MujocoPlant``s are read and driven through their MjData's arrays: the
         #: numbers of ``measure``, ``step`` and ``truth_state`` without a detour through floats
         self._direct = all(type(p) is MujocoPlant for p in self.plants)
+        if self._direct:                # their torque limits, for ``applied`` (inf: none)
+            self._limit = np.array([p.torque_limit or [np.inf] * len(p.joint_names)
+                                    for p in self.plants]).T
         #: whether a plant may apply other torques than commanded (``applied``): a torque
         #: limit, or a plant that does not say (``torque_limit`` absent)
         self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
@@ -489,7 +492,13 @@ class Plants:
         return np.array([p.measure() for p in self.plants], dtype=float)
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
-        """Per run ``plant.applied``: what the plant applies for the command tau (joints, runs)."""
+        """Per run ``plant.applied``: what the plant applies for the command tau (joints, runs);
+        for MuJoCo plants ``MujocoPlant.applied`` over the batch, Python's min(max(t, -x), x)
+        to the bit."""
+        if self._direct:
+            lo, hi = -self._limit, self._limit
+            x = np.where(lo > tau, lo, tau)
+            return np.where(hi < x, hi, x)
         return np.array([p.applied(tuple(t)) for p, t in zip(self.plants, tau.T.tolist())],
                         dtype=float).T
 
@@ -552,8 +561,6 @@ class BatchPlant(Plants):
         self._motors = None if first._in_order else first._motors
         substeps = np.array([p.substeps for p in self.plants])
         self._groups = [(int(n), substeps == n) for n in np.unique(substeps)]
-        self._limit = np.array([p.torque_limit or [np.inf] * len(first.joint_names)
-                                for p in self.plants]).T
         self._warnings, self._seen = warnings, len(warnings)
 
     @staticmethod
@@ -581,12 +588,6 @@ class BatchPlant(Plants):
 
     def measure(self) -> np.ndarray:
         return self.q[:, self._adr]
-
-    def applied(self, tau: np.ndarray) -> np.ndarray:
-        """``MujocoPlant.applied`` over the batch: Python's min(max(t, -x), x), to the bit."""
-        lo, hi = -self._limit, self._limit
-        x = np.where(lo > tau, lo, tau)
-        return np.where(hi < x, hi, x)
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
         every = len(ids) == len(self.plants)
