@@ -18,11 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 import yaml
 
+from . import lazy
 from .outputs import being_written, partial_path
 from .recording import SIGNALS, RecordingError
+
+rr = lazy.module("rerun")
 
 #: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
 _MESSAGE_HEADER_BYTES = 16

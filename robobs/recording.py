@@ -64,13 +64,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 import yaml
 
+from . import lazy
 from .blueprint import SCENARIO_DOCUMENT, default_blueprint, series_style
 from .outputs import PartialFile, RecordingError  # noqa: F401  (its home until now)
 from .provenance import file_hashes
 from .world import ArmScene
+
+rr = lazy.module("rerun")
 
 #: (path, width) of every per-step signal; width None means one value per joint.
 SIGNALS: tuple[tuple[str, int | None], ...] = (

@@ -20,7 +20,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-import rerun as rr
+
+from . import lazy
+
+rr = lazy.module("rerun")
 
 _GHOST_RGBA = [120, 200, 255, 60]
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)   # MuJoCo's geom rgba
