@@ -22,7 +22,8 @@ from __future__ import annotations
 
 from . import lazy
 
-rr = lazy.module("rerun")
+rr = lazy.rerun
+rrb = lazy.Module("rerun.blueprint")
 
 #: seconds of the payload's path shown behind it in the 3D view
 TRAIL_SECONDS = 3.0
@@ -30,9 +31,11 @@ TRAIL_SECONDS = 3.0
 #: at most this many joints are laid out as columns; more go in one tab per signal, a row each
 GRID_JOINTS = 3
 
-#: zoomed out, a pixel shows the min and max of its samples (the default averages them):
-#: ``rr.components.AggregationPolicy``'s member of this name
+#: zoomed out, a pixel shows the min and max of its samples (the default averages them): the
+#: name of a member of ``rr.components.AggregationPolicy`` (a name, so that importing this
+#: module does not import Rerun)
 AGGREGATION = "MinMax"
+
 
 def _aggregation():
     return getattr(rr.components.AggregationPolicy, AGGREGATION)
@@ -115,9 +118,9 @@ def _view(subject: str, unit: str, paths, names: dict[str, list[str]], column: i
         overrides[f"/{p}"] = rr.SeriesLines(names=names[p], colors=[_color(p)] * n,
                                             visible_series=visible,
                                             aggregation_policy=_aggregation())
-    return rr.blueprint.TimeSeriesView(name=_title(subject, paths, unit), origin="/",
+    return rrb.TimeSeriesView(name=_title(subject, paths, unit), origin="/",
                               contents=[f"/{p}" for p in paths], overrides=overrides,
-                              plot_legend=rr.blueprint.PlotLegend(visible=False))
+                              plot_legend=rrb.PlotLegend(visible=False))
 
 
 def _plots(joints: tuple[str, ...], bodies: tuple[str, ...]):
@@ -138,40 +141,40 @@ def _plots(joints: tuple[str, ...], bodies: tuple[str, ...]):
     shared.append(_view("V of (30)", "decades",
                         ("analysis/log10_lyapunov",), names, None))
     if len(joints) <= GRID_JOINTS:
-        return rr.blueprint.Grid(*(v for row in grid for v in row), *shared, grid_columns=len(joints))
-    tabs = [rr.blueprint.Vertical(*row, name=f"{tab} ({unit})")
+        return rrb.Grid(*(v for row in grid for v in row), *shared, grid_columns=len(joints))
+    tabs = [rrb.Vertical(*row, name=f"{tab} ({unit})")
             for (tab, unit, _), row in zip(PER_JOINT, grid)]
-    return rr.blueprint.Vertical(rr.blueprint.Tabs(*tabs), rr.blueprint.Grid(*shared, grid_columns=len(shared)),
+    return rrb.Vertical(rrb.Tabs(*tabs), rrb.Grid(*shared, grid_columns=len(shared)),
                         row_shares=[4, 1])
 
 
 def default_blueprint(joints: tuple[str, ...], bodies: tuple[str, ...] = (),
-                      camera: rr.blueprint.EyeControls3D | None = None,
-                      own: bool = False) -> rr.blueprint.Blueprint:
+                      camera: rrb.EyeControls3D | None = None,
+                      own: bool = False) -> rrb.Blueprint:
     """The layout for an arm with ``joints`` (names) and unknown ``bodies``; ``camera``: the
     3D view's initial eye (``world.ArmScene.camera``), else Rerun's own; ``own``: a user
     controller records signals of its own (``controller/``), shown in a tab beside the
     events."""
-    trail = rr.blueprint.VisibleTimeRanges(
-        timeline="time", start=rr.blueprint.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_SECONDS),
-        end=rr.blueprint.TimeRangeBoundary.cursor_relative())
-    arm = rr.blueprint.Spatial3DView(name="arm", origin="/world", eye_controls=camera,
+    trail = rrb.VisibleTimeRanges(
+        timeline="time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRAIL_SECONDS),
+        end=rrb.TimeRangeBoundary.cursor_relative())
+    arm = rrb.Spatial3DView(name="arm", origin="/world", eye_controls=camera,
                             overrides={"/world/trail": [trail, rr.Points3D.from_fields(radii=[0.008])]})
-    events = rr.blueprint.TextLogView(
+    events = rrb.TextLogView(
         name="events", origin="/events",
-        columns=rr.blueprint.TextLogColumns(
-            timeline_columns=[rr.blueprint.encodings.TimelineColumn("time", visible=False),
-                              rr.blueprint.encodings.TimelineColumn("step", visible=False)],
-            text_log_columns=[rr.blueprint.encodings.TextLogColumn("LogLevel"),
-                              rr.blueprint.encodings.TextLogColumn("Body"),
-                              rr.blueprint.encodings.TextLogColumn("EntityPath", visible=False)]))
-    scenario = rr.blueprint.TextDocumentView(name="scenario", origin=f"/{SCENARIO_DOCUMENT}")
-    return rr.blueprint.Blueprint(
-        rr.blueprint.Horizontal(
-            rr.blueprint.Vertical(arm, rr.blueprint.Tabs(events, scenario, *(
-                [rr.blueprint.TimeSeriesView(name="controller", origin="/controller")] if own else [])),
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrb.encodings.TimelineColumn("time", visible=False),
+                              rrb.encodings.TimelineColumn("step", visible=False)],
+            text_log_columns=[rrb.encodings.TextLogColumn("LogLevel"),
+                              rrb.encodings.TextLogColumn("Body"),
+                              rrb.encodings.TextLogColumn("EntityPath", visible=False)]))
+    scenario = rrb.TextDocumentView(name="scenario", origin=f"/{SCENARIO_DOCUMENT}")
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(arm, rrb.Tabs(events, scenario, *(
+                [rrb.TimeSeriesView(name="controller", origin="/controller")] if own else [])),
                 row_shares=[3, 2]),
             _plots(joints, bodies),
             column_shares=[2, 3]),
-        rr.blueprint.TimePanel(timeline="time", state="collapsed"),
+        rrb.TimePanel(timeline="time", state="collapsed"),
         collapse_panels=True)

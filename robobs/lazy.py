@@ -5,20 +5,30 @@ scenario error.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
+import importlib
+import threading
 
 
-def module(name: str):
-    """The top-level module ``name``, its code run when one of its attributes is first read
-    (``importlib.util.LazyLoader``; a module imported already is returned as it is). Its
-    submodules are its attributes: ``rr.blueprint``, not a lazy ``rerun.blueprint``."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.find_spec(name)
-    loader = importlib.util.LazyLoader(spec.loader)
-    spec.loader = loader
-    lazy = importlib.util.module_from_spec(spec)
-    sys.modules[name] = lazy
-    loader.exec_module(lazy)
-    return lazy
+class Module:
+    """Stands for the module ``name``, imported (an ordinary ``import``, under Python's import
+    lock, so threads, a failed first import and a user's own ``import rerun.blueprint`` behave
+    as they always do) when one of its attributes is first read: ``rr = Module("rerun")``, then
+    ``rr.RecordingStream``, ``rr.blueprint.Grid``."""
+
+    def __init__(self, name: str):
+        self._name, self._module, self._lock = name, None, threading.Lock()
+
+    def load(self):
+        """The module itself, imported now if it is not yet."""
+        if self._module is None:
+            with self._lock:
+                if self._module is None:
+                    self._module = importlib.import_module(self._name)
+        return self._module
+
+    def __getattr__(self, attr: str):
+        return getattr(self.load(), attr)
+
+
+#: the Rerun SDK
+rerun = Module("rerun")

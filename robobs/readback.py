@@ -24,7 +24,7 @@ from . import lazy
 from .outputs import being_written, partial_path
 from .recording import SIGNALS, RecordingError
 
-rr = lazy.module("rerun")
+rr = lazy.rerun
 
 #: Rerun frames a message as a 16-byte header (kind, length) followed by its payload.
 _MESSAGE_HEADER_BYTES = 16

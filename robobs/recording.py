@@ -72,7 +72,7 @@ from .outputs import PartialFile, RecordingError  # noqa: F401  (its home until 
 from .provenance import file_hashes
 from .world import ArmScene
 
-rr = lazy.module("rerun")
+rr = lazy.rerun
 
 #: (path, width) of every per-step signal; width None means one value per joint.
 SIGNALS: tuple[tuple[str, int | None], ...] = (

@@ -545,7 +545,7 @@ def _which(values, bound: str, limit: float) -> str:
 def _run_info(scenario: Scenario, plant, overrides: dict | None = None) -> dict:
     auto = scenario.physics_substeps == "auto"
     return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
-            "rerun_version": lazy.module("rerun").__version__, "seed": scenario.seed,
+            "rerun_version": lazy.rerun.__version__, "seed": scenario.seed,
             "integrator": getattr(plant, "integrator", type(plant).__name__),
             "control_period": scenario.control_period,
             "physics_timestep": scenario.physics_timestep,

@@ -36,7 +36,7 @@ from typing import Any, Callable, Literal, Optional
 
 import numpy as np
 
-from . import metrics
+from . import lazy, metrics
 from .controllers.plugin import Plugin
 from .outputs import PartialFile
 from .scenario import broadcast  # noqa: F401  (robobs.sweep.broadcast, as before)
@@ -441,6 +441,8 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
     from .runner import _Interrupts
 
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    if ctx.get_start_method() == "fork" and any(job.recording for job in jobs):
+        lazy.rerun.load()         # once here, not once per worker: they record
     pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
                                initializer=_worker_start, initargs=(os.getpid(),))
     # Ctrl-C only sets ``interrupts.requested`` here, seen between waits: raised inside the

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import lazy
 
-rr = lazy.module("rerun")
+rr = lazy.rerun
 
 _GHOST_RGBA = [120, 200, 255, 60]
 _DEFAULT_RGBA = np.array([0.5, 0.5, 0.5, 1.0], dtype=np.float32)   # MuJoCo's geom rgba

@@ -121,19 +121,19 @@ def test_the_cycle_finder_finds_a_cycle_and_skips_hints_and_functions(tmp_path):
     assert _edges(pkg / "sub" / "f.py", modules, tmp_path) == {"robobs", "robobs.c"}
 
 
+
 def test_the_cli_loads_rerun_only_when_it_records_or_reads():
     """``robobs.lazy``: the Rerun SDK (about half a second to import) is not loaded by the CLI
-    module, a scenario error or ``check``, and is by a run that records."""
+    module, the sweep or the runner, and is by what records; a user's own ``import
+    rerun.blueprint`` meanwhile leaves it whole."""
     import subprocess
     import sys
 
-    probe = ("import sys, robobs.cli, robobs.sweep, robobs.runner; "
-             "print('rerun_bindings' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                         check=True, cwd=ROOT).stdout.strip()
-    assert out == "False"
-    probe = ("import sys, robobs.recording, robobs.blueprint; "
-             "robobs.blueprint.default_blueprint(('a', 'b')); print('rerun_bindings' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                         check=True, cwd=ROOT).stdout.strip()
-    assert out == "True"
+    def probe(code: str) -> str:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              check=True, cwd=ROOT).stdout.strip()
+
+    assert probe("import sys, robobs.cli, robobs.sweep, robobs.runner; "
+                 "print('rerun' in sys.modules)") == "False"
+    assert probe("import sys, robobs.recording, robobs.blueprint as b, rerun.blueprint; "
+                 "b.default_blueprint(('a', 'b')); print('rerun' in sys.modules)") == "True"

@@ -96,8 +96,8 @@ class OneByOne:
                 self.singular[k] = exc
                 continue
             theta = sig["observer/theta_hat"]
-            self._largest[k] = theta[0] if len(theta) == 1 else max(theta, key=abs)  # the
-            # largest estimate
+            # the largest estimate
+            self._largest[k] = theta[0] if len(theta) == 1 else max(theta, key=abs)
             self._sig[:, k] = (*sig["observer/qdot_hat"], *theta, *sig["control/z1"],
                                *sig["control/z2"], *(v for path, _ in self.layout
                                                      for v in sig[path]))
