@@ -218,7 +218,14 @@ def _largest(x: np.ndarray) -> float:
 
 
 def _sum(x: np.ndarray) -> float:
+    """The sum of the entries of ``x`` (NaN or inf if it holds one)."""
     return np.add.reduce(x, axis=None)
+
+
+def _largest_number(x: np.ndarray) -> float:
+    """The largest entry of ``x`` that is not NaN (NaN if none is): a run without an estimate
+    (NaN) passes the bound on theta_hat, as in the per-run check."""
+    return np.fmax.reduce(x, axis=None)
 
 
 class Loop:
@@ -348,7 +355,8 @@ class Loop:
             theta_hat = controller.largest
             for k, exc in controller.singular.items():
                 stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
-            if not (_largest(np.abs(tau)) <= min_tau and _largest(np.abs(theta_hat)) <= min_theta):
+            if not (_largest(np.abs(tau)) <= min_tau
+                    and not _largest_number(np.abs(theta_hat)) > min_theta):
                 bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
                                  & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
                 for k in np.flatnonzero(bad).tolist():

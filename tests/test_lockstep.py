@@ -197,3 +197,28 @@ def test_identical_plants_share_a_model_until_an_event_changes_one(monkeypatch):
         assert distinct == [1, 2]             # shared, then apart from the event on
         for k, result in zip(order, batch):
             assert_same_run(result, single[k])
+
+
+def test_a_run_without_an_estimate_is_still_bounded_and_hides_no_other_runs_estimate(tmp_path):
+    """The loop's bound checks: a plug-in has no theta_hat (NaN), which passes
+    divergence.max_theta_hat (as in the per-run check) but lets no torque past
+    divergence.max_torque, and in a batch hides no other run's theta_hat beyond its bound."""
+    import yaml
+
+    path = tmp_path / "pd.yaml"
+    path.write_text(yaml.safe_dump({"base": str(PAPER), "duration": 1.0, "controller": {
+        "type": "plugin_examples:DictPD", "kp": 100.0, "kd": 10.0}}))
+    free = robobs.run(robobs.load_scenario(path))
+    assert free.outcome.value == "completed"
+    assert np.isnan(free["observer/theta_hat"]).all()
+    peak = np.abs(free["control/tau"]).max(axis=1)
+    limit = 0.5 * peak.max()
+    first = int(np.argmax(peak > limit))                      # the first step beyond it
+    limited = robobs.run(robobs.load_scenario(path, {"divergence.max_torque": limit}))
+    assert limited.outcome.value == "diverged" and "divergence.max_torque" in limited.reason
+    assert limited.diverged_at == free.time[first]
+    adaptive = robobs.load_scenario(PAPER, {"duration": 1.0, "divergence.max_theta_hat": 1.0})
+    batch = lockstep.run_batch([robobs.load_scenario(path), adaptive])   # each its own step
+    for a, s in zip(batch, (free, robobs.run(adaptive))):
+        assert_same_run(a, s)
+    assert batch[1].outcome.value == "diverged" and "divergence.max_theta_hat" in batch[1].reason
