@@ -8,8 +8,9 @@
 loop:  the paper scenario (20 s) in one process, median of --repeat runs: raw MuJoCo physics
        alone (same model, integrator and substeps, the run's torques replayed with mj_step),
        the full loop without recording, the full loop with recording; ratios loop/physics.
-       The same for the Panda scenario (without recording), and a 200 s paper run with
-       recording against the same run without.
+       The same for the Panda scenario (without recording), and the Panda's loop around a
+       plug-in that replays its torques (the loop's own cost at 7 joints, no controller
+       arithmetic); a 200 s paper run with recording against the same run without.
 cli:   the whole `robobs run scenarios/paper.yaml` process against a bare
        `python -c "import mujoco, numpy, rerun, yaml"`, in alternating runs; the ratio.
 sweep: runs per second of a sweep of --runs paper-scenario runs without recordings, at 1 and
@@ -86,6 +87,18 @@ def _physics_s(scenario, result, repeat: int) -> float:
     return _median_time(physics, repeat)
 
 
+class Replay:
+    """A plug-in controller that returns a finished run's torques, step by step: the loop
+    around it costs what the loop costs without any controller arithmetic."""
+
+    def __init__(self, torques):
+        self._torques, self._i = torques.tolist(), 0
+
+    def step(self, t, y, ref):
+        self._i += 1
+        return self._torques[self._i - 1]
+
+
 def bench_loop(repeat: int) -> dict:
     scenario = robobs.load_scenario(PAPER, FIXED)
     result = robobs.run(scenario)
@@ -99,6 +112,8 @@ def bench_loop(repeat: int) -> dict:
         loop_recording_s = _median_time(lambda: robobs.run(scenario, recording=out), repeat)
         panda_physics_s = _physics_s(panda, panda_result, repeat)
         panda_loop_s = _median_time(lambda: robobs.run(panda), repeat)
+        panda_replay_s = _median_time(
+            lambda: robobs.run(panda, controller=Replay(panda_result["control/tau"])), repeat)
         long_repeat = max(1, repeat // 2)
         long_s = _median_time(lambda: robobs.run(long), long_repeat)
         long_recording_s = _median_time(lambda: robobs.run(long, recording=out), long_repeat)
@@ -110,6 +125,8 @@ def bench_loop(repeat: int) -> dict:
             "loop_recording_over_physics": loop_recording_s / physics_s,
             "panda_physics_s": panda_physics_s, "panda_loop_s": panda_loop_s,
             "panda_loop_over_physics": panda_loop_s / panda_physics_s,
+            "panda_replay_s": panda_replay_s,
+            "panda_replay_over_physics": panda_replay_s / panda_physics_s,
             "paper_200s_s": long_s, "paper_200s_recording_s": long_recording_s,
             "paper_200s_recording_over_without": long_recording_s / long_s,
             **reference_error(result)}
