@@ -156,6 +156,14 @@ class TwoLinkArm:
         return np.array(self.acceleration(Trig.of(q[0], q[1]), v[0], v[1], tau[0], tau[1], m2))
 
 
+def clip(x, lo, hi):
+    """Python's ``min(max(x, lo), hi)`` element by element on arrays, signed zeros and NaN
+    included (``np.maximum`` and ``np.minimum`` differ from it on both): the projection of
+    (65) over a batch, the torque limits of the plants."""
+    x = np.where(lo > x, lo, x)
+    return np.where(hi < x, hi, x)
+
+
 def solve2(a: float, b: float, d: float, r1: float, r2: float) -> tuple[float, float]:
     """x = [[a, b], [b, d]]^-1 (r1, r2) by Cramer's rule; raises ``SingularMatrixError``."""
     det = a * d - b * b

@@ -41,7 +41,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .arm import SingularMatrixError
+from .arm import SingularMatrixError, clip
 from .backstepping import BacksteppingGains
 from .nominal import NominalModel, determinant, matvec, per_matrix, solve_many
 
@@ -75,8 +75,7 @@ def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     if sigma is not None and np.any(sigma):                                      # sigma-mod.
         out = np.where(np.asarray(sigma) != 0, out - dt * sigma * (theta - theta0), out)
     if bounds is not None:                                                       # projection
-        out = np.where(bounds[0] > out, bounds[0], out)
-        out = np.where(bounds[1] < out, bounds[1], out)
+        out = clip(out, bounds[0], bounds[1])
     return out
 
 

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Literal, Optional
 import mujoco
 import numpy as np
 
+from .arm import clip
 from .error_control import StepDoubling
 from .schema import JOINTS, ScenarioError, Vector, setting
 
@@ -496,9 +497,7 @@ class Plants:
         for MuJoCo plants ``MujocoPlant.applied`` over the batch, Python's min(max(t, -x), x)
         to the bit."""
         if self._direct:
-            lo, hi = -self._limit, self._limit
-            x = np.where(lo > tau, lo, tau)
-            return np.where(hi < x, hi, x)
+            return clip(tau, -self._limit, self._limit)
         return np.array([p.applied(tuple(t)) for p, t in zip(self.plants, tau.T.tolist())],
                         dtype=float).T
 

@@ -6,7 +6,7 @@ import pytest
 
 import robobs
 from robobs import lockstep, runner, sweep as sw
-from robobs.controllers.observer_backstepping import _clip
+from robobs.arm import clip
 
 from conftest import PAPER, ROOT, assert_same_run
 
@@ -122,7 +122,7 @@ def test_clip_is_pythons_min_max_to_the_bit():
     for lo in (-0.0, 0.0, -1.0):
         for hi in (0.0, -0.0, 1.0):
             x = np.array(values)
-            got = _clip(x, lo, hi)
+            got = clip(x, lo, hi)
             want = [min(max(v, lo), hi) for v in values]
             assert [repr(float(g)) for g in got] == [repr(w) for w in want]
 

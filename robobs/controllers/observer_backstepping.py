@@ -18,7 +18,7 @@ from typing import Literal, Optional
 
 import numpy as np
 
-from ..arm import SINGULAR_RCOND, Known, Trig, TwoLinkArm
+from ..arm import SINGULAR_RCOND, Known, Trig, TwoLinkArm, clip
 from ..backstepping import BacksteppingGains, BacksteppingLaw
 from ..observer import Adaptation, AdaptiveObserver
 from ..schema import JOINTS, Vector, setting
@@ -111,13 +111,6 @@ def _column(values) -> np.ndarray:
     return np.array([float(v) for v in values])
 
 
-def _clip(x, lo, hi):
-    """Python's ``min(max(x, lo), hi)`` element by element, signed zeros and NaN included
-    (``np.maximum`` and ``np.minimum`` differ from it on both)."""
-    x = np.where(lo > x, lo, x)
-    return np.where(hi < x, hi, x)
-
-
 class _Observer(AdaptiveObserver):
     """``AdaptiveObserver`` with one value per run in every number; ``update`` and
     ``remember`` are inherited. The branches of (65)'s robust options become masks, and a
@@ -160,7 +153,7 @@ class _Observer(AdaptiveObserver):
                              theta - self.dt * self.sigma * (self.theta_hat - self.theta_hat0),
                              theta)
         if bounded:
-            theta = np.where(self.bounded, _clip(theta, self.lo, self.hi), theta)
+            theta = np.where(self.bounded, clip(theta, self.lo, self.hi), theta)
         return theta
 
     def _solve(self, a, b, d, r1, r2):
