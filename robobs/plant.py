@@ -477,6 +477,12 @@ class Plants:
         if self._direct:                # their torque limits, for ``applied`` (inf: none)
             self._limit = np.array([p.torque_limit or [np.inf] * len(p.joint_names)
                                     for p in self.plants]).T
+        #: one MuJoCo plant: q and qdot are views of its MjData, current after every step
+        self._views = self._direct and len(self.plants) == 1
+        if self._views:
+            p = self.plants[0]
+            self.q, self.qdot = p._qpos[None], p._qvel[None]
+            self._sensed = p._sensor_qpos[None]          # (1, joints): measure() in one index
         #: whether a plant may apply other torques than commanded (``applied``): a torque
         #: limit, or a plant that does not say (``torque_limit`` absent)
         self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
@@ -488,6 +494,8 @@ class Plants:
         self.plants[k].set_payload_mass(mass)
 
     def measure(self) -> np.ndarray:
+        if self._views:
+            return self.plants[0]._qpos[self._sensed]
         if self._direct:
             return np.array([p._qpos[p._sensor_qpos] for p in self.plants])
         return np.array([p.measure() for p in self.plants], dtype=float)
@@ -511,7 +519,8 @@ class Plants:
                 failed.append((k, str(exc)))
                 continue
             if direct:
-                self.q[k], self.qdot[k] = plant._qpos, plant._qvel
+                if not self._views:
+                    self.q[k], self.qdot[k] = plant._qpos, plant._qvel
             else:
                 self.q[k], self.qdot[k] = plant.truth_state()
         return failed
