@@ -5,19 +5,22 @@
     python benchmarks/bench.py sweep [--json] [--runs N]
     python benchmarks/bench.py all   [--json]
 
-loop:  the paper scenario (20 s) in one process, median of --repeat runs: raw MuJoCo physics
+loop:  the paper scenario (20 s) in one process, in --repeat rounds: raw MuJoCo physics
        alone (same model, integrator and substeps, the run's torques replayed with mj_step),
-       the full loop without recording, the full loop with recording; ratios loop/physics.
-       The same for the Panda scenario (without recording), and the Panda's loop around a
-       plug-in that replays its torques (the loop's own cost at 7 joints, no controller
-       arithmetic); a 200 s paper run with recording against the same run without.
+       the full loop without recording, the full loop with recording; the same for the Panda
+       scenario (without recording), and the Panda's loop around a plug-in that replays its
+       torques (the loop's own cost at 7 joints, no controller arithmetic); then a 200 s
+       paper run with recording against the same run without. Each round runs every measure
+       once, in turn; a ratio is the median over the rounds of the ratio within a round.
 cli:   the whole `robobs run scenarios/paper.yaml` process against a bare
        `python -c "import mujoco, numpy, rerun, yaml"`, in alternating runs; the ratio.
 sweep: runs per second of a sweep of --runs paper-scenario runs without recordings, at 1 and
        2 workers (lockstep batches, see robobs.lockstep), and at 2 workers one run at a time,
        against the raw floor of issue 11: one mujoco.batch.Batch with nthread=2 stepping the
        same runs with a held control (ratios sweep/floor); the same sweep with the controller
-       whose model is MuJoCo's (controller.known removed) at 2 workers.
+       whose model is MuJoCo's (controller.known removed) at 2 workers. The floor is measured
+       before each sweep and after the last; each sweep is compared with the mean of the two
+       floors beside it.
 Each reports the trajectory error against the scipy reference integration of eq. (38)
 (robobs.ode_plant), so a speed-up that costs accuracy shows at once.
 
@@ -53,13 +56,29 @@ PANDA = ROOT / "scenarios" / "panda.yaml"
 FIXED = {"physics_substeps": 2}
 
 
-def _median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
+def _clock(fn):
+    """``fn`` as a measure: a call runs it once and returns its wall time (s)."""
+    def measure() -> float:
         start = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        return time.perf_counter() - start
+    return measure
+
+
+def _interleaved(measures: dict, rounds: int) -> dict[str, list[float]]:
+    """The times of every measure (name: a call that returns its time) over ``rounds``
+    rounds, each round one of each in turn: a machine whose speed drifts (shared, noisy)
+    slows the measures of one round alike, so ratios are taken within a round."""
+    times: dict[str, list[float]] = {name: [] for name in measures}
+    for _ in range(rounds):
+        for name, measure in measures.items():
+            times[name].append(measure())
+    return times
+
+
+def _ratio(times: dict, over: str, under: str) -> float:
+    """The median over the rounds of time[over] / time[under] within each round."""
+    return statistics.median(a / b for a, b in zip(times[over], times[under]))
 
 
 def reference_error(result) -> dict:
@@ -71,20 +90,23 @@ def reference_error(result) -> dict:
                                                      - ref["observer/theta_hat"])))}
 
 
-def _physics_s(scenario, result, repeat: int) -> float:
-    """Raw MuJoCo physics of ``result``'s run: its torques replayed with mj_step, median."""
+def _physics(scenario, result):
+    """Raw MuJoCo physics of ``result``'s run as a measure: its torques replayed with mj_step
+    on a fresh plant (same model, integrator, timestep, substeps; built before the clock
+    starts)."""
     torques = result["control/tau"][:-1].tolist()
-    plants = [MujocoPlant(scenario) for _ in range(repeat)]   # built outside the timing
 
-    def physics():
-        plant = plants.pop()               # same model, integrator, timestep, substeps
+    def measure() -> float:
+        plant = MujocoPlant(scenario)
         m, d, n = plant.model, plant.data, plant.substeps
         ctrl = d.ctrl
+        start = time.perf_counter()
         for tau in torques:
             ctrl[:] = tau
             mujoco.mj_step(m, d, n)
+        return time.perf_counter() - start
 
-    return _median_time(physics, repeat)
+    return measure
 
 
 class Replay:
@@ -107,28 +129,31 @@ def bench_loop(repeat: int) -> dict:
     long = robobs.load_scenario(PAPER, {**FIXED, "duration": 200.0})
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "paper.rrd"
-        physics_s = _physics_s(scenario, result, repeat)
-        loop_s = _median_time(lambda: robobs.run(scenario), repeat)
-        loop_recording_s = _median_time(lambda: robobs.run(scenario, recording=out), repeat)
-        panda_physics_s = _physics_s(panda, panda_result, repeat)
-        panda_loop_s = _median_time(lambda: robobs.run(panda), repeat)
-        panda_replay_s = _median_time(
-            lambda: robobs.run(panda, controller=Replay(panda_result["control/tau"])), repeat)
-        long_repeat = max(1, repeat // 2)
-        long_s = _median_time(lambda: robobs.run(long), long_repeat)
-        long_recording_s = _median_time(lambda: robobs.run(long, recording=out), long_repeat)
+        t = _interleaved({
+            "physics": _physics(scenario, result),
+            "loop": _clock(lambda: robobs.run(scenario)),
+            "loop_recording": _clock(lambda: robobs.run(scenario, recording=out)),
+            "panda_physics": _physics(panda, panda_result),
+            "panda_loop": _clock(lambda: robobs.run(panda)),
+            "panda_replay": _clock(lambda: robobs.run(
+                panda, controller=Replay(panda_result["control/tau"])))}, repeat)
+        long = _interleaved({"long": _clock(lambda: robobs.run(long)),
+                             "long_recording": _clock(lambda: robobs.run(long, recording=out))},
+                            max(3, repeat // 2))
+    med = {name: statistics.median(v) for name, v in {**t, **long}.items()}
     return {"benchmark": "loop", "scenario": str(PAPER.relative_to(ROOT)), "repeat": repeat,
             "steps": scenario.steps, "integrator": MujocoPlant(scenario).integrator,
             "physics_substeps": scenario.physics_substeps,
-            "physics_s": physics_s, "loop_s": loop_s, "loop_recording_s": loop_recording_s,
-            "loop_over_physics": loop_s / physics_s,
-            "loop_recording_over_physics": loop_recording_s / physics_s,
-            "panda_physics_s": panda_physics_s, "panda_loop_s": panda_loop_s,
-            "panda_loop_over_physics": panda_loop_s / panda_physics_s,
-            "panda_replay_s": panda_replay_s,
-            "panda_replay_over_physics": panda_replay_s / panda_physics_s,
-            "paper_200s_s": long_s, "paper_200s_recording_s": long_recording_s,
-            "paper_200s_recording_over_without": long_recording_s / long_s,
+            "physics_s": med["physics"], "loop_s": med["loop"],
+            "loop_recording_s": med["loop_recording"],
+            "loop_over_physics": _ratio(t, "loop", "physics"),
+            "loop_recording_over_physics": _ratio(t, "loop_recording", "physics"),
+            "panda_physics_s": med["panda_physics"], "panda_loop_s": med["panda_loop"],
+            "panda_loop_over_physics": _ratio(t, "panda_loop", "panda_physics"),
+            "panda_replay_s": med["panda_replay"],
+            "panda_replay_over_physics": _ratio(t, "panda_replay", "panda_physics"),
+            "paper_200s_s": med["long"], "paper_200s_recording_s": med["long_recording"],
+            "paper_200s_recording_over_without": _ratio(long, "long_recording", "long"),
             **reference_error(result)}
 
 
@@ -180,7 +205,14 @@ def bench_sweep(runs: int, model_runs: int) -> dict:
     spec = sw.Sweep(PAPER, PAPER, FIXED, "grid", {"seed": list(range(runs))}, name="bench")
     out: dict = {"benchmark": "sweep", "runs": runs}
     single = sw.run_job(sw.Job(0, str(PAPER), FIXED, {"seed": 0}))   # runner.run, one run
-    floor = out["floor_runs_per_s"] = physics_floor(runs)
+    # the floor is measured before every sweep and after the last: each sweep is compared
+    # with the mean of the two beside it in time (the machine's speed drifts)
+    floors = [physics_floor(runs)]
+
+    def against_floor(rate: float) -> float:
+        floors.append(physics_floor(runs))
+        return rate / statistics.mean(floors[-2:])
+
     with tempfile.TemporaryDirectory() as tmp:
         for workers, lockstep in ((1, True), (2, True), (2, False)):
             label = f"{workers}_workers" + ("" if lockstep else "_one_by_one")
@@ -192,7 +224,7 @@ def bench_sweep(runs: int, model_runs: int) -> dict:
             finally:
                 sw.BATCH = saved
             out[f"runs_per_s_{label}"] = rate
-            out[f"over_floor_{label}"] = rate / floor
+            out[f"over_floor_{label}"] = against_floor(rate)
             # every run is the paper scenario (no noise: the seed changes nothing): each row's
             # metrics must equal the single run's, bit for bit
             same = all(r.get(k) == single.get(k) for r in rows for k in single
@@ -205,8 +237,10 @@ def bench_sweep(runs: int, model_runs: int) -> dict:
             rate, rows = _sweep_runs_per_s(spec, Path(tmp) / "model.csv", 2, model_runs)
             out["model_controller_runs"] = model_runs
             out["model_controller_runs_per_s_2_workers"] = rate
-            out["model_controller_over_floor_2_workers"] = rate / floor
+            out["model_controller_over_floor_2_workers"] = against_floor(rate)
             out["model_controller_outcomes"] = sorted({r["outcome"] for r in rows})
+    out["floor_runs_per_s"] = statistics.median(floors)
+    out["floors_runs_per_s"] = floors
     result = robobs.run(robobs.load_scenario(PAPER, FIXED))
     out.update(reference_error(result))
     return out
