@@ -39,10 +39,16 @@ def _without_nulls(x):
 
 
 def warnings(data: RecordingData) -> list[str]:
-    """One line per MJCF file the run used that is missing or changed since; one line if the
-    recording holds no hashes (written before robobs kept them)."""
+    """One line per MJCF file the run used that is missing or changed since (one line if the
+    recording holds no hashes: written before robobs kept them), and one if its controller was
+    an object of a script's own (``robobs.run(controller=...)`` from ``__main__``), which
+    ``robobs run`` cannot import."""
+    kind = str((data.scenario.get("controller") or {}).get("type", ""))
+    script = [f"{data.path}: controller.type {kind} is a class of the script that made the run "
+              f"(robobs.run(controller=...)): robobs run cannot import it; move the class to an "
+              f"importable module and name it there"] if kind.startswith("__main__:") else []
     recorded = data.run_info.get("mjcf_sha256")
     if recorded is None:
         return [f"{data.path}: holds no MJCF hashes (an older recording): cannot tell whether "
-                f"the model files changed since"]
-    return changes(json.loads(recorded))
+                f"the model files changed since"] + script
+    return changes(json.loads(recorded)) + script

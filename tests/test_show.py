@@ -99,3 +99,25 @@ def test_show_of_a_file_that_is_not_a_recording(tmp_path):
     out = _cli("show", "x.rrd", cwd=tmp_path)
     assert out.returncode == 2 and out.stdout == ""
     assert out.stderr.startswith("robobs: error: x.rrd: ") and out.stderr.count("\n") == 1
+
+
+def test_show_warns_that_a_scripts_own_controller_cannot_be_rerun(tmp_path):
+    """A run with a controller object defined in the script (``__main__``) records its type as
+    ``__main__:Class``; the shown scenario says it cannot be re-run as it is."""
+    script = tmp_path / "make.py"
+    script.write_text(
+        "import robobs\n"
+        "class Hold:\n"
+        "    def step(self, t, y, ref):\n"
+        "        return [0.0] * len(y)\n"
+        f"s = robobs.load_scenario({str(PAPER)!r}, {{'duration': 0.1}})\n"
+        "robobs.run(s, 'a.rrd', controller=Hold())\n")
+    made = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert made.returncode == 0, made.stderr
+    shown = _cli("show", "a.rrd", cwd=tmp_path)
+    assert shown.returncode == 0 and "type: __main__:Hold" in shown.stdout
+    assert shown.stderr == ("robobs: warning: a.rrd: controller.type __main__:Hold is a class of "
+                            "the script that made the run (robobs.run(controller=...)): robobs "
+                            "run cannot import it; move the class to an importable module and "
+                            "name it there\n")
