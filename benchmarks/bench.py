@@ -137,10 +137,11 @@ def bench_loop(repeat: int) -> dict:
             "panda_loop": _clock(lambda: robobs.run(panda)),
             "panda_replay": _clock(lambda: robobs.run(
                 panda, controller=Replay(panda_result["control/tau"])))}, repeat)
-        long = _interleaved({"long": _clock(lambda: robobs.run(long)),
-                             "long_recording": _clock(lambda: robobs.run(long, recording=out))},
-                            max(3, repeat // 2))
-    med = {name: statistics.median(v) for name, v in {**t, **long}.items()}
+        long_rounds = max(3, repeat // 2)
+        t_long = _interleaved({"long": _clock(lambda: robobs.run(long)),
+                               "long_recording": _clock(lambda: robobs.run(long, recording=out))},
+                              long_rounds)
+    med = {name: statistics.median(v) for name, v in {**t, **t_long}.items()}
     return {"benchmark": "loop", "scenario": str(PAPER.relative_to(ROOT)), "repeat": repeat,
             "steps": scenario.steps, "integrator": MujocoPlant(scenario).integrator,
             "physics_substeps": scenario.physics_substeps,
@@ -153,7 +154,8 @@ def bench_loop(repeat: int) -> dict:
             "panda_replay_s": med["panda_replay"],
             "panda_replay_over_physics": _ratio(t, "panda_replay", "panda_physics"),
             "paper_200s_s": med["long"], "paper_200s_recording_s": med["long_recording"],
-            "paper_200s_recording_over_without": _ratio(long, "long_recording", "long"),
+            "paper_200s_rounds": long_rounds,
+            "paper_200s_recording_over_without": _ratio(t_long, "long_recording", "long"),
             **reference_error(result)}
 
 
@@ -239,7 +241,7 @@ def bench_sweep(runs: int, model_runs: int) -> dict:
             out["model_controller_runs_per_s_2_workers"] = rate
             out["model_controller_over_floor_2_workers"] = against_floor(rate)
             out["model_controller_outcomes"] = sorted({r["outcome"] for r in rows})
-    out["floor_runs_per_s"] = statistics.median(floors)
+    out["floor_runs_per_s"] = statistics.median(floors)     # for the record: each ratio has its own
     out["floors_runs_per_s"] = floors
     result = robobs.run(robobs.load_scenario(PAPER, FIXED))
     out.update(reference_error(result))
