@@ -163,15 +163,13 @@ def bench_cli(repeat: int) -> dict:
     bare_cmd = [sys.executable, "-c", "import mujoco, numpy, rerun, yaml"]
     robobs_cmd = [sys.executable, "-m", "robobs.cli", "run", str(PAPER),
                   *(f"--set={k}={v}" for k, v in FIXED.items())]
-    bare, full = [], []
     with tempfile.TemporaryDirectory() as tmp:
         cmd = robobs_cmd + ["-o", str(Path(tmp) / "paper.rrd")]
-        for _ in range(repeat):                      # alternating, so drift hits both alike
-            for cmd_, times in ((bare_cmd, bare), (cmd, full)):
-                start = time.perf_counter()
-                subprocess.run(cmd_, check=True, capture_output=True, cwd=tmp)
-                times.append(time.perf_counter() - start)
+        t = _interleaved({name: _clock(lambda c=c: subprocess.run(c, check=True,
+                                                                    capture_output=True, cwd=tmp))
+                          for name, c in (("bare", bare_cmd), ("full", cmd))}, repeat)
         data = robobs.read_recording(Path(tmp) / "paper.rrd")
+    bare, full = t["bare"], t["full"]
     scenario = robobs.load_scenario(PAPER, FIXED)
     ref = robobs.run(scenario, plant=ODEPlant(scenario, m1=1.0, l1=1.0, l2=1.0))
     return {"benchmark": "cli", "repeat": repeat, "bare_import_s": statistics.median(bare),
