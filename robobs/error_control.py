@@ -73,6 +73,12 @@ MIN_AUTO_SUBSTEPS = 2       # n never takes fewer (physics_substeps: auto)
 MAX_AUTO_SUBSTEPS = 1000    # n never goes beyond (a run that wants more is flying apart)
 
 
+def _largest_abs(x) -> float:
+    """max_j |x_j| (NaN if x holds one): ``float(np.max(np.abs(x)))`` without np.max's
+    Python-level wrapper, a noticeable part of a period's cost."""
+    return float(np.maximum.reduce(np.abs(x), axis=None))
+
+
 class StepDoubling:
     """Advances ``data`` over control periods of ``control_period`` s with RK4 substeps whose
     number is chosen by step doubling against ``tolerance`` (rad; see the module docstring).
@@ -91,6 +97,7 @@ class StepDoubling:
         self.rejected = 0           # passes integrated again with more substeps
         self.error_estimate = 0.0   # rad, largest accepted estimate (at the n then in force)
         self._start = mujoco.MjData(model)
+        self._timestep_n = None     # the n whose dt / n the model's timestep holds
         self._coarse = mujoco.MjData(model)
         self._period = 0
         self._changed = False       # the payload changed since the last period
@@ -101,8 +108,14 @@ class StepDoubling:
         self._previous_qvel = None
 
     def _advance(self, d: mujoco.MjData, n: int) -> None:
-        self.model.opt.timestep = self.control_period / n
+        self._timestep(n)
         mujoco.mj_step(self.model, d, n)
+
+    def _timestep(self, n: int) -> None:
+        """The model's timestep: control_period / n (set only when n changes)."""
+        if n != self._timestep_n:
+            self.model.opt.timestep = self.control_period / n
+            self._timestep_n = n
 
     def _affords(self, cost: float, n: int | None = None, regular: bool = True) -> bool:
         """Whether ``cost`` more checking substeps keep checking within ``BUDGET`` of the
@@ -133,14 +146,15 @@ class StepDoubling:
         """(regular, other): whether this period is due a regular check, or one for another
         reason (see the module docstring)."""
         qvel = self.data.qvel
-        speed = float(np.max(np.abs(qvel)))
+        speed = _largest_abs(qvel)
         sharp = 0.0 if self._previous_qvel is None else \
-            float(np.max(np.abs(qvel - self._previous_qvel)))
+            _largest_abs(qvel - self._previous_qvel)
         self._previous_qvel = qvel.copy()
-        self._now = tuple(tau), float(np.max(np.abs(tau))), speed, sharp
+        tau = np.array(tau, dtype=float)               # a copy: the caller's may change
+        self._now = tau, _largest_abs(tau), speed, sharp
         regular = self._period % EVERY == 0
         moved = self._torque is not None and \
-            float(np.max(np.abs(np.subtract(tau, self._torque)))) > MOVED * self._torque_norm
+            _largest_abs(tau - self._torque) > MOVED * self._torque_norm
         other = (self._period < FIRST or self._changed or self._dense or moved
                  or speed > FASTER * self._speed or sharp > SHARPER * self._sharp)
         return regular, other
@@ -196,7 +210,7 @@ class StepDoubling:
                 lower = max(wanted, math.ceil(n / 2))
                 if self._affords(0, n=lower, regular=False):
                     self.substeps = lower
-        self.model.opt.timestep = self.control_period / self.substeps
+        self._timestep(self.substeps)
 
     def properties(self) -> dict:
         """The choice, for the run's recorded properties."""
