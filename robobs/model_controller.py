@@ -170,9 +170,13 @@ class ModelObserver:
 def definite(mass: np.ndarray):
     """Whether the symmetric matrix ``mass`` is positive definite: LAPACK's Cholesky of it
     succeeds with a finite diagonal (a matrix with NaN on it is not); a bool, or (...) bools
-    for a stack (..., n, n), each matrix factorised alone."""
+    for a stack (..., n, n), each matrix factorised alone.
+
+    The last diagonal entry of the factor tells: where LAPACK fails, numpy fills the whole
+    factor with NaN, and a NaN on the diagonal at column j reaches every later column of the
+    factor (divided by L[j, j]) and with it every later diagonal entry."""
     L = per_matrix("cholesky", np.asarray(mass, dtype=float))
-    ok = ~np.isnan(np.diagonal(L, axis1=-2, axis2=-1)).any(axis=-1)
+    ok = ~np.isnan(L[..., -1, -1])
     return bool(ok) if ok.ndim == 0 else ok
 
 

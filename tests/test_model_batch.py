@@ -234,3 +234,23 @@ def test_matvec_and_solve_many_do_not_depend_on_the_stack():
             np.testing.assert_allclose(full[0][k], np.linalg.solve(A[k], x[k]), rtol=1e-12)
             assert full[2][k] == pytest.approx(np.linalg.norm(A[k]) ** 2, rel=1e-14)
             np.testing.assert_array_equal(solve(A[k], x[k]), full[0][k])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7])
+def test_definite_is_the_sign_of_the_smallest_eigenvalue(n):
+    """``model_controller.definite`` (read off the Cholesky factor's last diagonal entry)
+    against an independent test, the smallest eigenvalue's sign, on symmetric matrices of
+    both kinds; a NaN in the lower triangle (the half Cholesky reads) is never definite."""
+    from robobs.model_controller import definite
+
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(4000, n, n))
+    M = A @ np.swapaxes(A, -1, -2) - rng.uniform(0.0, 1.0, (4000, 1, 1)) * np.eye(n)
+    smallest = np.linalg.eigvalsh(M)[:, 0]
+    clear = np.abs(smallest) > 1e-9 * np.abs(M).max(axis=(1, 2))   # away from the boundary
+    assert 0.1 < (smallest[clear] > 0).mean() < 0.9                  # both kinds present
+    np.testing.assert_array_equal(definite(M)[clear], smallest[clear] > 0)
+    i, j = rng.integers(0, n, (2, len(M)))
+    M[np.arange(len(M)), np.maximum(i, j), np.minimum(i, j)] = np.nan
+    assert not definite(M).any()
+    assert definite(np.eye(n)) is True
