@@ -219,9 +219,12 @@ class NominalModel:
                 raise ScenarioError(f"{where}: unknown body '{name}' has zero mass but an "
                                     f"inertia: its inertia cannot scale with its mass")
             per_kg.append(inertia / mass if mass > 0 else inertia)
-        # Only M and qfrc_bias are read: skip collision detection and constraints.
-        model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
-                                   | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        # Only M and qfrc_bias are read: skip collision detection, constraints, sensors,
+        # actuation and passive forces (none of which enters M or qfrc_bias).
+        off = mujoco.mjtDisableBit
+        model.opt.disableflags |= (off.mjDSBL_CONTACT | off.mjDSBL_CONSTRAINT
+                                   | off.mjDSBL_SENSOR | off.mjDSBL_ACTUATION
+                                   | off.mjDSBL_SPRING | off.mjDSBL_DAMPER)
         models = []
         for point in range(self.p + 1):
             m = copy.copy(model)
