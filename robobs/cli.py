@@ -1,12 +1,14 @@
 """robobs: run observer-backstepping scenarios against a MuJoCo plant, and read the recordings.
 
   robobs run SCENARIO.yaml [-o OUT.rrd] [--set dotted.key=value ...] [--after S]
+             [--spawn | --connect [URL]] [--realtime]
   robobs inspect RUN.rrd [--json] [--after S]
   robobs export RUN.rrd -o OUT.csv
   robobs compare A.rrd B.rrd [--json] [--after S]
   robobs plot RUN.rrd [MORE.rrd ...] -o FIG.png
   robobs show RUN.rrd
   robobs sweep SWEEP.yaml [-o OUT.csv] [--workers N] [--save-recordings DIR] [--set k=v ...]
+               [--executor ray [--address ADDR]]
   robobs sweep SWEEP_OR_SCENARIO.yaml --find-boundary FIELD [--metric M] [--threshold X]
                [--range LO HI] [--tol T] [--set k=v ...]
   robobs compare-controllers SCENARIO.yaml --controllers a,b,c [-o DIR] [--plot FIG.png]
@@ -352,7 +354,8 @@ def _metric_lines(m: dict) -> list[str]:
         f"final theta_hat: {_num(m['theta_hat_final_kg'], '.6f')} kg (true "
         f"{_num(m['payload_true_kg'], 'g')} kg, error {_num(m['theta_hat_error_kg'], '+.3g')} kg)",
         f"theta_hat within {metrics.SETTLE_BAND:.0%} of the true payload from: "
-        + (f"{settle:.2f} s" if settle is not None else "never"),
+        + (f"{settle:.2f} s" if settle is not None else
+           "n/a (no estimate)" if m["theta_hat_final_kg"] is None else "never"),
         *([f"per unknown body: final theta_hat "
            f"{_vec(m['theta_hat_final_per_body_kg'], 'kg', '.6f')} (true "
            f"{_vec(m['theta_true_per_body_kg'], 'kg', 'g')}), within "
@@ -605,7 +608,7 @@ def cmd_compare_controllers(args) -> int:
     own = base.to_dict()["controller"]
     shared = {key: own[key] for key in ("known", "model", "payload_body", "K", "Gamma",
                                         "qdot_hat0", "theta_hat0", "adaptation") if key in own}
-    scenarios = []                     # every one validated before anything is written
+    scenarios, notes = [], []          # every one validated before anything is written
     for kind in kinds:
         if kind == NON_ADAPTIVE:       # a setting of the paper's controller, not a copy
             if own["type"] != "observer_backstepping":
@@ -617,28 +620,38 @@ def cmd_compare_controllers(args) -> int:
         elif controllers.kind(kind).compare is None:
             raise ScenarioError(f"--controllers {kind}: the scenario's controller is "
                                 f"{own['type']}; {kind} needs its own gains (use a "
-                                f"scenario with a {kind} controller)")
+                                f"scenario whose controller is {kind})")
         else:
             block = {"type": kind, **controllers.kind(kind).compare(shared, len(base.plant.q0))}
-        scenarios.append((kind, load_scenario(args.scenario, {**overrides, "controller": block})))
+            if "gravity_payload" in block and block["gravity_payload"] is None:
+                notes.append(f"{kind} ran without gravity compensation: the scenario's "
+                             f"controller has no theta_hat0 to lend it as its gravity_payload")
+        # what the run is made with, recorded as its provenance: the --set fields, and the
+        # controller block where it is not the scenario's own
+        made = overrides if block is own else {**overrides, "controller": block}
+        scenarios.append((kind, made, load_scenario(args.scenario, made)))
     rows = []
-    for kind, scenario in scenarios:
+    for kind, made, scenario in scenarios:
         out = default_output(out_dir, f"{base.name}_{kind}", overrides, ".rrd")
-        result = run(scenario, recording=out, overrides=overrides)
+        result = run(scenario, recording=out, overrides=made)
         m = metrics.summarize(result.time, result.signals, args.after, scenario.reference)
         rows.append((kind, result, m, out))
     rows.sort(key=lambda r: max(r[2]["tracking_rms_rad"]) if r[1].outcome is Outcome.COMPLETED
               and None not in r[2]["tracking_rms_rad"] else math.inf)
     print(f"{base.name}: {len(rows)} controllers, same plant, sensor, reference and events; "
           f"sorted by RMS tracking error over t >= {args.after:g} s")
-    print(f"  {'controller':40s} {'outcome':10s} {'RMS error (rad)':18s} {'max error (rad)':18s} "
-          f"{'theta_hat end':14s} {'peak |tau| (Nm)':16s}")
+    table = [("controller", "outcome", "RMS error (rad)", "max error (rad)", "theta_hat end",
+              "peak |tau| (Nm)")]
     for kind, result, m, out in rows:
-        name = kind + (" (ORACLE)" if kind in ORACLES else "")
-        print(f"  {name:40s} {result.outcome.value:10s} {_pair(m['tracking_rms_rad']):18s} "
-              f"{_pair(m['tracking_max_rad']):18s} {_num(m['theta_hat_final_kg'], '.4f'):14s} "
-              f"{_pair(m['tau_peak_nm'], '.1f'):16s}")
+        table.append((kind + (" (ORACLE)" if kind in ORACLES else ""), result.outcome.value,
+                      _pair(m['tracking_rms_rad']), _pair(m['tracking_max_rad']),
+                      _num(m['theta_hat_final_kg'], '.4f'), _pair(m['tau_peak_nm'], '.1f')))
+    widths = [max(len(row[c]) for row in table) for c in range(len(table[0]))]  # any n joints
+    for row in table:
+        print("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
     print("  recordings: " + ", ".join(str(r[3]) for r in rows))
+    for note in notes:
+        print(f"  note: {note}")
     if args.plot is None and importlib.util.find_spec("matplotlib") is None:
         print("  overlay: not drawn (no matplotlib: pip install 'robobs[plot]', or give --plot)")
     else:
@@ -678,7 +691,7 @@ def cmd_check(args) -> int:
         print(f"  {c.name:<{width}}  {c.value:<30s} {mark:6s} {c.meaning}")
     failed = [c.name for c in checks if c.holds is False]
     if failed:
-        print(f"verdict: the sufficient conditions do NOT hold ({', '.join(failed)}); the "
+        print(f"verdict: the sufficient conditions do NOT hold ({'; '.join(failed)}); the "
               f"proof does not cover this scenario (it may still work: see a run)")
         return EXIT_DIVERGED
     unknown = [c.name for c in checks if not c.evaluated]

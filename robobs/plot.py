@@ -72,7 +72,8 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
     for data in runs[1:]:
         if data.signals["truth/q"].shape[1] != joints:
             raise RecordingError(f"{data.path}: has {data.signals['truth/q'].shape[1]} joints, "
-                                 f"{runs[0].path} has {joints}: runs overlaid must have the same")
+                                 f"{runs[0].path} has {joints}: runs overlaid must have the same "
+                                 f"number of joints")
     labels = labels or _distinct([run_label(d) for d in runs], runs)
     fig = plt.figure(figsize=(16, 2.3 * (joints + 1) + 1.2), layout="constrained")
     grid = fig.add_gridspec(joints + 1, len(PANELS))

@@ -118,6 +118,13 @@ def test_compare_controllers_runs_all_four_on_planar_3link(tmp_path):
     # three joints: three RMS errors per row (the oracle's, first: it sorts best)
     assert lines[2].split()[0] == "computed_torque_true_velocity"
     assert len(lines[2].split("completed")[1].split(",")) >= 3
+    # the columns line up at any number of joints: every row's cells start where the header's do
+    header = lines[1]
+    starts = [header.index(h) for h in ("outcome", "RMS error", "max error", "theta_hat end",
+                                        "peak |tau|")]
+    for line in lines[2:6]:
+        for a in starts:
+            assert line[a - 2:a] == "  " and line[a] != " ", (line, a)
 
 
 # -- robobs check for n joints -------------------------------------------------------------

@@ -111,7 +111,7 @@ def test_plot_cli_overlays_and_refuses_runs_of_different_arms(tmp_path, busy_run
     bad = _cli("plot", str(busy_run.path), str(three.path), "-o", "x.png", cwd=tmp_path)
     assert bad.returncode == 2
     assert bad.stderr == (f"robobs: error: {three.path}: has 3 joints, {busy_run.path} has 2: "
-                          f"runs overlaid must have the same\n")
+                          f"runs overlaid must have the same number of joints\n")
     assert not (tmp_path / "x.png").exists()
 
 

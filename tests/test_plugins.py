@@ -301,3 +301,21 @@ def test_a_plugin_block_made_by_hand_without_context_is_refused_in_one_line(monk
     with pytest.raises(PluginError, match=r"^controller.type plugin_examples:DictPD: no "
                                           r"Context \(the joints it drives\): give the block"):
         robobs.run(bare)
+
+
+def test_compare_controllers_says_when_pd_gravity_has_no_gravity_payload(tmp_path, capsys):
+    """Beside a plug-in that estimates nothing, pd_gravity has no theta_hat0 to borrow as its
+    gravity payload: it runs as plain PD, and the output says so; inspect of the plug-in's run
+    says its estimate's settling time is n/a, not never."""
+    path = _scenario(tmp_path, {"type": "plugin_examples:DictPD", "kp": 100.0, "kd": 20.0})
+    code = cli.main(["compare-controllers", str(path), "--controllers",
+                     "plugin_examples:DictPD,pd_gravity", "--set", "duration=0.5",
+                     "-o", str(tmp_path / "out"), "--plot", str(tmp_path / "o.png")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "note: pd_gravity ran without gravity compensation" in out
+    own = next((tmp_path / "out").glob("*_plugin_examples*DictPD@duration=0.5.rrd"))
+    assert cli.main(["inspect", str(own)]) == 0
+    out = capsys.readouterr().out
+    assert "final theta_hat: n/a kg" in out
+    assert "of the true payload from: n/a (no estimate)" in out
