@@ -39,7 +39,7 @@ from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
 from .plant import ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
-from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario
+from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario, check_made_with
 from .sensor import PositionSensor
 
 
@@ -145,8 +145,10 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
 
     The recording is written at ``recording + ".partial"`` and renamed onto ``recording`` when
     the run completes or diverges (see ``recording``). ``overrides``: the ``--set`` fields the
-    scenario was made with, recorded as provenance (run property ``overrides``, JSON). Ctrl-C
-    raises ``RunInterrupted`` (a ``KeyboardInterrupt``) once the recording is closed.
+    scenario was made with (``load_scenario(path, overrides)``), recorded as provenance (run
+    property ``overrides``, JSON); they are not applied here, and overrides the scenario does
+    not hold are refused (ValueError, ``scenario.check_made_with``). Ctrl-C raises
+    ``RunInterrupted`` (a ``KeyboardInterrupt``) once the recording is closed.
 
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
     it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
@@ -157,6 +159,8 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
     recording cannot be written (or another process is writing it); nothing is written then.
     MuJoCo's own warning printout is captured for the run (the plant reports what it means).
     """
+    if overrides:
+        check_made_with(scenario, overrides)
     with captured_warnings(), _Interrupts() as interrupts:
         return _run(scenario, recording, plant, overrides or {}, interrupts, controller)
 

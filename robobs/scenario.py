@@ -159,6 +159,39 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         raise CrossFieldError(str(exc)) from None
 
 
+def check_made_with(scenario: Scenario, overrides: dict[str, Any]) -> None:
+    """Refuse ``overrides`` as the provenance of ``scenario`` (``runner.run``'s keyword)
+    unless each overridden field of ``scenario`` holds what ``load_scenario(scenario.source,
+    overrides)`` gives it: a recording must never claim overrides that were not applied.
+
+    Raises ``ScenarioError`` for overrides that ``load_scenario`` refuses, and ValueError
+    (one line) for overrides the scenario was not made with."""
+    if scenario.source is None:
+        raise ValueError("overrides record how a scenario was loaded from its file, and this "
+                         "scenario has no file: leave overrides out")
+    made = load_scenario(scenario.source, overrides).to_dict()
+    have = scenario.to_dict()
+    for key in overrides:
+        if _at(made, key) != _at(have, key):
+            raise ValueError(f"overrides: {key} = {overrides[key]!r} is not applied in this "
+                             f"scenario ({key} is {_at(have, key)!r}); overrides are the "
+                             f"provenance of a scenario made by "
+                             f"robobs.load_scenario(path, overrides): apply them there")
+
+
+def _at(d: dict, key: str) -> Any:
+    """The value at dotted ``key`` (an entry ``name[i]`` of a list included) of ``to_dict``'s
+    plain data; None where there is none."""
+    for part in key.split("."):
+        m = _INDEX.fullmatch(part)
+        name, index = (m.group(1), m.group(2)) if m else (part, None)
+        d = d.get(name) if isinstance(d, dict) else None
+        if index is not None:
+            d = d[int(index)] if isinstance(d, list) and index.lstrip("-").isdigit() \
+                and -len(d) <= int(index) < len(d) else None
+    return d
+
+
 def _resolve_bodies(s: Scenario, parser: Parser) -> Scenario:
     """The fields given once per unknown body: ``controller.unknown_bodies`` defaults to
     [payload_body] (the closed form of (38) and the baselines have the payload alone);
@@ -421,6 +454,9 @@ def _check_whole(s: Scenario, parser: Parser) -> None:
         parser.fail("duration", f"must be at most {MAX_STEPS} control periods, got "
                                 f"{s.duration} s / {s.control_period} s")
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        if "control_period" in parser.set_keys and "duration" not in parser.set_keys:
+            parser.fail("control_period", f"must divide duration ({s.duration} s) into whole "
+                                          f"control periods, got {s.control_period} s")
         parser.fail("duration", f"must be a whole number of control periods "
                                 f"({s.control_period} s), got {s.duration} s")
     if s.physics_substeps == "auto":

@@ -1,5 +1,6 @@
 """robobs run end to end: summary, exit codes, the recording and its layout, determinism."""
 
+import json
 import os
 import re
 import shutil
@@ -106,6 +107,25 @@ def test_set_overrides_reach_the_run(tmp_path):
     assert len(data.step) == 101
     assert yaml.safe_load(data.properties["scenario"]["yaml"])["sensor"]["noise_std"] == [0.001,
                                                                                            0.002]
+
+
+def test_run_refuses_overrides_the_scenario_was_not_made_with(tmp_path):
+    """``robobs.run(..., overrides=)`` records provenance, it does not apply it: overrides
+    the scenario does not hold, or that no scenario could hold, are refused before anything
+    is written; those it holds (an indexed entry, a per-joint broadcast) are recorded."""
+    from robobs.schema import ScenarioError
+
+    out = tmp_path / "o.rrd"
+    plain = robobs.load_scenario(PAPER)
+    with pytest.raises(ValueError, match=r"duration = 2 is not applied .*duration is 20.0"):
+        robobs.run(plain, recording=out, overrides={"duration": 2})
+    with pytest.raises(ScenarioError, match="duraton"):
+        robobs.run(plain, recording=out, overrides={"duraton": 2})
+    assert not list(tmp_path.iterdir())
+    made = {"duration": 0.2, "controller.K[1]": 21.0, "sensor.noise_std": 0.001}
+    robobs.run(robobs.load_scenario(PAPER, made), recording=out, overrides=made)
+    info = robobs.read_recording(out).properties["run"]
+    assert json.loads(info["overrides"]) == made
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")),

@@ -171,6 +171,11 @@ def test_override_errors_say_they_came_from_set():
         robobs.load_scenario(PAPER, {"sensor.gain": 1})
     with pytest.raises(ScenarioError, match=r"duration: is not a section"):
         robobs.load_scenario(PAPER, {"duration.x": 1})
+    # a control period that does not divide the file's duration: the field that was set
+    with pytest.raises(ScenarioError, match=r"control_period \(from --set\): must divide "
+                                            r"duration \(20.0 s\) into whole control periods, "
+                                            r"got 0.003 s"):
+        robobs.load_scenario(PAPER, {"control_period": 0.003})
 
 
 def test_yaml_12_floats_are_numbers(tmp_path):
