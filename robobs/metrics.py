@@ -37,7 +37,11 @@ PER_JOINT_KEYS = frozenset({"step_overshoot_pct", "step_settling_s", "tau_rms_nm
 
 
 def _window(time: np.ndarray, after: float) -> np.ndarray:
-    return time >= after - 1e-9
+    """The samples t >= ``after`` of the windowed metrics; none where that is a single
+    instant (a run that ends at ``after``): their metrics are then n/a, as for a run that
+    ends before it (and as an ``--after`` at the run's end is refused)."""
+    keep = time >= after - 1e-9
+    return keep if np.count_nonzero(keep) > 1 else np.zeros_like(keep)
 
 
 def tracking_rms(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):

@@ -148,3 +148,18 @@ def test_sine_has_no_step_response_and_the_sweep_csv_has_the_new_columns(tmp_pat
         else:
             assert row["step_flips"] == "2"                          # t = 0 and 2 s
             assert float(row["step_overshoot_pct[0]"]) == m["step_overshoot_pct"][0]
+
+
+@pytest.mark.parametrize("end, expect", [(2.0, None), (2.01, 0.5), (1.5, None)])
+def test_a_window_of_one_instant_is_none(end, expect):
+    """The windowed metrics over t >= after: n/a for a run that ends at ``after`` (one
+    sample, a single instant), as for one that ends before; from two samples on, the RMS of
+    what the window holds (here a constant error of 0.5 rad)."""
+    time = np.round(np.arange(0.0, end + 5e-4, 0.01), 9)
+    q = np.full((len(time), 2), 0.5)
+    signals = {"truth/q": q, "reference/q": np.zeros_like(q)}
+    rms = metrics.tracking_rms(time, signals, after=2.0)
+    if expect is None:
+        assert np.isnan(rms).all()
+    else:
+        np.testing.assert_array_equal(rms, [expect, expect])
