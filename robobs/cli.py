@@ -355,7 +355,7 @@ def _metric_lines(m: dict) -> list[str]:
         f"{_num(m['payload_true_kg'], 'g')} kg, error {_num(m['theta_hat_error_kg'], '+.3g')} kg)",
         f"theta_hat within {metrics.SETTLE_BAND:.0%} of the true payload from: "
         + (f"{settle:.2f} s" if settle is not None else
-           "n/a (no estimate)" if m["theta_hat_final_kg"] is None else "never"),
+           "n/a (no final estimate)" if m["theta_hat_final_kg"] is None else "never"),
         *([f"per unknown body: final theta_hat "
            f"{_vec(m['theta_hat_final_per_body_kg'], 'kg', '.6f')} (true "
            f"{_vec(m['theta_true_per_body_kg'], 'kg', 'g')}), within "
@@ -626,14 +626,16 @@ def cmd_compare_controllers(args) -> int:
             if "gravity_payload" in block and block["gravity_payload"] is None:
                 notes.append(f"{kind} ran without gravity compensation: the scenario's "
                              f"controller has no theta_hat0 to lend it as its gravity_payload")
-        # what the run is made with, recorded as its provenance: the --set fields, and the
-        # controller block where it is not the scenario's own
-        made = overrides if block is own else {**overrides, "controller": block}
-        scenarios.append((kind, made, load_scenario(args.scenario, made)))
+        scenario = load_scenario(args.scenario, {**overrides, "controller": block})
+        # its provenance: the --set fields it holds (another kind's block replaces the
+        # scenario's controller fields; the recorded scenario says what it ran)
+        held = overrides if block is own else \
+            {k: v for k, v in overrides.items() if k.split("[")[0].split(".")[0] != "controller"}
+        scenarios.append((kind, held, scenario))
     rows = []
-    for kind, made, scenario in scenarios:
+    for kind, held, scenario in scenarios:
         out = default_output(out_dir, f"{base.name}_{kind}", overrides, ".rrd")
-        result = run(scenario, recording=out, overrides=made)
+        result = run(scenario, recording=out, overrides=held)
         m = metrics.summarize(result.time, result.signals, args.after, scenario.reference)
         rows.append((kind, result, m, out))
     rows.sort(key=lambda r: max(r[2]["tracking_rms_rad"]) if r[1].outcome is Outcome.COMPLETED
@@ -697,7 +699,7 @@ def cmd_check(args) -> int:
     unknown = [c.name for c in checks if not c.evaluated]
     if unknown:
         print(f"verdict: the conditions evaluated hold, but not every one could be "
-              f"evaluated ({', '.join(unknown)})")
+              f"evaluated ({'; '.join(unknown)})")
         return EXIT_DIVERGED
     print("verdict: every condition holds")
     return EXIT_OK

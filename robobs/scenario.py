@@ -169,12 +169,17 @@ def check_made_with(scenario: Scenario, overrides: dict[str, Any]) -> None:
     if scenario.source is None:
         raise ValueError("overrides record how a scenario was loaded from its file, and this "
                          "scenario has no file: leave overrides out")
+    if not Path(scenario.source).is_file():
+        raise ValueError(f"overrides cannot be checked: the scenario's file "
+                         f"{scenario.source} is not found from here (the working directory "
+                         f"changed, or the file is gone): load the scenario from an absolute "
+                         f"path, or leave overrides out")
     made = load_scenario(scenario.source, overrides).to_dict()
     have = scenario.to_dict()
     for key in overrides:
         if _at(made, key) != _at(have, key):
-            raise ValueError(f"overrides: {key} = {overrides[key]!r} is not applied in this "
-                             f"scenario ({key} is {_at(have, key)!r}); overrides are the "
+            raise ValueError(f"overrides: {key} is {_at(have, key)!r} in this scenario, not "
+                             f"{_at(made, key)!r} as these overrides make it; overrides are the "
                              f"provenance of a scenario made by "
                              f"robobs.load_scenario(path, overrides): apply them there")
 
@@ -184,11 +189,11 @@ def _at(d: dict, key: str) -> Any:
     plain data; None where there is none."""
     for part in key.split("."):
         m = _INDEX.fullmatch(part)
-        name, index = (m.group(1), m.group(2)) if m else (part, None)
+        name, index = (m.group(1), _entry(m.group(2))) if m else (part, None)
         d = d.get(name) if isinstance(d, dict) else None
-        if index is not None:
-            d = d[int(index)] if isinstance(d, list) and index.lstrip("-").isdigit() \
-                and -len(d) <= int(index) < len(d) else None
+        if m is not None:
+            d = d[index] if isinstance(d, list) and index is not None \
+                and 0 <= index < len(d) else None
     return d
 
 
@@ -427,7 +432,7 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
                             f"index (a per-joint list takes one per joint, 0 to {n - 1} for "
                             f"the n = {n} joints{of})")
     length = meta["length"] // JOINTS * n
-    if not re.fullmatch(r"[+-]?\d+", index.strip()) or not 0 <= int(index) < length:
+    if _entry(index) is None or not 0 <= _entry(index) < length:
         raise ScenarioError(f"{where}: the index must be an integer from 0 to {length - 1} "
                             f"(the list holds {length} entries for the n = {n} joints{of}), "
                             f"got {excerpt(index, quoted=True)}")
@@ -436,9 +441,16 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
                             f"entries to keep; give the whole list")
     if every_entry(meta, old):
         old = [old] * length
-    if not isinstance(old, list) or int(index) >= len(old):
+    k = _entry(index)
+    if not isinstance(old, list) or k >= len(old):
         return old                        # not a list of n: the schema's check reports it
-    return [*old[:int(index)], value, *old[int(index) + 1:]]
+    return [*old[:k], value, *old[k + 1:]]
+
+
+def _entry(index: str) -> int | None:
+    """The entry an override key's ``[index]`` names (an integer, sign and spaces allowed),
+    or None."""
+    return int(index) if re.fullmatch(r"[+-]?\d+", index.strip()) else None
 
 
 def _check_whole(s: Scenario, parser: Parser) -> None:

@@ -2,6 +2,7 @@
 controller's MuJoCo model track on the three-link arm and the Panda, and equal the two-link
 closed forms of eq. (38); compare-controllers and check run on planar_3link.yaml."""
 
+import json
 import subprocess
 import sys
 
@@ -114,7 +115,11 @@ def test_compare_controllers_runs_all_four_on_planar_3link(tmp_path):
     for kind in kinds:
         assert "completed" in rows[kind]
         out = next(r for r in recordings if f"planar_3link_{kind}" in r)
-        assert robobs.read_recording(out)["truth/q"].shape == (401, 3)
+        data = robobs.read_recording(out)
+        assert data["truth/q"].shape == (401, 3)
+        # its provenance: the --set fields it holds (its controller is the recorded scenario's)
+        assert json.loads(data.properties["run"]["overrides"]) == {"duration": 4.0}
+        assert yaml.safe_load(data.properties["scenario"]["yaml"])["controller"]["type"] == kind
     # three joints: three RMS errors per row (the oracle's, first: it sorts best)
     assert lines[2].split()[0] == "computed_torque_true_velocity"
     assert len(lines[2].split("completed")[1].split(",")) >= 3

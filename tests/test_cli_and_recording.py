@@ -117,15 +117,30 @@ def test_run_refuses_overrides_the_scenario_was_not_made_with(tmp_path):
 
     out = tmp_path / "o.rrd"
     plain = robobs.load_scenario(PAPER)
-    with pytest.raises(ValueError, match=r"duration = 2 is not applied .*duration is 20.0"):
+    with pytest.raises(ValueError, match=r"duration is 20.0 in this scenario, not 2.0 as "):
         robobs.run(plain, recording=out, overrides={"duration": 2})
     with pytest.raises(ScenarioError, match="duraton"):
         robobs.run(plain, recording=out, overrides={"duraton": 2})
     assert not list(tmp_path.iterdir())
     made = {"duration": 0.2, "controller.K[1]": 21.0, "sensor.noise_std": 0.001}
-    robobs.run(robobs.load_scenario(PAPER, made), recording=out, overrides=made)
+    s = robobs.load_scenario(PAPER, made)
+    for key in ("controller.K[+1]", "controller.K[ 1]"):             # one index rule
+        with pytest.raises(ValueError, match=r"K\[.1\] is 21.0 in this scenario, not 99.0 "):
+            robobs.run(s, overrides={"duration": 0.2, key: 99.0})
+    robobs.run(s, recording=out, overrides={**made, "controller.K[+1]": 21.0})
     info = robobs.read_recording(out).properties["run"]
-    assert json.loads(info["overrides"]) == made
+    assert json.loads(info["overrides"]) == {**made, "controller.K[+1]": 21.0}
+
+
+def test_run_says_when_overrides_cannot_be_checked(tmp_path, monkeypatch):
+    """A scenario loaded by a relative path, run with overrides from another working
+    directory: its file cannot be read again to check them, and the run says so."""
+    monkeypatch.chdir(ROOT)
+    s = robobs.load_scenario("scenarios/paper.yaml", {"duration": 0.1})
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=r"scenarios/paper.yaml is not found from here"):
+        robobs.run(s, overrides={"duration": 0.1})
+    assert robobs.run(s).outcome is robobs.Outcome.COMPLETED     # without them it runs
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.yaml")),

@@ -240,7 +240,8 @@ def test_matvec_and_solve_many_do_not_depend_on_the_stack():
 def test_definite_is_the_sign_of_the_smallest_eigenvalue(n):
     """``model_controller.definite`` (read off the Cholesky factor's last diagonal entry)
     against an independent test, the smallest eigenvalue's sign, on symmetric matrices of
-    both kinds; a NaN in the lower triangle (the half Cholesky reads) is never definite."""
+    both kinds; a finite matrix with a NaN in its lower triangle (the half Cholesky reads)
+    is never definite."""
     from robobs.model_controller import definite
 
     rng = np.random.default_rng(n)

@@ -318,4 +318,4 @@ def test_compare_controllers_says_when_pd_gravity_has_no_gravity_payload(tmp_pat
     assert cli.main(["inspect", str(own)]) == 0
     out = capsys.readouterr().out
     assert "final theta_hat: n/a kg" in out
-    assert "of the true payload from: n/a (no estimate)" in out
+    assert "of the true payload from: n/a (no final estimate)" in out
