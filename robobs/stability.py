@@ -129,7 +129,7 @@ class Check:
 def evaluate(scenario: Scenario, omega_max: float | None = None,
              margin: float = 0.2) -> list[Check]:
     """Every quantity and condition, in the order ``robobs check`` prints them."""
-    from .runner import run
+    from .runner import run, truth_theta
 
     spec = scenario.controller
     label = str(scenario.source)
@@ -164,12 +164,17 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     else:
         omega_note = "given"
     p = float(np.sum(1.0 / np.asarray(spec.d)))
-    adaptive = spec.Gamma > 0
-    blocks = [m_lo, m_hi] + ([1.0 / spec.Gamma] if adaptive else [])
+    # theta: one mass per unknown body (the payload's m2, the others' the plant MJCF's); Gamma
+    # diagonal, and an entry with Gamma_k = 0 is fixed: left out of P and e(0)
+    true = np.array([m2 if t is None else t for t in truth_theta(scenario)])
+    gammas = np.broadcast_to(np.asarray(spec.Gamma, dtype=float), true.shape)
+    adapting = gammas > 0
+    adaptive = bool(adapting.any())
+    blocks = [m_lo, m_hi] + (1.0 / gammas[adapting]).tolist()
     p_l, p_u = min(blocks), max(blocks)
     x_tilde0 = np.asarray(scenario.plant.qdot0) - np.asarray(spec.qdot_hat0)
-    theta_tilde0 = m2 - spec.theta_hat0
-    theta_part = theta_tilde0 ** 2 if adaptive else 0.0
+    theta_tilde0 = true - np.broadcast_to(np.asarray(spec.theta_hat0, dtype=float), true.shape)
+    theta_part = float(np.sum(theta_tilde0[adapting] ** 2))
     e0 = math.sqrt(float(x_tilde0 @ x_tilde0) + theta_part)
     z1 = np.asarray(scenario.plant.q0) - qd[0]
     z2 = np.asarray(spec.qdot_hat0) - (-(gains.C1 + gains.D1) * z1 + qdot_d[0])
@@ -184,8 +189,10 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
     v_run = float(np.max(np.linalg.norm(qdot_run, axis=1))) if len(qdot_run) else math.nan
     payload_note = (f"true payload {m2:g} kg" if len(payloads) == 1 else
                     f"worst over the payloads {', '.join(f'{m:g}' for m in payloads)} kg")
-    theta_note = (f"theta_tilde(0) = {theta_tilde0:g} kg" if adaptive else
-                  "Gamma = 0: theta_hat fixed, left out")
+    tilde = ", ".join(f"{x:g}" for x in theta_tilde0[adapting])
+    theta_note = ("Gamma = 0: theta_hat fixed, left out" if not adaptive else
+                  f"theta_tilde(0) = {tilde} kg" if len(true) == 1 else
+                  f"theta_tilde(0) = [{tilde}] kg (the unknown bodies with Gamma > 0)")
     checks = [
         Check("sigma (8)", f"{sig:.6g}", None, f"min over q of lambda_min(KM + MK)/2, at "
                                               f"{sig_at} ({payload_note})"),

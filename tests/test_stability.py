@@ -99,3 +99,25 @@ def test_the_paper_values_by_hand():
     assert sig == pytest.approx(5 * np.linalg.eigvalsh(M0)[0], rel=1e-9)
     assert abs(q2) < 1e-6
     assert float(np.sum(1 / np.asarray(s.controller.d))) == 4.0
+
+
+@pytest.mark.parametrize("gamma", [0.1, [0.1, 0.0]])
+def test_check_with_several_unknown_masses(gamma):
+    """Several unknown bodies (theta a vector, Gamma diagonal): e(0) of (9) holds every
+    estimate's error whose Gamma_k > 0, against the true masses (the plant MJCF's, the
+    payload's plant.payload_mass), and P holds each 1/Gamma_k; computed here by hand."""
+    import mujoco
+
+    path = PAPER.parent / "planar_3link_two_masses.yaml"
+    s = robobs.load_scenario(path, {"controller.Gamma": gamma})
+    checks = {c.name: c for c in stability.evaluate(s)}
+    model = mujoco.MjModel.from_xml_path(str(s.plant.model))
+    true = [s.plant.payload_mass if b == s.plant.payload_body else model.body(b).mass[0]
+            for b in s.controller.unknown_bodies]
+    gammas = np.broadcast_to(gamma, (2,))
+    tilde = (np.array(true) - np.array(s.controller.theta_hat0))[gammas > 0]
+    x = np.asarray(s.plant.qdot0) - np.asarray(s.controller.qdot_hat0)
+    assert float(checks["||e(0)|| (9)"].value) == pytest.approx(
+        np.sqrt(x @ x + tilde @ tilde), rel=1e-5)
+    p_l, p_u = (float(v) for v in checks["p_l, p_u (10)"].value.split(","))
+    assert p_u >= 1 / 0.1 and p_l <= 1 / 0.1
