@@ -148,11 +148,13 @@ class ArmScene:
                         rec.log(f"{root}/{path}/{m.geom(g).name or g}", shape, static=True)
 
     def payload(self, mass: float) -> dict[str, rr.Ellipsoids3D]:
-        """The payload's geoms with their volume in proportion to ``mass`` (kg)."""
+        """The payload's geoms with their volume in proportion to ``mass`` (kg); at the MJCF's
+        size where the MJCF's mass is zero (nothing to be in proportion to)."""
         m = self.model
         out = {}
+        scale = np.cbrt(max(mass, 0.0) / self._ref_mass) if self._ref_mass > 0 else 1.0
         for g in self._payload_geoms:
-            r = self._payload_radius[g] * np.cbrt(mass / self._ref_mass)
+            r = self._payload_radius[g] * scale
             out[f"world/arm/{self.path[self.payload_body]}/{m.geom(g).name or g}"] = (
                 rr.Ellipsoids3D(centers=[m.geom_pos[g]], half_sizes=[[r, r, r]],
                                 colors=[self._rgba(g)], fill_mode="solid"))

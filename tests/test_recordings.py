@@ -361,3 +361,20 @@ def test_3d_poses_equal_mujoco_kinematics(tmp_path):
         ref_pos, ref_quat = scene._poses_by_mj_kinematics(q)
         np.testing.assert_allclose(pos, ref_pos, rtol=0, atol=1e-14)
         np.testing.assert_allclose(quat, ref_quat, rtol=0, atol=1e-14)
+
+
+def test_a_payload_of_zero_mass_in_the_mjcf_is_drawn_and_recorded(tmp_path):
+    """An MJCF whose payload body has mass 0 (the scenario gives the true mass): the run
+    records, the payload drawn at the MJCF's size (there is no mass to scale it by)."""
+    arm = tmp_path / "arm"
+    shutil.copytree(ROOT / "mjcf" / "two_link_arm", arm)
+    xml = arm / "two_link_arm.xml"
+    text = xml.read_text()
+    assert text.count('mass="1.5"') == 1
+    xml.write_text(text.replace('mass="1.5"', 'mass="0"'))
+    s = robobs.load_scenario(PAPER, {"duration": 0.2, "plant.model": str(xml)})
+    out = tmp_path / "zero.rrd"
+    r = robobs.run(s, recording=out)
+    assert r.outcome is robobs.Outcome.COMPLETED
+    data = robobs.read_recording(out)
+    assert data.complete and data["truth/payload_mass"][-1, 0] == s.plant.payload_mass
