@@ -17,7 +17,7 @@ import time as wallclock
 
 from . import controllers
 from .plant import BatchPlant, MujocoPlant, Plants, captured_warnings
-from .runner import Loop, NoInterrupts, Result
+from .runner import Loop, NoInterrupts, Result, truth_theta
 from .scenario import Scenario
 
 
@@ -68,14 +68,26 @@ def run_batch(scenarios: list[Scenario], threads: int = 1, *, analysis: bool = T
     order, equal ``runner.run``'s bit for bit, whatever the batch. Runs of one MJCF with a
     fixed number of substeps share one ``mujoco.batch.Batch`` (``threads`` C threads); a batch
     controller serves them where one serves every run (``_controller``), else each steps its
-    own. No recording; ``wall_time`` is each run's share of the batch. ``analysis=False``:
-    ``analysis/lyapunov`` is not computed (NaN), every other signal is the same (a sweep's
-    rows do not read V, which costs the MuJoCo-model controller p + 1 evaluations of M per
-    step)."""
+    own. Runs of different arms (joints), numbers of estimates or controller types advance in
+    separate loops, one after the other. No recording; ``wall_time`` is each run's share of
+    its loop. ``analysis=False``: ``analysis/lyapunov`` is not computed (NaN), every other
+    signal is the same (a sweep's rows do not read V, which costs the MuJoCo-model controller
+    p + 1 evaluations of M per step)."""
+    scenarios = list(scenarios)
+    groups: dict[tuple, list[int]] = {}
+    for k, s in enumerate(scenarios):
+        key = (len(s.plant.q0), len(truth_theta(s)), s.controller.type)
+        groups.setdefault(key, []).append(k)
+    results: list = [None] * len(scenarios)
+    for ids in groups.values():
+        for k, result in zip(ids, _run_loop([scenarios[k] for k in ids], threads, analysis)):
+            results[k] = result
+    return results
+
+
+def _run_loop(scenarios: list[Scenario], threads: int, analysis: bool) -> list[Result]:
+    """``run_batch`` of runs that one loop takes: one arm, as many estimates, one type."""
     with captured_warnings() as warnings:
-        scenarios = list(scenarios)
-        if not scenarios:
-            return []
         plants = [MujocoPlant(s) for s in scenarios]
         physics = BatchPlant(plants, warnings, threads) if BatchPlant.takes(plants) \
             else Plants(plants)

@@ -222,3 +222,20 @@ def test_a_run_without_an_estimate_is_still_bounded_and_hides_no_other_runs_esti
     for a, s in zip(batch, (free, robobs.run(adaptive))):
         assert_same_run(a, s)
     assert batch[1].outcome.value == "diverged" and "divergence.max_theta_hat" in batch[1].reason
+
+
+def test_a_batch_of_different_arms_equals_the_runs_alone():
+    """run_batch of runs of different arms, numbers of estimates and controllers (the paper
+    arm, the Panda, the planar arm with two unknown masses, a baseline): each loop takes the
+    runs it can, and every result, in order, is the run alone's, bit for bit."""
+    scen = ROOT / "scenarios"
+    scenarios = [robobs.load_scenario(p, {"duration": 0.3, **extra}) for p, extra in (
+        (PAPER, {}), (scen / "panda.yaml", {}), (scen / "planar_3link_two_masses.yaml", {}),
+        (PAPER, {"seed": 3, "sensor.noise_std": 0.001}), (scen / "panda.yaml", {"seed": 1}),
+        (PAPER, {"controller": {"type": "pd_gravity", "known": {"m1": 1.0, "l1": 1.0,
+                                "l2": 1.0, "g": 9.81}, "Kp": [100.0, 50.0],
+                                "Kd": [20.0, 10.0], "velocity_filter": 50.0}}))]
+    batch = lockstep.run_batch(scenarios)
+    assert [r.scenario for r in batch] == scenarios
+    for s, r in zip(scenarios, batch):
+        assert_same_run(r, robobs.run(s))
