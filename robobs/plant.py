@@ -277,8 +277,12 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
             return f"{act} is not a torque motor (unit gain, no bias, no dynamics)"
         if m.actuator_ctrllimited[a]:
             return f"{act} has ctrl limits; the plant needs unlimited motors"
-    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, payload_body) < 0:
+    b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, payload_body)
+    if b < 0:
         return f"the model has no body named '{payload_body}' (plant.payload_body)"
+    if m.body_weldid[b] == 0:
+        return (f"body '{payload_body}' (plant.payload_body) is fixed to the world: its mass "
+                f"does not enter the dynamics")
     return None
 
 

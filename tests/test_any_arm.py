@@ -460,3 +460,17 @@ def test_the_scene_draws_every_geom_type_in_its_mjcf_colour(tmp_path):
                                expected[np.lexsort(expected.T)], atol=1e-6)
     triangles = np.array(arm["a/mesh"]["Mesh3D:triangle_indices"])
     assert triangles.shape == (4, 3) and set(np.ravel(triangles)) == {0, 1, 2, 3}
+
+
+def test_a_payload_fixed_to_the_world_is_the_plants_misfit(tmp_path):
+    """A payload body welded to the world is refused as plant.payload_body's (its mass does
+    not enter the dynamics), in one line naming the scenario, before the controller's model
+    is compiled."""
+    panda = ROOT / "scenarios" / "panda.yaml"
+    p = subprocess.run([sys.executable, "-m", "robobs", "run", str(panda), "--set",
+                        "plant.payload_body=link0", "-o", str(tmp_path / "r.rrd")],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr == (f"robobs: error: {panda}: plant.model: panda.xml: body 'link0' "
+                        f"(plant.payload_body) is fixed to the world: its mass does not "
+                        f"enter the dynamics\n")
