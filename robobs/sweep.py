@@ -327,8 +327,10 @@ def run_job(job: Job, scenario: "Scenario | None" = None) -> dict:
     scenario if it is built already."""
     from .runner import run
 
+    made = {**job.overrides, **job.axis_values}        # a recording's provenance: its fields
     try:
-        result = run(_scenario(job) if scenario is None else scenario, recording=job.recording)
+        result = run(_scenario(job) if scenario is None else scenario, recording=job.recording,
+                     overrides=made if job.recording else None)
     except ScenarioError as exc:
         return {**_head(job), "outcome": "invalid", "reason": str(exc).split(": ", 1)[-1]}
     except Exception as exc:  # a failed run is a row, never a crashed sweep

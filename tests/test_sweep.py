@@ -1,6 +1,7 @@
 """robobs sweep: end to end, deterministic across workers, interrupt-safe; the boundary search."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -9,6 +10,7 @@ import time
 
 import pytest
 
+import robobs
 from robobs import sweep as sw
 
 from conftest import PAPER, ROOT
@@ -57,6 +59,13 @@ def test_a_small_sweep_end_to_end(small_sweep, tmp_path):
     assert len(ok) == 4 and all(float(r["tracking_rms_rad[0]"]) > 0 for r in ok)
     assert "12/12 runs" in p.stderr and "ETA" in p.stderr
     assert len(list((tmp_path / "rec").glob("*.rrd"))) == 10     # the invalid runs write none
+    # each recording's provenance: the sweep's set and its run's axis values
+    for r in rows:
+        if r["outcome"] != "invalid":
+            data = robobs.read_recording(tmp_path / "rec" / f"small_{int(r['run']):05d}.rrd")
+            made = json.loads(data.properties["run"]["overrides"])
+            assert {k: str(v) for k, v in made.items() if k in r} == \
+                {k: r[k] for k in made if k in r} and "duration" in made
 
 
 def test_the_same_sweep_gives_the_same_rows_on_any_number_of_workers(small_sweep, tmp_path):
