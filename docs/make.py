@@ -153,6 +153,10 @@ def field_tables(root) -> str:
             per = "per joint" if meta["length"] == schema.JOINTS else \
                 f"{meta['length'] // schema.JOINTS} per joint"
             return f"numbers, {per} (one number: all)"
+        if meta.get("per_body"):                   # one value, or one per unknown body
+            if typing.get_origin(hint) is tuple and meta.get("length"):
+                return f"{meta['length']} numbers, or {meta['length']} per unknown body"
+            return "number, or one per unknown body"
         if typing.get_origin(hint) is tuple and meta.get("length"):
             return f"{meta['length']} numbers"
         if typing.get_origin(hint) is tuple or hint is list:

@@ -503,7 +503,8 @@ def cmd_sweep(args) -> int:
             raise RecordingError(f"{target}: cannot write {what} there ({exc.strerror})") \
                 from None
     partial = partial_path(out)
-    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} workers -> {out} "
+    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} "
+          f"worker{'s' * (workers != 1)} -> {out} "
           f"(rows in {partial.name} until the end)", file=sys.stderr)
     try:
         rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress,
