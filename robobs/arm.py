@@ -156,6 +156,12 @@ class TwoLinkArm:
         return np.array(self.acceleration(Trig.of(q[0], q[1]), v[0], v[1], tau[0], tau[1], m2))
 
 
+def largest(x: np.ndarray) -> float:
+    """The largest entry of ``x`` (NaN if it holds one): ``x.max()`` without its Python-level
+    wrapper, a noticeable part of a loop step's or a control period's cost."""
+    return np.maximum.reduce(x, axis=None)
+
+
 def clip(x, lo, hi):
     """Python's ``min(max(x, lo), hi)`` element by element on arrays, signed zeros and NaN
     included (``np.maximum`` and ``np.minimum`` differ from it on both): the projection of

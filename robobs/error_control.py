@@ -58,6 +58,8 @@ import math
 import mujoco
 import numpy as np
 
+from .arm import largest
+
 FIRST = 10                  # periods checked at the start of every run
 EVERY = 16                  # then every EVERY-th period
 MOVED = 1.0                 # a torque change beyond MOVED x the last checked torque: check
@@ -74,9 +76,8 @@ MAX_AUTO_SUBSTEPS = 1000    # n never goes beyond (a run that wants more is flyi
 
 
 def _largest_abs(x) -> float:
-    """max_j |x_j| (NaN if x holds one): ``float(np.max(np.abs(x)))`` without np.max's
-    Python-level wrapper, a noticeable part of a period's cost."""
-    return float(np.maximum.reduce(np.abs(x), axis=None))
+    """max_j |x_j| (NaN if x holds one), ``float(np.max(np.abs(x)))``."""
+    return float(largest(np.abs(x)))
 
 
 class StepDoubling:

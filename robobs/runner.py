@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__, lazy, nominal, reference
 from .analysis import lyapunov
-from .arm import SingularMatrixError
+from .arm import SingularMatrixError, largest
 from .controllers import built_in, is_oracle, make_controller
 from .controllers.drive import OneByOne
 from .controllers.interface import closed_form
@@ -215,12 +215,6 @@ class NoInterrupts:
     requested = False
 
 
-def _largest(x: np.ndarray) -> float:
-    """The largest entry of ``x`` (NaN if it holds one): ``x.max()`` without its Python-level
-    wrapper, a noticeable part of a single run's step."""
-    return np.maximum.reduce(x, axis=None)
-
-
 def _sum(x: np.ndarray) -> float:
     """The sum of the entries of ``x`` (NaN or inf if it holds one)."""
     return np.add.reduce(x, axis=None)
@@ -359,7 +353,7 @@ class Loop:
             theta_hat = controller.largest
             for k, exc in controller.singular.items():
                 stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
-            if not (_largest(np.abs(tau)) <= min_tau
+            if not (largest(np.abs(tau)) <= min_tau
                     and not _largest_number(np.abs(theta_hat)) > min_theta):
                 bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
                                  & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
@@ -401,7 +395,7 @@ class Loop:
             for k, why in physics.step(live, command):
                 stop(k, Diverged(i + 1, why), i + 1)
             q, qdot = physics.q, physics.qdot
-            if not (_largest(np.abs(qdot)) <= min_v and math.isfinite(_sum(q))):
+            if not (largest(np.abs(qdot)) <= min_v and math.isfinite(_sum(q))):
                 ids = np.array(live, dtype=np.intp)
                 bad = ~(np.all(np.abs(qdot[ids]) <= max_v[ids], axis=1)
                         & np.all(np.isfinite(q[ids]), axis=1))
