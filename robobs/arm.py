@@ -162,6 +162,34 @@ def largest(x: np.ndarray) -> float:
     return np.maximum.reduce(x, axis=None)
 
 
+#: up to this many entries, ``within`` and ``finite`` test a list: its min, max and sum cost
+#: less than numpy's reductions (their setup dominates, measured); above it, numpy's
+_FEW = 24
+
+
+def within(x: np.ndarray, bound: float, *, nan: bool = False) -> bool:
+    """Whether every entry of ``x`` lies in [-bound, bound]; a NaN entry fails it, or with
+    ``nan`` is left out. The loop's test of each step's numbers, for all runs at once."""
+    if x.size > _FEW:
+        a = np.abs(x)
+        return not np.fmax.reduce(a, axis=None) > bound if nan else largest(a) <= bound
+    values = x.ravel().tolist()
+    if nan:
+        values = [v for v in values if v == v]
+        if not values:
+            return True
+    elif math.isnan(sum(values)):      # a NaN (or inf - inf) makes the sum NaN
+        return False
+    return -bound <= min(values) and max(values) <= bound
+
+
+def finite(x: np.ndarray) -> bool:
+    """Whether no entry of ``x`` is NaN or infinite (or so large that the sum overflows:
+    a gate, the caller tests the entries when it fails)."""
+    return math.isfinite(np.add.reduce(x, axis=None) if x.size > _FEW else
+                         sum(x.ravel().tolist()))
+
+
 def clip(x, lo, hi):
     """Python's ``min(max(x, lo), hi)`` element by element on arrays, signed zeros and NaN
     included (``np.maximum`` and ``np.minimum`` differ from it on both): the projection of

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__, lazy, nominal, reference
 from .analysis import lyapunov
-from .arm import SingularMatrixError, largest
+from .arm import SingularMatrixError, finite, within
 from .controllers import built_in, is_oracle, make_controller
 from .controllers.drive import OneByOne
 from .controllers.interface import closed_form
@@ -48,11 +48,14 @@ from .sensor import PositionSensor
 ORACLES = tuple(k.name for k in built_in() if k.oracle)
 
 
-#: indices into SIGNALS of what the loop itself collects each step, in its tuple's order (the
-#: reference comes from its precomputed arrays, V of (30) from the analysis)
-_ROW = tuple(k for k, (path, _) in enumerate(SIGNALS)
-             if not path.startswith("reference/")
-             and path not in ("analysis/lyapunov", "truth/theta"))
+#: indices into SIGNALS of what the loop itself collects each step, in its row's order: the
+#: plant's, the sensor's and the torques, then the controller's (``controllers.drive``: its
+#: ``signals`` in this order, then a user controller's own). The reference comes from its
+#: precomputed arrays, V of (30) from the analysis, truth/theta from the payload's mass.
+_ROW = tuple([path for path, _ in SIGNALS].index(path) for path in (
+    "truth/q", "truth/qdot", "truth/payload_mass", "sensor/q", "control/tau",
+    "control/tau_applied", "observer/qdot_hat", "observer/theta_hat", "control/z1",
+    "control/z2"))
 
 
 class Outcome(enum.Enum):
@@ -215,17 +218,6 @@ class NoInterrupts:
     requested = False
 
 
-def _sum(x: np.ndarray) -> float:
-    """The sum of the entries of ``x`` (NaN or inf if it holds one)."""
-    return np.add.reduce(x, axis=None)
-
-
-def _largest_number(x: np.ndarray) -> float:
-    """The largest entry of ``x`` that is not NaN (NaN if none is): a run without an estimate
-    (NaN) passes the bound on theta_hat, as in the per-run check."""
-    return np.fmax.reduce(x, axis=None)
-
-
 class Loop:
     """The closed loop over a batch of runs (a single run is a batch of one), each advanced as
     the module's docstring says. The physics (``plant.Plants`` or one ``plant.BatchPlant``),
@@ -310,11 +302,12 @@ class Loop:
         max_theta = np.array([b.max_theta_hat for b in bounds])
         max_v = np.array([b.max_velocity for b in bounds])[:, None]
         # one comparison per step for all runs; the lanes only when it fails
-        min_tau, min_theta, min_v = max_tau.min(), max_theta.min(), max_v.min()
+        min_tau, min_theta, min_v = (float(x.min()) for x in (max_tau, max_theta, max_v))
         payload = np.array([physics.payload_mass(k) for k in range(runs)])
         saturated = np.zeros((self.joints, runs), dtype=bool)
         any_saturated = False
         definite = np.ones(runs, dtype=bool)
+        was_definite = definite.tobytes()      # the same as bytes: one comparison per step
         self._active = active = np.ones(runs, dtype=bool)
         live = list(range(runs))                   # runs still going, in order
         ends: dict[int, list[int]] = {}            # step: the runs whose last step it is
@@ -353,8 +346,7 @@ class Loop:
             theta_hat = controller.largest
             for k, exc in controller.singular.items():
                 stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
-            if not (largest(np.abs(tau)) <= min_tau
-                    and not _largest_number(np.abs(theta_hat)) > min_theta):
+            if not (within(tau, min_tau) and within(theta_hat, min_theta, nan=True)):
                 bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
                                  & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
                 for k in np.flatnonzero(bad).tolist():
@@ -362,10 +354,8 @@ class Loop:
                                                      float(theta_hat[k]), bounds[k])), i)
             command = self.delay.delayed(i, tau)     # what reaches the plant in period i
             applied = physics.applied(command) if limited else command
-            qdot_hat, theta, z1, z2, own = controller.signals
-            parts = (physics.q.T, physics.qdot.T, payload[None], y, qdot_hat, theta, tau,
-                     applied, z1, z2, own)   # the _ROW order, then a user controller's own
-            # signals (``layout``)
+            parts = (physics.q.T, physics.qdot.T, payload[None], y, tau, applied,
+                     *controller.signals)                                # the _ROW order
             if self.store is None:
                 width = sum(len(x) for x in parts)
                 self.store = np.full((min(max(steps), WINDOW), width, runs), np.nan)
@@ -380,10 +370,11 @@ class Loop:
                           "WARN")
                 any_saturated = bool(saturated.any())
             now_definite = controller.definite()
-            if np.asarray(now_definite, bool).tobytes() != definite.tobytes():   # one byte each
+            if now_definite.tobytes() != was_definite:        # (bool arrays: one byte each)
                 for k in np.flatnonzero(active & (now_definite != definite)).tolist():
                     definite[k] = not definite[k]
                     event(k, i, *definite_text(definite[k], float(theta_hat[k])))
+                was_definite = definite.tobytes()
             if recorder and active[0] and recorder.due(i + 1):      # its chunks, or live ones
                 log0.fill(self.store[:, :, 0], i + 1, self._first)
                 recorder.write(log0.time, log0.buf, i + 1)
@@ -395,7 +386,7 @@ class Loop:
             for k, why in physics.step(live, command):
                 stop(k, Diverged(i + 1, why), i + 1)
             q, qdot = physics.q, physics.qdot
-            if not (largest(np.abs(qdot)) <= min_v and math.isfinite(_sum(q))):
+            if not (within(qdot, min_v) and finite(q)):
                 ids = np.array(live, dtype=np.intp)
                 bad = ~(np.all(np.abs(qdot[ids]) <= max_v[ids], axis=1)
                         & np.all(np.isfinite(q[ids]), axis=1))

@@ -6,7 +6,7 @@ import pytest
 
 import robobs
 from robobs import lockstep, runner, sweep as sw
-from robobs.arm import clip
+from robobs.arm import _FEW, clip, finite, within
 
 from conftest import PAPER, ROOT, assert_same_run
 
@@ -125,6 +125,27 @@ def test_clip_is_pythons_min_max_to_the_bit():
             got = clip(x, lo, hi)
             want = [min(max(v, lo), hi) for v in values]
             assert [repr(float(g)) for g in got] == [repr(w) for w in want]
+
+
+def test_the_loops_bound_tests_mean_what_they_say_on_both_sides_of_few():
+    """``within`` and ``finite`` test lists up to ``_FEW`` entries and numpy above: either way
+    the verdict of their definitions, NaN and inf included, at the bound itself too."""
+    rng = np.random.default_rng(7)
+    specials = np.array([np.nan, np.inf, -np.inf, 2.0, -2.0, 1e308, -0.0])
+    for size in (1, 2, 7, _FEW, _FEW + 1, 200):
+        for shape in ((size, 1), (1, size)):
+            for trial in range(60):
+                x = rng.uniform(-2.0, 2.0, size)
+                if trial % 2:      # a few special values in random places
+                    at = rng.integers(0, size, rng.integers(1, 3))
+                    x[at] = rng.choice(specials, len(at))
+                x = x.reshape(shape)
+                a = np.abs(x)
+                assert within(x, 2.0) == bool(np.all(a <= 2.0))            # NaN fails
+                assert within(x, 2.0, nan=True) == bool(not np.any(a > 2.0))  # NaN left out
+                if not np.any(np.abs(x) == 1e308):  # (two of them overflow the sum: a gate)
+                    with np.errstate(invalid="ignore"):   # inf - inf, as in the loop
+                        assert finite(x) == bool(np.all(np.isfinite(x)))
 
 
 def test_batches_are_cut_by_runs_times_the_longest_run():

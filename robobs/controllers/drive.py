@@ -3,9 +3,10 @@ in lockstep (``InLockstep`` for the closed form of (38), ``ModelInLockstep`` for
 controller), or each run's own controller one at a time (``OneByOne``: the baselines, plug-ins,
 a batch of one). All three offer the loop one interface, ``step(i, y, live, active, truth)``
 giving tau as (joints, runs), then ``singular`` (run: the exception that stopped its step, an
-``arm.SingularMatrixError`` or a plug-in's ``plugin.ControllerFailure``), ``signals`` (qdot_hat,
-theta_hat, z1, z2 and a user controller's own signals, each (width, runs)), ``largest`` and
-``definite()``; ``layout`` names the user controller's signals ((path, width), in order).
+``arm.SingularMatrixError`` or a plug-in's ``plugin.ControllerFailure``), ``signals`` (arrays
+(width, runs) whose rows, one array after the other, are qdot_hat, theta_hat, z1, z2 and a user
+controller's own signals), ``largest`` and ``definite()`` (a bool array); ``layout`` names the
+user controller's signals ((path, width), in order).
 """
 
 from __future__ import annotations
@@ -73,10 +74,8 @@ class OneByOne:
         self._sig = np.full((3 * joints + estimates + extra, runs), np.nan)
         self._definite = np.ones(runs, dtype=bool)
         self._largest = np.full(runs, np.nan)
-        s = self._sig
-        n, p = joints, estimates
-        self.signals = (s[:n], s[n:n + p], s[n + p:2 * n + p], s[2 * n + p:3 * n + p],
-                        s[3 * n + p:])                                            # views
+        self.signals = (self._sig,)        # its rows: qdot_hat, theta_hat, z1, z2, own
+        self._own = tuple(path for path, _ in self.layout)
 
     def step(self, i: int, y, live, active, truth) -> np.ndarray:
         self.singular = {}
@@ -98,9 +97,10 @@ class OneByOne:
             theta = sig["observer/theta_hat"]
             # the largest estimate
             self._largest[k] = theta[0] if len(theta) == 1 else max(theta, key=abs)
-            self._sig[:, k] = (*sig["observer/qdot_hat"], *theta, *sig["control/z1"],
-                               *sig["control/z2"], *(v for path, _ in self.layout
-                                                     for v in sig[path]))
+            row = [*sig["observer/qdot_hat"], *theta, *sig["control/z1"], *sig["control/z2"]]
+            for path in self._own:
+                row += sig[path]
+            self._sig[:, k] = row
             self._definite[k] = c.inertia_definite()
         self.largest = self._largest
         return self._tau
