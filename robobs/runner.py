@@ -401,10 +401,10 @@ class Loop:
 # -- a run's log, and the loop's messages -----------------------------------------------------
 
 class Table:
-    """One run's signals, a row per step with every signal of SIGNALS side by side, then a
-    user controller's own (``layout``: (path, width) of each, ``controller/<name>``);
-    ``buf[path]`` are its columns. Rows not filled yet hold NaN, and V of (30) if ``analysis``
-    is False."""
+    """One run's signals: ``buf[path]`` (steps, width) for each of SIGNALS, then a user
+    controller's own (``layout``: (path, width) of each, ``controller/<name>``), each its own
+    array so that ``signals`` hands them out without a copy. Rows not filled yet hold NaN, and
+    V of (30) if ``analysis`` is False."""
 
     def __init__(self, scenario: Scenario, trajectory, layout=(), analysis: bool = True):
         n, joints = scenario.steps, len(scenario.plant.q0)
@@ -412,14 +412,17 @@ class Table:
         self._truth_theta = truth_theta(scenario)
         widths = [len(self._truth_theta) if path in PER_BODY else width or joints
                   for path, width in SIGNALS] + [width for _, width in layout]
-        edges = np.cumsum([0] + widths)
         self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
-        self.table = np.full((n, sum(widths)), np.nan)
         paths = [path for path, _ in (*SIGNALS, *layout)]
-        self.buf = {path: self.table[:, a:b]
-                    for path, a, b in zip(paths, edges[:-1], edges[1:])}
-        rows = [*_ROW, *range(len(SIGNALS), len(paths))]
-        self._row_cols = np.concatenate([np.arange(edges[k], edges[k + 1]) for k in rows])
+        ends = np.cumsum([0] + widths).tolist()
+        flat = np.full(n * ends[-1], np.nan)          # one allocation, one block per signal
+        self.buf = {path: flat[n * a:n * b].reshape(n, b - a)
+                    for path, a, b in zip(paths, ends[:-1], ends[1:])}
+        # the loop's row: the _ROW signals, then the user controller's own, side by side
+        order = [*_ROW, *range(len(SIGNALS), len(paths))]
+        edges = np.cumsum([0] + [widths[k] for k in order]).tolist()
+        self._row_parts = [(self.buf[paths[k]], a, b)
+                           for k, a, b in zip(order, edges[:-1], edges[1:])]
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
                                     trajectory))
         self._spec = spec = scenario.controller if analysis else None   # None: V is NaN
@@ -436,7 +439,9 @@ class Table:
         lo = self.done
         if upto <= lo:
             return
-        self.table[lo:upto, self._row_cols] = rows[lo - first:upto - first]
+        block = rows[lo - first:upto - first]
+        for values, a, b in self._row_parts:
+            values[lo:upto] = block[:, a:b]
         for path, values in self._reference:
             self.buf[path][lo:upto] = values[lo:upto]
         for k, mass in enumerate(self._truth_theta):
@@ -447,7 +452,8 @@ class Table:
         self.done = upto
 
     def signals(self, upto: int) -> dict[str, np.ndarray]:
-        return {path: np.ascontiguousarray(values[:upto]) for path, values in self.buf.items()}
+        """Rows [0, upto) of every signal: views, contiguous (the loop writes no more)."""
+        return {path: values[:upto] for path, values in self.buf.items()}
 
 
 def truth_theta(scenario: Scenario) -> list[float | None]:
