@@ -42,7 +42,7 @@ from .export import write_csv
 from .outputs import check_output, default_output, partial_path
 from .readback import RecordingData, RecordingError, read_recording
 from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
-from .runner import ORACLES, Outcome, RunInterrupted, run
+from .runner import DEFINITE_AGAIN, NOT_DEFINITE, ORACLES, Outcome, RunInterrupted, run
 from .scenario import ScenarioError, excerpt, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -212,6 +212,14 @@ def check_after(after: float | None, duration, label: str) -> float:
     return after + 0.0             # -0.0 as 0.0
 
 
+def _until(events, k: int) -> str:
+    """For the warning that M_hat(q) is not positive definite, events[k]: when it is again."""
+    if not events[k].text.startswith(NOT_DEFINITE):
+        return ""
+    again = next((e for e in events[k + 1:] if e.text == DEFINITE_AGAIN), None)
+    return f", until t = {again.time:.2f} s" if again else ", to the end of the run"
+
+
 def cmd_run(args) -> int:
     overrides = parse_overrides(args.overrides, str(args.scenario))
     scenario = load_scenario(args.scenario, overrides)
@@ -240,9 +248,10 @@ def cmd_run(args) -> int:
             print(f"  final theta_hat: {_vec(theta_hat, 'kg', '.6f')} "
                   f"(true {_vec(s['truth/theta'][-1], 'kg', 'g')})")
         print(f"  peak |tau|: {_vec(peak, 'Nm')} at t = {_vec(when, 's', '.2f')}")
-    warnings = [e for e in result.events if e.level != "INFO"]
-    for e in warnings[:5]:
-        print(f"  t = {e.time:.2f} s: {e.text}")
+    warnings = [k for k, e in enumerate(result.events) if e.level != "INFO"]
+    for k in warnings[:5]:
+        e = result.events[k]
+        print(f"  t = {e.time:.2f} s: {e.text}{_until(result.events, k)}")
     if len(warnings) > 5:
         print(f"  ... and {len(warnings) - 5} more events in the recording")
     print(f"  recording: {out}")

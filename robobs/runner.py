@@ -373,7 +373,8 @@ class Loop:
             if now_definite.tobytes() != was_definite:        # (bool arrays: one byte each)
                 for k in np.flatnonzero(active & (now_definite != definite)).tolist():
                     definite[k] = not definite[k]
-                    event(k, i, *definite_text(definite[k], float(theta_hat[k])))
+                    event(k, i, *definite_text(definite[k], self.store[
+                        i - self._first, log0.in_row["observer/theta_hat"], k].tolist()))
                 was_definite = definite.tobytes()
             if recorder and active[0] and recorder.due(i + 1):      # its chunks, or live ones
                 log0.fill(self.store[:, :, 0], i + 1, self._first)
@@ -423,6 +424,8 @@ class Table:
         edges = np.cumsum([0] + [widths[k] for k in order]).tolist()
         self._row_parts = [(self.buf[paths[k]], a, b)
                            for k, a, b in zip(order, edges[:-1], edges[1:])]
+        #: path: where the signal lies in the loop's row
+        self.in_row = {paths[k]: slice(a, b) for k, a, b in zip(order, edges[:-1], edges[1:])}
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
                                     trajectory))
         self._spec = spec = scenario.controller if analysis else None   # None: V is NaN
@@ -495,11 +498,20 @@ def saturation_text(joint: str, saturated: bool, applied: float, tau: float) -> 
             else f"{joint} torque back within its limit")
 
 
-def definite_text(definite: bool, theta_hat: float) -> tuple[str, str]:
-    """(text, level) of the event when M_hat(q) turns positive definite or stops being so."""
+#: the start of the warning event when M_hat(q) stops being positive definite, and the text
+#: of the event when it is again (``definite_text``)
+NOT_DEFINITE, DEFINITE_AGAIN = "M_hat(q) is not positive definite", \
+    "M_hat(q) is positive definite again"
+
+
+def definite_text(definite: bool, theta_hat: list[float]) -> tuple[str, str]:
+    """(text, level) of the event when M_hat(q) turns positive definite or stops being so;
+    ``theta_hat``: the estimate then, one mass per unknown body."""
     if definite:
-        return "M_hat(q) is positive definite again", "INFO"
-    return f"M_hat(q) is not positive definite (theta_hat = {theta_hat:.4g} kg)", "WARN"
+        return DEFINITE_AGAIN, "INFO"
+    value = f"{theta_hat[0]:.4g}" if len(theta_hat) == 1 else \
+        "[" + ", ".join(f"{x:.4g}" for x in theta_hat) + "]"
+    return f"{NOT_DEFINITE} (theta_hat = {value} kg)", "WARN"
 
 
 def step_failure(singular: SingularMatrixError | ControllerFailure | None, tau,

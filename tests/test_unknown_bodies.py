@@ -299,3 +299,22 @@ def test_truth_theta_follows_a_payload_event_and_keeps_the_other_masses():
     np.testing.assert_array_equal(r["truth/theta"][:, 1], r["truth/payload_mass"][:, 0])
     assert r["truth/theta"][0, 1] == 1.5 and r["truth/theta"][-1, 1] == 2.0
     assert np.all(r["truth/theta"][:, 0] == 1.0)
+
+
+def test_an_indefinite_m_hat_is_reported_with_every_estimate_and_its_end(tmp_path):
+    """With two unknown masses started at -2 kg, M_hat(q) is indefinite from step 0: the
+    warning names both estimates (they are the run's own at that step), and ``robobs run``'s
+    summary says when M_hat is positive definite again (the INFO event after the warning)."""
+    out = tmp_path / "two.rrd"
+    args = ["--set", "duration=1", "--set", "controller.theta_hat0=[-2, -1.5]"]
+    r = robobs.run(robobs.load_scenario(TWO, {"duration": 1,
+                                              "controller.theta_hat0": [-2, -1.5]}))
+    warn = [e for e in r.events if e.text.startswith("M_hat(q) is not positive definite")]
+    again = [e for e in r.events if e.text == "M_hat(q) is positive definite again"]
+    assert warn and warn[0].step == 0 and again and again[0].step > 0
+    assert warn[0].text.endswith("(theta_hat = [-2, -1.5] kg)")
+    done = subprocess.run([sys.executable, "-m", "robobs", "run", str(TWO), *args, "-o",
+                           str(out)], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (f"t = 0.00 s: {warn[0].text}, until t = {again[0].time:.2f} s"
+            in done.stdout), done.stdout
