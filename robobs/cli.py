@@ -410,11 +410,12 @@ def cmd_compare(args) -> int:
     args.after = check_after(args.after, None, "")
     da, db = describe(a, args.after), describe(b, args.after)
     diffs = metrics.largest_differences(a.time, a.signals, b.time, b.signals)
+    skipped = [path for path in {**a.signals, **b.signals} if path not in diffs]
     common = len(metrics.common_times(a.time, b.time)[0])
     if args.json:
         diffs_json = {k: (v if v is None or math.isfinite(v) else None) for k, v in diffs.items()}
         print(json.dumps({"a": da, "b": db, "largest_differences": diffs_json,
-                          "common_times": common}, indent=2))
+                          "not_compared": skipped, "common_times": common}, indent=2))
         return EXIT_OK
     print(f"A: {da['file']} ({da['name']}, {da['outcome']}, {da['steps']} steps)")
     print(f"B: {db['file']} ({db['name']}, {db['outcome']}, {db['steps']} steps)")
@@ -428,6 +429,11 @@ def cmd_compare(args) -> int:
           f"and {periods[1]} s: compared by time, not by step):")
     for path, d in diffs.items():
         print(f"    {path:22s} {_num(d, '.3g')}")
+    if skipped:
+        joints = [data.signals["truth/q"].shape[1] for data in (a, b)]
+        why = (f"A has {joints[0]} joints, B {joints[1]}" if joints[0] != joints[1] else
+               "in one recording only, or of different widths")
+        print(f"  not compared ({why}): {', '.join(skipped)}")
     return EXIT_OK
 
 

@@ -152,6 +152,22 @@ def test_compare(paper_rrd, tmp_path):
     assert all(v == 0.0 for v in same["largest_differences"].values())
     text = _cli("compare", str(path), str(other), cwd=tmp_path).stdout
     assert "largest |A - B| over 2001 common steps" in text
+    assert d["not_compared"] == [] and "not compared" not in text
+
+
+def test_compare_names_what_it_cannot_compare(paper_rrd, tmp_path):
+    """A two-joint and a three-joint recording: the per-joint signals are named as not
+    compared (they were left out without a word), the scalar ones compared."""
+    path, _ = paper_rrd
+    other = tmp_path / "three.rrd"
+    robobs.run(robobs.load_scenario(ROOT / "scenarios" / "planar_3link.yaml", {"duration": 1}),
+               recording=other)
+    d = json.loads(_cli("compare", str(path), str(other), "--json", cwd=tmp_path).stdout)
+    per_joint = [p for p, width in SIGNALS if width is None]
+    assert d["not_compared"] == per_joint
+    assert set(d["largest_differences"]) == {p for p, _ in SIGNALS} - set(per_joint)
+    text = _cli("compare", str(path), str(other), cwd=tmp_path).stdout
+    assert f"  not compared (A has 2 joints, B 3): {', '.join(per_joint)}\n" in text
 
 
 def test_plot_writes_a_png(paper_rrd, tmp_path):
