@@ -140,7 +140,8 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
     or force limits: ``plant.torque_limit`` saturates); an actuator with armature or damping
     is refused (they are the arm's dynamics, which the motors must not change); a joint without
     a ``jointpos`` sensor gets one (``NAME_pos``). Keyframe controls (servo targets) are
-    cleared. Returns the sentence the run's events carry."""
+    cleared. Returns the sentence the run's events carry, which names the force limits
+    dropped."""
     names = [m.joint(j).name for j in range(m.njnt)]
     if not all(names):
         j = names.index("")
@@ -153,6 +154,11 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
                              f"plant.torque_motors would drop: put them on its joint")
         kind = _actuator_kind(m, a)
         kinds[kind] = kinds.get(kind, 0) + 1
+    # the servos' force limits as joint torques (|gear| x the force range): dropped, said so
+    limits = {names[m.actuator_trnid[a, 0]]: float(abs(m.actuator_gear[a, 0])
+                                                   * np.abs(m.actuator_forcerange[a]).max())
+              for a in range(m.nu) if m.actuator_forcelimited[a]
+              and m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
     for act in list(spec.actuators):
         spec.delete(act)
     for name in names:
@@ -170,8 +176,11 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
         key.ctrl = []
     replaced = ", ".join(f"{c} {k} actuator{'s' * (c != 1)}" for k, c in kinds.items()) \
         or "no actuators"
+    dropped = "" if not limits else (
+        f"; the servos' force limits ({', '.join(f'{j} {x:g}' for j, x in limits.items())} "
+        f"Nm) are dropped (plant.torque_limit sets limits)")
     return (f"plant: {replaced} replaced by torque motors, {len(added)} jointpos "
-            f"sensor{'s' * (len(added) != 1)} added (plant.torque_motors)")
+            f"sensor{'s' * (len(added) != 1)} added (plant.torque_motors){dropped}")
 
 
 def _actuator_kind(m: mujoco.MjModel, a: int) -> str:

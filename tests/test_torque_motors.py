@@ -131,7 +131,10 @@ def test_the_conversion_gives_one_torque_motor_and_one_sensor_per_joint(tmp_path
     np.testing.assert_array_equal(m.key_qpos[0], HOME)
     assert torque_motors_note(model) == ("plant: 7 position actuators replaced by torque "
                                          "motors, 7 jointpos sensors added "
-                                         "(plant.torque_motors)")
+                                         "(plant.torque_motors); the servos' force limits "
+                                         "(joint1 87, joint2 87, joint3 87, joint4 87, "
+                                         "joint5 12, joint6 12, joint7 12 Nm) are dropped "
+                                         "(plant.torque_limit sets limits)")   # SERVOS'
 
 
 def test_the_converted_panda_runs_exactly_as_the_hand_written_one(tmp_path):
@@ -211,7 +214,9 @@ def test_a_model_with_meshes_in_its_meshdir_converts_and_runs(tmp_path, monkeypa
     assert result.outcome.value == "completed" and result["truth/q"].shape == (101, 2)
     assert torque_motors_note(model) == ("plant: 2 position actuators replaced by torque "
                                          "motors, 2 jointpos sensors added "
-                                         "(plant.torque_motors)")
+                                         "(plant.torque_motors); the servos' force limits "
+                                         "(j1 87 Nm) are dropped (plant.torque_limit sets "
+                                         "limits)")       # a1's, from its default class
 
 
 def test_existing_jointpos_sensors_are_kept_and_unnamed_joints_refused(tmp_path):
@@ -225,3 +230,19 @@ def test_existing_jointpos_sensors_are_kept_and_unnamed_joints_refused(tmp_path)
         'type="mesh" mesh="tet"', 'type="sphere" size="0.05"'))
     with pytest.raises(ValueError, match="joint 1 has no name"):
         _torque_motors(spec, spec.compile())
+
+
+def test_the_note_names_each_servos_force_limit_as_a_joint_torque():
+    """A servo's force limit, times its gear, is the joint torque it capped: the note names it,
+    since the torque motors drop it (a servo without a force limit is not named)."""
+    xml = MESH_ARM.replace('meshdir="assets"', "").replace(
+        '<asset><mesh name="tet" file="tet.obj"/></asset>', "").replace(
+        'type="mesh" mesh="tet"', 'type="sphere" size="0.05"').replace(
+        '<position name="a2" joint="j2"', '<position name="a2" joint="j2" gear="2" '
+        'forcelimited="true" forcerange="-10 7"')
+    spec = mujoco.MjSpec.from_string(xml)
+    note = _torque_motors(spec, spec.compile())
+    assert note.endswith("; the servos' force limits (j1 87, j2 20 Nm) are dropped "
+                         "(plant.torque_limit sets limits)"), note
+    m = spec.compile()
+    assert not m.actuator_forcelimited.any()
