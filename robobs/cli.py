@@ -149,8 +149,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --find-boundary: a run passes if its --metric is <= X "
                         "(required unless --metric diverged)")
     w.add_argument("--range", type=float, nargs=2, metavar=("LO", "HI"), default=None,
-                   help="with --find-boundary: the bracket to search, passing at LO and "
-                        "failing at HI (default: the sweep's axis for FIELD)")
+                   help="with --find-boundary: the bracket to search, passing at one end "
+                        "and failing at the other (default: the sweep's axis for FIELD)")
     w.add_argument("--tol", type=float, default=None,
                    help="with --find-boundary: stop when the bracket is this narrow (default "
                         "1 for integers, range/1000 otherwise)")
@@ -573,7 +573,7 @@ def _boundary(args, spec) -> int:
     criterion = ("completes (does not diverge)" if args.metric == "diverged" else
                  f"completes with {args.metric} <= {args.threshold:g}")
     header = (f"searching {name} in [{lo:g}, {hi:g}] for where a run of {spec.base.name} "
-              f"stops: it {criterion}")
+              f"starts or stops passing: it passes if it {criterion}")
 
     def show(p):
         if show.header:                     # printed once the search has really started

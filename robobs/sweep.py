@@ -648,13 +648,13 @@ class Progress:
 
 @dataclass(frozen=True)
 class Boundary:
-    """The bracket [last value that passes, first value that fails] of a field."""
+    """The bracket of a field's switch: the values either side that pass and fail."""
 
     field: str
     metric: str
     threshold: float | None
-    passing: Any                 # the largest probed value that meets the threshold
-    failing: Any                 # the smallest probed value that does not
+    passing: Any                 # the probed value nearest the switch that meets the threshold
+    failing: Any                 # the probed value nearest it that does not
     probes: tuple[dict, ...]     # every run made, as rows (field value, outcome, metric)
     found: bool
     message: str = ""
@@ -715,7 +715,9 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
                   tol: float | None = None, on_probe: Callable[[dict], None] | None = None
                   ) -> Boundary:
     """Bracket where ``field_name`` stops meeting ``metric <= threshold`` (or stops completing,
-    for ``metric = diverged``), assuming it passes at ``lo`` and fails at ``hi``.
+    for ``metric = diverged``), between ``lo`` and ``hi`` where one passes and the other fails
+    (either way round: passing at ``hi`` and failing at ``lo`` finds the least value that
+    passes).
 
     Each round probes ``workers`` points spread over the current bracket in parallel (bisection
     for one worker), until the bracket is one apart (integer fields) or below ``tol``. The
@@ -772,12 +774,12 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
         return out
 
     ok_lo, ok_hi = evaluate([lo, hi])
-    if not ok_lo or ok_hi:
-        why = (f"it already fails at {field_name} = {lo} ({probe_result(probes[0], metric)})"
-               if not ok_lo else f"it still passes at {field_name} = {hi}")
-        return Boundary(field_name, metric, threshold, lo if ok_lo else None,
-                        hi if not ok_hi else None, tuple(probes), False,
-                        f"no boundary in [{lo}, {hi}]: {why}")
+    if ok_lo == ok_hi:
+        why = (f"it passes at {field_name} = {lo} and at {hi}" if ok_lo else
+               f"it already fails at {field_name} = {lo} ({probe_result(probes[0], metric)}) "
+               f"and at {hi} ({probe_result(probes[1], metric)})")
+        return Boundary(field_name, metric, threshold, lo if ok_lo else None, None,
+                        tuple(probes), False, f"no boundary in [{lo}, {hi}]: {why}")
     while hi - lo > tol:
         if integer:
             inner = sorted(set(np.linspace(lo, hi, workers + 2)[1:-1].round().astype(int))
@@ -790,9 +792,10 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
             break
         passes = evaluate(points)
         for p, ok in zip(points, passes):
-            if ok:
+            if ok == ok_lo:         # on lo's side of the switch
                 lo = p
             else:
                 hi = p
                 break
-    return Boundary(field_name, metric, threshold, lo, hi, tuple(probes), True)
+    passing, failing = (lo, hi) if ok_lo else (hi, lo)
+    return Boundary(field_name, metric, threshold, passing, failing, tuple(probes), True)

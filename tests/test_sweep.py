@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 import robobs
@@ -840,3 +841,27 @@ def test_a_windowed_metric_on_runs_too_short_for_its_window_is_refused(tmp_path)
     assert p.returncode == 2 and p.stdout == ""
     assert p.stderr == ("robobs: error: --metric tracking_rms_rad: measured over t >= 2 s, "
                         "which a 1.5 s run does not reach past; give a longer duration\n")
+
+
+def test_the_boundary_search_runs_either_way_round(tmp_path):
+    """divergence.max_torque fails low and passes high: the search finds the least bound that
+    passes. The independent answer is the run's own peak |tau| (a run passes iff every |tau|
+    <= the bound): it lies in (failing, passing]. The CLI prints the same bracket."""
+    import robobs
+
+    base = {"duration": 1.0, "physics_substeps": 2}
+    peak = float(np.max(np.abs(robobs.run(robobs.load_scenario(PAPER, base))["control/tau"])))
+    b = sw.find_boundary(sw.load_sweep(PAPER, base), "divergence.max_torque", 100.0, 1000.0,
+                         workers=2, tol=0.5)
+    assert b.found and b.failing < peak <= b.passing and b.passing - b.failing <= 0.5
+    assert all(p["passes"] == (p["value"] >= peak) for p in b.probes)
+    p = _cli("sweep", str(PAPER), "--find-boundary", "divergence.max_torque", "--range", "100",
+             "1000", "--tol", "0.5", "--set", "duration=1.0", "--set", "physics_substeps=2",
+             "--workers", "2", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(f"divergence.max_torque: passes at {b.passing:.6g}, fails at "
+                               f"{b.failing:.6g} ({len(b.probes)} runs)"), p.stdout
+    both = sw.find_boundary(sw.load_sweep(PAPER, base), "divergence.max_torque", 400.0, 1000.0,
+                            workers=2)
+    assert not both.found and both.message == ("no boundary in [400.0, 1000.0]: it passes at "
+                                               "divergence.max_torque = 400.0 and at 1000.0")
