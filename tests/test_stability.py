@@ -10,7 +10,7 @@ import robobs
 from robobs import stability
 from robobs.arm import TwoLinkArm
 
-from conftest import PAPER
+from conftest import PAPER, ROOT
 
 ARM = TwoLinkArm(m1=1.0, l1=1.0, l2=1.0, g=9.81)
 
@@ -121,3 +121,27 @@ def test_check_with_several_unknown_masses(gamma):
         np.sqrt(x @ x + tilde @ tilde), rel=1e-5)
     p_l, p_u = (float(v) for v in checks["p_l, p_u (10)"].value.split(","))
     assert p_u >= 1 / 0.1 and p_l <= 1 / 0.1
+
+
+@pytest.mark.parametrize("limited", [False, True])
+def test_check_says_a_slide_joint_without_a_range_was_sampled_over_an_arbitrary_span(
+        tmp_path, limited):
+    """A hinge without a range is sampled over every angle; a slide without one over [-pi,
+    pi] m, which nothing in the MJCF justifies: sigma's line says so and names the joint. With
+    a range given, it says nothing."""
+    import yaml
+
+    three = PAPER.parent / "planar_3link.yaml"
+    xml = (ROOT / "mjcf" / "planar_3link" / "planar_3link.xml").read_text().replace(
+        '<joint name="wrist_joint"/>', '<joint name="wrist_joint" type="slide" axis="1 0 0"'
+        + (' range="-0.5 0.5"' if limited else "") + "/>")
+    assert "wrist_joint" in xml and 'type="slide"' in xml
+    (tmp_path / "slide.xml").write_text(xml)
+    raw = yaml.safe_load(three.read_text())
+    raw["plant"]["model"] = str(tmp_path / "slide.xml")
+    raw["duration"] = 1.0
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(raw))
+    s = robobs.load_scenario(tmp_path / "s.yaml")
+    sigma = next(c for c in stability.evaluate(s) if c.name == "sigma (8)")
+    note = "the slide joint wrist_joint without a range sampled over [-pi, pi] m"
+    assert (note in sigma.meaning) is not limited, sigma.meaning
