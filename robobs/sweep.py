@@ -620,7 +620,9 @@ def _write_sorted(out: Path, cols: list[str], rows: list[dict]) -> None:
 
 
 class Progress:
-    """A one-line progress bar with rate and ETA on stderr (a line per 10 % if not a tty)."""
+    """A one-line progress bar with rate and ETA on stderr (a line per 10 % if not a tty,
+    from the first 10 %: rows come back a batch at a time, and a rate from the first row alone
+    said nothing)."""
 
     def __init__(self, total: int, stream=sys.stderr, width: int = 30):
         self.total, self.stream, self.width = total, stream, width
@@ -638,7 +640,7 @@ class Progress:
                 f"{rate:.1f} runs/s, ETA {eta:.0f} s, {self.failed} not completed")
         if self.tty:
             self.stream.write("\r" + line + ("\n" if done == self.total else ""))
-        elif done * 10 // self.total != self._last_decile or done == self.total:
+        elif 0 < done * 10 // self.total != self._last_decile or done == self.total:
             self._last_decile = done * 10 // self.total
             self.stream.write(line + "\n")
         self.stream.flush()

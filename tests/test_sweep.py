@@ -865,3 +865,16 @@ def test_the_boundary_search_runs_either_way_round(tmp_path):
                             workers=2)
     assert not both.found and both.message == ("no boundary in [400.0, 1000.0]: it passes at "
                                                "divergence.max_torque = 400.0 and at 1000.0")
+
+
+def test_progress_off_a_terminal_prints_a_line_per_tenth_from_the_first_tenth():
+    import io
+
+    out = io.StringIO()
+    p = sw.Progress(20, stream=out)
+    for k in range(1, 21):
+        p.update(k, {"outcome": "completed" if k != 5 else "diverged"})
+    lines = out.getvalue().splitlines()
+    assert [line.split("] ")[1].split(" runs")[0] for line in lines] == \
+        [f"{k}/20" for k in range(2, 21, 2)]
+    assert lines[-1].endswith(", 1 not completed")
