@@ -242,6 +242,13 @@ def sweep_reference() -> str:
     return field_tables(sweep.SweepFile)
 
 
+def own_arm_run() -> str:
+    """docs/arms.md's walkthrough: what ``robobs run examples/own_arm/servo_arm.yaml`` prints."""
+    text = _cli("run", str(ROOT / "examples" / "own_arm" / "servo_arm.yaml"), "-o",
+                "TMP/servo_arm.rrd")
+    return f"```\n$ robobs run examples/own_arm/servo_arm.yaml\n{text}```\n"
+
+
 def stability_check() -> str:
     """docs/stability.md: what ``robobs check scenarios/paper.yaml`` prints."""
     text = _cli("check", str(ROOT / "scenarios" / "paper.yaml"))
@@ -281,6 +288,7 @@ BLOCKS = {
     "paper-run": (("README.md", "docs/paper.md"), paper_run),
     "scenario-table": (("docs/robustness.md",), scenario_table),
     "arm-numbers": (("docs/arms.md",), arm_numbers),
+    "own-arm-run": (("docs/arms.md",), own_arm_run),
     "scenario-reference": (("docs/scenarios.md",), scenario_reference),
     "sweep-reference": (("docs/sweeps.md",), sweep_reference),
     "stability-check": (("docs/stability.md",), stability_check),

@@ -40,6 +40,7 @@ import yaml
 from . import metrics
 from .export import write_csv
 from .outputs import check_output, default_output, partial_path
+from .plant import torque_motors_note
 from .readback import RecordingData, RecordingError, read_recording
 from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
 from .runner import DEFINITE_AGAIN, NOT_DEFINITE, ORACLES, Outcome, RunInterrupted, run
@@ -236,6 +237,8 @@ def cmd_run(args) -> int:
     print(f"{scenario.name}: {result.outcome.value}, {len(t)} steps, "
           f"{t[-1] if len(t) else 0:.2f} s simulated, real-time factor "
           f"{result.realtime_factor:.0f}x")
+    if scenario.plant.torque_motors:                 # what the plant did to the model
+        print(f"  {torque_motors_note(scenario.plant.model)}")
     if len(t):
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)

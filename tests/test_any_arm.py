@@ -474,3 +474,40 @@ def test_a_payload_fixed_to_the_world_is_the_plants_misfit(tmp_path):
     assert p.stderr == (f"robobs: error: {panda}: plant.model: panda.xml: body 'link0' "
                         f"(plant.payload_body) is fixed to the world: its mass does not "
                         f"enter the dynamics\n")
+
+
+# -- docs/arms.md, "Bring your own arm" ----------------------------------------------------
+
+OWN = ROOT / "examples" / "own_arm" / "servo_arm.yaml"
+
+
+def test_the_bring_your_own_arm_walkthrough_holds(tmp_path):
+    """The numbers docs/arms.md quotes for examples/own_arm: a Menagerie-style model (servos,
+    no sensors, implicitfast) runs with torque_motors and converges despite its unmodelled
+    damping; check fails (11) and (37) at K = 5, needs K > 34.9 for (37), and at K = 40 the
+    discrete step gain of (22) is 18.5 and the run diverges after 4 steps."""
+    from robobs import metrics, stability
+
+    s = robobs.load_scenario(OWN)
+    assert s.plant.q0 == (0.3, 0.6) and s.plant.torque_motors
+    r = robobs.run(s)
+    assert r.outcome.value == "completed"
+    theta, true = r["observer/theta_hat"][:, 0], r["truth/payload_mass"][:, 0]
+    assert abs(theta[-1] - 1.0) < 1e-4
+    assert round(metrics.settle_time(r.time, theta, true), 1) == 10.8
+    assert "the servos' force limits (shoulder 80, elbow 40 Nm) are dropped" in r.events[1].text
+    checks = {c.name: c for c in stability.evaluate(s)}
+    sig, rhs = (float(x) for x in checks["(11) sigma > C_M omega_max"].value.split(" vs "))
+    assert (round(sig, 3), round(rhs, 3)) == (0.219, 0.526)
+    assert checks["(11) sigma > C_M omega_max"].holds is False
+    assert checks["K = k I needed for (37)"].value == "k > 34.91 1/s"
+    stiff = {c.name: c
+             for c in stability.evaluate(robobs.load_scenario(OWN, {"controller.K": 40}))}
+    assert stiff["(11) sigma > C_M omega_max"].holds and stiff["(37) at t = 0"].holds
+    assert stiff["Delta (C2 + D2) < 1"].value == "[18.51, 18.51]"
+    assert stiff["Delta (C2 + D2) < 1"].holds is False
+    diverged = robobs.run(robobs.load_scenario(OWN, {"controller.K": 40}))
+    assert diverged.outcome.value == "diverged" and len(diverged.time) == 4
+    p = subprocess.run([sys.executable, "-m", "robobs", "check", str(OWN)], capture_output=True,
+                       text=True, cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
