@@ -404,8 +404,9 @@ class Loop:
 class Table:
     """One run's signals: ``buf[path]`` (steps, width) for each of SIGNALS, then a user
     controller's own (``layout``: (path, width) of each, ``controller/<name>``), each its own
-    array so that ``signals`` hands them out without a copy. Rows not filled yet hold NaN, and
-    V of (30) if ``analysis`` is False."""
+    array so that ``signals`` hands a completed run's out without a copy, and a caller that
+    keeps one signal keeps no other. Rows not filled yet hold NaN, and V of (30) if
+    ``analysis`` is False."""
 
     def __init__(self, scenario: Scenario, trajectory, layout=(), analysis: bool = True):
         n, joints = scenario.steps, len(scenario.plant.q0)
@@ -415,10 +416,7 @@ class Table:
                   for path, width in SIGNALS] + [width for _, width in layout]
         self.time = step_times(n, scenario.control_period)      # whole ns: t[35] == 0.35
         paths = [path for path, _ in (*SIGNALS, *layout)]
-        ends = np.cumsum([0] + widths).tolist()
-        flat = np.full(n * ends[-1], np.nan)          # one allocation, one block per signal
-        self.buf = {path: flat[n * a:n * b].reshape(n, b - a)
-                    for path, a, b in zip(paths, ends[:-1], ends[1:])}
+        self.buf = {path: np.full((n, width), np.nan) for path, width in zip(paths, widths)}
         # the loop's row: the _ROW signals, then the user controller's own, side by side
         order = [*_ROW, *range(len(SIGNALS), len(paths))]
         edges = np.cumsum([0] + [widths[k] for k in order]).tolist()
@@ -455,8 +453,10 @@ class Table:
         self.done = upto
 
     def signals(self, upto: int) -> dict[str, np.ndarray]:
-        """Rows [0, upto) of every signal: views, contiguous (the loop writes no more)."""
-        return {path: values[:upto] for path, values in self.buf.items()}
+        """Rows [0, upto) of every signal: the arrays themselves when they are full (the loop
+        writes no more), copies of the rows when the run stopped early (the rest is freed)."""
+        return {path: values if upto == len(values) else values[:upto].copy()
+                for path, values in self.buf.items()}
 
 
 def truth_theta(scenario: Scenario) -> list[float | None]:

@@ -50,6 +50,19 @@ class RaisesInStep:
         return [0.0] * len(y)
 
 
+class BadTorqueFrom:
+    """Zero torque, then from t = 0.5 s a NaN on the first joint and, on the second, as many
+    newton-metres as the step's index (finite, within any bound)."""
+
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y, ref):
+        if t >= 0.5 - 1e-9:
+            return [math.nan, round(t * 100)] + [0.0] * (len(y) - 2)
+        return [0.0] * len(y)
+
+
 class GrowingSignals:
     def __init__(self, params, dt):
         self.k = 0

@@ -260,3 +260,20 @@ def test_a_batch_of_different_arms_equals_the_runs_alone():
     assert [r.scenario for r in batch] == scenarios
     for s, r in zip(scenarios, batch):
         assert_same_run(r, robobs.run(s))
+
+
+def test_a_results_signals_are_arrays_of_their_own():
+    """A completed run's signals are the log's own arrays (no copy), a stopped run's copies of
+    its rows: no two share memory, and keeping one keeps nothing else (a diverged run used to
+    hold every signal's rows for the whole duration)."""
+    import itertools
+
+    done = robobs.run(robobs.load_scenario(PAPER, {"duration": 1.0}))
+    stopped = robobs.run(robobs.load_scenario(PAPER, {"divergence.max_theta_hat": 1.2}))
+    assert stopped.outcome.value == "diverged" and len(stopped.time) < 100
+    for r in (done, stopped):
+        for a, b in itertools.combinations(r.signals.values(), 2):
+            assert not np.shares_memory(a, b)
+        for x in r.signals.values():
+            assert x.flags.c_contiguous and len(x) == len(r.time)
+            assert x.base is None or x.base.nbytes == x.nbytes

@@ -245,6 +245,24 @@ def test_a_plugin_failing_at_run_time_diverges_with_its_message(case, tmp_path, 
     assert abs(data.run_info["diverged_at"] - at) < 1e-9
 
 
+@pytest.mark.parametrize("runs", [1, 3, 14])
+def test_a_nan_torque_stops_the_run_at_its_step_alone_and_in_a_batch(runs, tmp_path,
+                                                                      monkeypatch):
+    """The loop's torque test fails on NaN, before the torque reaches the plant: the run stops
+    at the step the plug-in returned it, saying so, whether its batch has few numbers (the
+    test's Python path) or many (numpy's: 14 runs of 2 joints)."""
+    from robobs import lockstep
+
+    monkeypatch.syspath_prepend(str(TESTS))
+    path = _scenario(tmp_path, {"type": "plugin_examples:BadTorqueFrom"}, duration=1.0)
+    results = lockstep.run_batch([robobs.load_scenario(path) for _ in range(runs)]) \
+        if runs > 1 else [robobs.run(robobs.load_scenario(path))]
+    for r in results:
+        assert r.outcome.value == "diverged" and abs(r.diverged_at - 0.5) < 1e-9
+        assert r.reason == "torque [nan, 50] Nm is not finite", r.reason
+        assert len(r.time) == 50 and np.isfinite(r["control/tau"]).all()
+
+
 def test_a_sweep_of_a_plugin_gives_the_same_rows_on_one_and_two_workers(example, tmp_path):
     from robobs import sweep as sw
 
