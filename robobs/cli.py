@@ -509,6 +509,8 @@ def cmd_sweep(args) -> int:
     if args.executor == "ray":
         from . import ray_executor
         ray_executor.require()
+        if args.address:
+            ray_executor._reachable(args.address)      # before the header and any directory
     runs = spec.runs()
     progress = sw.Progress(len(runs))
     workers = args.workers or os.cpu_count() or 1
@@ -532,9 +534,9 @@ def cmd_sweep(args) -> int:
     except OSError as exc:
         raise RecordingError(f"{out}: cannot write the sweep ({exc.strerror})") from None
     except KeyboardInterrupt:
-        print(f"\nrobobs: interrupted: the runs finished so far are in {partial} "
-              f"({progress.done} of {len(runs)} runs, sorted by run); {out} is unchanged",
-              file=sys.stderr)
+        kept = (f"the runs finished so far are in {partial} ({progress.done} of {len(runs)} "
+                f"runs, sorted by run)" if partial.exists() else "before any run was written")
+        print(f"\nrobobs: interrupted: {kept}; {out} is unchanged", file=sys.stderr)
         return 130
     outcomes: dict[str, int] = {}
     for row in rows:

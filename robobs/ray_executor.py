@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import socket
 from typing import Callable
 
 from .readback import RecordingError
@@ -55,6 +56,8 @@ def session(workers: int, address: str | None = None):
     ray = require()
     started = not ray.is_initialized()
     if started:
+        if address:
+            _reachable(address)
         os.environ.setdefault("RAY_DEDUP_LOGS", "0")
         try:
             ray.init(address=address, num_cpus=None if address else workers,
@@ -68,6 +71,25 @@ def session(workers: int, address: str | None = None):
     finally:
         if started:
             ray.shutdown()
+
+
+#: s, how long ``_reachable`` waits for a cluster's port to answer
+CONNECT_TIMEOUT = 5.0
+
+
+def _reachable(address: str) -> None:
+    """``RecordingError`` (one line) if nothing listens at ``address`` (``host:port`` or
+    ``ray://host:port``; ``auto`` and other forms are left to Ray): without this check
+    ``ray.init`` retries a dead address for minutes, and Ctrl-C takes tens of seconds."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        raise RecordingError(f"--executor ray: no Ray cluster answers at {address} "
+                             f"({exc.strerror or exc}); start one with ray start --head, "
+                             f"or leave out --address for a local Ray") from None
 
 
 def run_jobs(jobs: list, workers: int, on_row: Callable[[dict], None],

@@ -212,3 +212,23 @@ def test_a_cluster_reached_without_its_token_is_one_line_and_leaves_nothing(tmp_
     assert error.startswith(f"robobs: error: --executor ray: cannot start or reach Ray at "
                             f"{cluster} (") and "token" in error
     assert sorted(f.name for f in tmp_path.iterdir()) == ["not_the_token", "sweep.yaml"]
+
+
+def test_an_address_where_no_cluster_answers_is_one_line_at_once(tmp_path):
+    """Nothing listens at the address: one line naming it, exit 2, before the sweep's header
+    and with nothing written (ray.init alone retried for minutes, and Ctrl-C then named a
+    partial CSV that did not exist)."""
+    import socket
+
+    with socket.socket() as s:                      # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sweep = _sweep(tmp_path, runs=2)
+    p = subprocess.run([sys.executable, "-m", "robobs", "sweep", str(sweep), "-o", "o/out.csv",
+                        "--executor", "ray", "--address", f"127.0.0.1:{port}"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr == (f"robobs: error: --executor ray: no Ray cluster answers at 127.0.0.1:"
+                        f"{port} (Connection refused); start one with ray start --head, or "
+                        f"leave out --address for a local Ray\n")
+    assert list(tmp_path.iterdir()) == [tmp_path / "sweep.yaml"]
