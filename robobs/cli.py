@@ -647,7 +647,15 @@ def cmd_compare_controllers(args) -> int:
             if "gravity_payload" in block and block["gravity_payload"] is None:
                 notes.append(f"{kind} ran without gravity compensation: the scenario's "
                              f"controller has no theta_hat0 to lend it as its gravity_payload")
-        scenario = load_scenario(args.scenario, {**overrides, "controller": block})
+        try:
+            scenario = load_scenario(args.scenario, {**overrides, "controller": block})
+        except ScenarioError as exc:
+            if block is own:
+                raise
+            why = str(exc).split(": ", 1)[-1].replace(" (from --set)", "")
+            raise ScenarioError(f"--controllers {kind}: cannot borrow its settings from the "
+                                f"scenario's {own['type']} controller ({why}); use a scenario "
+                                f"whose controller is observer_backstepping") from None
         # its provenance: the --set fields it holds (another kind's block replaces the
         # scenario's controller fields; the recorded scenario says what it ran)
         held = overrides if block is own else \

@@ -337,3 +337,21 @@ def test_compare_controllers_says_when_pd_gravity_has_no_gravity_payload(tmp_pat
     out = capsys.readouterr().out
     assert "final theta_hat: n/a kg" in out
     assert "of the true payload from: n/a (no final estimate)" in out
+
+
+def test_compare_controllers_refuses_in_one_line_what_cannot_sit_beside_a_plugin(
+        tmp_path, capsys, monkeypatch):
+    """erlic_lu_pd borrows the paper controller's K, which a plug-in's block lacks: one line
+    saying so (it said 'controller.K (from --set): required field is missing', though nothing
+    was set), exit 2, nothing written."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    path = _scenario(tmp_path, {"type": "plugin_examples:DictPD", "kp": 100.0, "kd": 20.0})
+    code = cli.main(["compare-controllers", str(path), "--controllers",
+                     "plugin_examples:DictPD,erlic_lu_pd", "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert err == ("robobs: error: --controllers erlic_lu_pd: cannot borrow its settings from "
+                   "the scenario's plugin_examples:DictPD controller (controller.K: required "
+                   "field is missing (1/s, observer gain of (64))); use a scenario whose "
+                   "controller is observer_backstepping\n")
+    assert not (tmp_path / "out").exists()
