@@ -197,7 +197,9 @@ class BatchModelObserverBackstepping:
     - ``step(t, y, ref) -> tau``: y (R, n) measured positions at this step; ``ref`` a
       ``ReferenceSample`` whose q, qdot, qddot are (R, n) (or (n,), the same for every run);
       tau (R, n), N m. ``t`` is unused. Every run steps at every call; a run that has ended
-      may be fed anything finite or not (its lane fills with NaN; other lanes never mix).
+      may be fed anything finite or not (its lane fills with NaN; other lanes never mix;
+      MuJoCo warns of a non-finite lane through its warning handler, which
+      ``plant.captured_warnings`` takes over, as the loop does).
     - ``singular`` (R,) bool, after ``step``: M_hat(y) was numerically singular for that run
       (``nominal.solve``'s test), its tau stands but its next psi, phi, v_hat and theta_hat
       are meaningless: stop the run. ``observer.det`` and ``observer.scale`` (R,) give

@@ -12,6 +12,7 @@ from robobs.arm import SingularMatrixError
 from robobs.controllers import ReferenceSample
 from robobs.model_controller import BatchModelObserverBackstepping, ModelObserverBackstepping
 from robobs.nominal import matvec, solve, solve_many
+from robobs.plant import captured_warnings
 
 from conftest import ROOT
 
@@ -146,7 +147,9 @@ def test_a_stopped_run_does_not_reach_the_others(paper_alone):
     chosen = [paper_alone[k] for k in order]
     c = BatchModelObserverBackstepping([r.scenario.controller for r in chosen],
                                        [r.scenario.control_period for r in chosen])
-    with np.errstate(all="ignore"):
+    # MuJoCo warns of the NaN lane's qpos: caught here as robobs.run catches it (else MuJoCo
+    # prints it and writes MUJOCO_LOG.TXT into the working directory)
+    with np.errstate(all="ignore"), captured_warnings() as warnings:
         for i in range(len(chosen[0].time)):
             y = np.array([r["sensor/q"][i] for r in chosen])
             if i >= 30:
@@ -163,6 +166,7 @@ def test_a_stopped_run_does_not_reach_the_others(paper_alone):
                 np.testing.assert_array_equal(c.observer.theta_hat[lane],
                                               chosen[lane]["observer/theta_hat"][i])
     assert np.isnan(tau[1]).all() and np.isnan(c.observer.det[1])
+    assert warnings and all("QPOS" in w for w in warnings)
 
 
 def _singular_theta(model, q):
