@@ -147,9 +147,11 @@ def wait_for_viewer(url: str, seconds: float, spawned: bool = False) -> None:
             if _clock.monotonic() >= deadline:
                 what = ("the viewer started by --spawn did not open its port " if spawned else
                         "no Rerun viewer is listening ")
+                hint = ("is `rerun` on PATH, with a display? Or start one with `rerun` and "
+                        "use --connect" if spawned else "start one with `rerun`, or use --spawn")
                 raise RecordingError(f"--{'spawn' if spawned else 'connect'}: {what}at "
                                      f"{host}:{port} within {seconds:g} s ({exc.strerror or exc}); "
-                                     f"start one with `rerun`, or use --spawn") from None
+                                     f"{hint}") from None
             _clock.sleep(0.1)
 
 
@@ -214,8 +216,9 @@ class Recorder:
         self._scene = ArmScene(model_path, payload_body)
         self._live = _LIVE.get()
         url = self._live.viewer_url()
-        if self._live.spawn:
-            rr.spawn(port=VIEWER_PORT, connect=False)
+        if self._live.spawn:     # (rr.spawn ignores the call without an enabled recording)
+            rr.spawn(port=VIEWER_PORT, connect=False,
+                     recording=rr.RecordingStream(APPLICATION_ID, recording_id=None))
         if url is not None:       # a viewer that is not there: one line, nothing written
             wait_for_viewer(url, SPAWN_SECONDS if self._live.spawn else CONNECT_SECONDS,
                             self._live.spawn)

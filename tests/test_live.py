@@ -90,15 +90,20 @@ def test_connect_streams_the_run_to_a_viewer_and_still_writes_the_file(receiver,
 
 
 def test_spawn_starts_a_viewer_and_streams_to_it(receiver, tmp_path, monkeypatch, capsys):
-    """``--spawn`` asks Rerun to start a viewer on VIEWER_PORT (here the receiver's port;
-    the start itself is recorded, not done: there is no display) and streams to it."""
+    """``--spawn`` asks Rerun to start a viewer on VIEWER_PORT (here the receiver's port)
+    and streams to it. Rerun's own ``spawn`` runs, down to the helper that would start the
+    viewer process (recorded, not done: there is no display): ``rr.spawn`` ignores a call
+    made without an enabled recording, and mocking it whole hid that --spawn never started
+    anything."""
+    import rerun.sinks
+
     port, received = receiver
     spawned = []
     monkeypatch.setattr(recording, "VIEWER_PORT", port)
-    monkeypatch.setattr(rr, "spawn", lambda **kw: spawned.append(kw))
+    monkeypatch.setattr(rerun.sinks, "_spawn_viewer", lambda **kw: spawned.append(kw))
     assert main(["run", str(PAPER), "--set", "duration=0.5", "-o", str(tmp_path / "r.rrd"),
                  "--spawn"]) == 0, capsys.readouterr().err
-    assert [(s["port"], s["connect"]) for s in spawned] == [(port, False)]
+    assert [s["port"] for s in spawned] == [port]
     assert len(_received(received, 51).step) == 51
 
 
@@ -202,4 +207,6 @@ def test_a_spawned_viewer_that_never_listens_is_one_line_and_exit_2(tmp_path, ca
     err = capsys.readouterr().err
     assert err.startswith("robobs: error: --spawn: the viewer started by --spawn did not open "
                           "its port at 127.0.0.1:") and err.count("\n") == 1
+    assert err.rstrip().endswith("is `rerun` on PATH, with a display? Or start one with `rerun` "
+                                 "and use --connect")            # not 'use --spawn'
     assert not list(tmp_path.iterdir())
