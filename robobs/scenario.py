@@ -251,15 +251,15 @@ def _resolve_bodies(s: Scenario, parser: Parser) -> Scenario:
     return dataclasses.replace(s, controller=c)
 
 
-def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any, tuple]:
-    """(n, file name, home keyframe qpos or None, joint names) of the plant model named in
-    ``raw``, a model the plant takes (else ``ScenarioError``: MuJoCo cannot load it, or
-    ``plant.arm_misfit``); for a field that names no file (its own check reports it):
-    (JOINTS, "", None, ())."""
+def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple:
+    """(n, file name, home keyframe qpos or None, joint names, each joint's range or None)
+    of the plant model named in ``raw``, a model the plant takes (else ``ScenarioError``:
+    MuJoCo cannot load it, or ``plant.arm_misfit``); for a field that names no file (its own
+    check reports it): (JOINTS, "", None, (), ())."""
     plant = raw.get("plant")
     model = plant.get("model") if isinstance(plant, dict) else None
     if not isinstance(model, str) or not model or not (base_dir / model).is_file():
-        return JOINTS, "", None, ()
+        return JOINTS, "", None, (), ()
     body = plant.get("payload_body", "payload")
     path = (base_dir / model).resolve()
     m = arm_model(path, body if isinstance(body, str) else "payload", f"{label}: plant.model",
@@ -268,7 +268,9 @@ def _plant_arm(raw: dict, base_dir: Path, label: str) -> tuple[int, str, Any, tu
     for k in range(m.nkey):
         if m.key(k).name == "home" and m.nq == m.njnt:      # hinges and slides only
             home = tuple(float(x) for x in m.key_qpos[k])
-    return int(m.njnt), path.name, home, tuple(m.joint(j).name for j in range(m.njnt))
+    ranges = tuple(tuple(float(x) for x in m.jnt_range[j]) if m.jnt_limited[j] else None
+                   for j in range(m.njnt))
+    return int(m.njnt), path.name, home, tuple(m.joint(j).name for j in range(m.njnt)), ranges
 
 
 def _resolve_arm(s: Scenario, parser: Parser, arm: tuple, q0_given: bool) -> Scenario:
@@ -278,9 +280,13 @@ def _resolve_arm(s: Scenario, parser: Parser, arm: tuple, q0_given: bool) -> Sce
     without either, the plant's MJCF file as written), the same for the baselines; the
     two-link closed form (known) on n != 2; a user controller's ``Context``."""
     n, name = parser.joints, parser.model_name
-    home, joint_names = arm
+    home, joint_names, ranges = arm
     if home is not None and not q0_given:
         s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, q0=home))
+    for j, (q, limits) in enumerate(zip(s.plant.q0, ranges)):   # the plant's limits act on q
+        if limits is not None and not limits[0] <= q <= limits[1]:
+            parser.fail("plant.q0", f"{q:g} for joint {joint_names[j] or j} is outside its "
+                                    f"range [{limits[0]:g}, {limits[1]:g}] in {name}")
     c = s.controller
     if isinstance(c, Plugin):              # its model: its own model field, or the plant's file
         own = c.params.get("model") if isinstance(c.params, dict) else getattr(c.params, "model",

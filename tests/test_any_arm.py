@@ -136,8 +136,8 @@ def test_default_q0_is_the_models_home_keyframe(tmp_path):
     raw["reference"]["amplitude"] = 0.1
     s = robobs.load_scenario(_scenario(tmp_path, raw))
     assert s.plant.q0 == (0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853)
-    raw["plant"]["q0"] = 0.2
-    assert robobs.load_scenario(_scenario(tmp_path, raw)).plant.q0 == (0.2,) * 7
+    raw["plant"]["q0"] = q0 = [0.2, 0.2, 0.2, -0.2, 0.2, 0.2, 0.2]    # inside every range
+    assert robobs.load_scenario(_scenario(tmp_path, raw)).plant.q0 == tuple(q0)
 
 
 def test_the_closed_form_and_the_baselines_are_refused_on_another_arm(tmp_path):
@@ -506,8 +506,24 @@ def test_the_bring_your_own_arm_walkthrough_holds(tmp_path):
     assert stiff["(11) sigma > C_M omega_max"].holds and stiff["(37) at t = 0"].holds
     assert stiff["Delta (C2 + D2) < 1"].value == "[18.51, 18.51]"
     assert stiff["Delta (C2 + D2) < 1"].holds is False
+    assert not any(stiff[k].holds for k in ("B_e radius, Theorem 1", "B_e radius, closed loop",
+                                            "(2) in a run"))
     diverged = robobs.run(robobs.load_scenario(OWN, {"controller.K": 40}))
     assert diverged.outcome.value == "diverged" and len(diverged.time) == 4
     p = subprocess.run([sys.executable, "-m", "robobs", "check", str(OWN)], capture_output=True,
                        text=True, cwd=tmp_path)
     assert p.returncode == 1, p.stderr
+
+
+def test_a_q0_outside_a_joints_range_is_refused_in_one_line(tmp_path):
+    """The plant's joint limits act on q from the start: a q0 outside a limited joint's MJCF
+    range is refused (a Panda at q4 = 0, a slide past its end); an unlimited joint takes any."""
+    with pytest.raises(ScenarioError, match=r"panda.yaml: plant.q0 \(from --set\): 0 for joint "
+                                            r"joint4 is outside its range \[-3.0718, -0.0698\] "
+                                            r"in panda.xml$"):
+        robobs.load_scenario(SCENARIOS / "panda.yaml", {"plant.q0": [0, 0, 0, 0, 0, 1.57, 0]})
+    robobs.load_scenario(OWN, {"plant.q0": [3.0, -3.0]})            # on the range's ends
+    robobs.load_scenario(PLANAR, {"plant.q0": [10.0, -10.0, 4.0]})   # unlimited hinges
+    with pytest.raises(ScenarioError, match=r"3.01 for joint shoulder is outside its range "
+                                            r"\[-3, 3\] in servo_arm.xml$"):
+        robobs.load_scenario(OWN, {"plant.q0": [3.01, 0.0]})
