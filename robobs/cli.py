@@ -385,10 +385,12 @@ def _metric_lines(m: dict) -> list[str]:
 def _step_lines(m: dict) -> list[str]:
     """The step response of ``_metric_lines``: worst over the command's steps, per joint."""
     if not m["step_flips"]:
-        return ["step response: n/a (the command has no step: sine or file)"]
+        return ["step response: n/a (no command step in the recording: a sine or file "
+                "command, or a run that ended before its first step)"]
     settle = ", ".join(format(v, ".2f") if v is not None else "n/a" if o is None else "never"
                        for v, o in zip(m["step_settling_s"], m["step_overshoot_pct"]))
-    return [f"step response (worst of {m['step_flips']} command steps): overshoot "
+    steps = f"{m['step_flips']} command step{'s' * (m['step_flips'] != 1)}"
+    return [f"step response (worst of {steps}): overshoot "
             f"{_vec(m['step_overshoot_pct'], '%', '.3g')}, settling time "
             f"({metrics.STEP_BAND:.0%} band) [{settle}] s"]
 
@@ -523,8 +525,8 @@ def cmd_sweep(args) -> int:
             raise RecordingError(f"{target}: cannot write {what} there ({exc.strerror})") \
                 from None
     partial = partial_path(out)
-    print(f"{spec.name}: {len(runs)} runs of {spec.base.name} on {workers} "
-          f"worker{'s' * (workers != 1)} -> {out} "
+    print(f"{spec.name}: {len(runs)} run{'s' * (len(runs) != 1)} of {spec.base.name} on "
+          f"{workers} worker{'s' * (workers != 1)} -> {out} "
           f"(rows in {partial.name} until the end)", file=sys.stderr)
     try:
         rows = sw.run_sweep(spec, out, workers, args.save_recordings, progress,
@@ -542,7 +544,8 @@ def cmd_sweep(args) -> int:
     for row in rows:
         outcomes[row["outcome"]] = outcomes.get(row["outcome"], 0) + 1
     elapsed = time.monotonic() - progress.start
-    print(f"{out}: {len(rows)} rows ({', '.join(f'{n} {k}' for k, n in outcomes.items())}) in "
+    print(f"{out}: {len(rows)} row{'s' * (len(rows) != 1)} "
+          f"({', '.join(f'{n} {k}' for k, n in outcomes.items())}) in "
           f"{elapsed:.1f} s, {len(rows) / elapsed:.1f} runs/s")
     failed = outcomes.get("error", 0) + outcomes.get("invalid", 0)
     if failed:
@@ -572,6 +575,9 @@ def _boundary(args, spec) -> int:
                             f"axis for it)")
     if args.metric != "diverged" and args.threshold is None:
         raise ScenarioError(f"--metric {args.metric}: needs --threshold")
+    if args.metric == "diverged" and args.threshold is not None:
+        raise ScenarioError("--threshold: needs --metric (with the default, diverged, a run "
+                            "passes when it completes)")
     known = set(sw.BOUNDARY_METRICS)
     if args.metric not in known:
         raise ScenarioError(f"--metric {args.metric}: must be one of {', '.join(sorted(known))}")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import difflib
 import itertools
 import json
 import math
@@ -42,7 +43,7 @@ from .outputs import PartialFile
 from .scenario import broadcast  # noqa: F401  (robobs.sweep.broadcast, as before)
 from .scenario import JOINTS, CrossFieldError, Scenario, ScenarioError, field_info, \
     load_scenario
-from .schema import Parser, read_yaml_mapping, setting
+from .schema import Parser, excerpt, read_yaml_mapping, setting
 
 #: inspect metrics in the CSV, per joint where they have one value per joint
 METRIC_COLUMNS = ("tracking_rms_rad", "tracking_max_rad", "theta_hat_final_kg",
@@ -176,6 +177,11 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
     path = Path(path)
     raw = read_yaml_mapping(path, "the file must be a mapping (a sweep or a scenario)")
     label = str(path)
+    typo = next((k for k in raw if "axes" not in raw and isinstance(k, str)
+                 and difflib.get_close_matches(k, ["axes"], cutoff=0.75)), None)
+    if typo is not None:       # a sweep file whose axes are misspelt, not a scenario
+        raise ScenarioError(f"{label}: {excerpt(typo)}: unknown field; did you mean axes? (a "
+                            f"sweep file's fields: base, set, mode, samples, seed, axes)")
     if "axes" not in raw:      # a plain scenario
         _build(path, dict(extra or {}))
         return Sweep(path, path, dict(extra or {}), "grid", {}, name=path.stem)
@@ -206,6 +212,9 @@ def load_sweep(path: str | Path, extra: dict | None = None) -> Sweep:
             spec.check(parser, where)
     if f.mode == "random" and f.samples is None:
         parser.fail("samples", "required in random mode: the number of runs, an integer >= 1")
+    if f.mode == "grid" and f.samples is not None:
+        parser.fail("samples", "only in random mode (a grid runs every combination of its "
+                               "axes); give mode: random, or leave samples out")
     for where, fields in (("set.", overrides), ("--set ", extra or {})):
         for key in fields:
             axis = next((a for a in axes if _overlap(str(key), a)), None)

@@ -171,7 +171,10 @@ def test_the_plugin_holds_no_ground_truth(example):
 
 BROKEN_AT_LOAD = {
     "no such module": ({"type": "no_such_module:X"},
-                       "controller.type: cannot import the module 'no_such_module'"),
+                       "controller.type: cannot import the module 'no_such_module' of "
+                       "'no_such_module:X' (ModuleNotFoundError: No module named "
+                       "'no_such_module'); robobs imports it from Python's path: is its "
+                       "directory on PYTHONPATH, or the package installed?"),
     "the module fails": ({"type": "plugin_broken_import:X"},
                          "cannot import the module 'plugin_broken_import' of "
                          "'plugin_broken_import:X' (ImportError: this module needs"),

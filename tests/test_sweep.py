@@ -714,6 +714,9 @@ def test_the_sweep_output_is_not_its_input_and_has_one_writer(tmp_path, small_sw
      "--tol: must be a finite number > 0, got -0.002"),
     (["--find-boundary", "sensor.delay_steps", "--range", "0", "9", "--tol", "0"],
      "--tol: must be a finite number > 0, got 0"),
+    (["--find-boundary", "sensor.delay_steps", "--range", "0", "9", "--threshold", "0.1"],
+     "--threshold: needs --metric (with the default, diverged, a run passes when it "
+     "completes)"),                              # (it was ignored)
 ])
 def test_boundary_input_errors(tmp_path, args, message):
     p = _cli("sweep", str(PAPER), *args, cwd=tmp_path)
@@ -878,3 +881,12 @@ def test_progress_off_a_terminal_prints_a_line_per_tenth_from_the_first_tenth():
     assert [line.split("] ")[1].split(" runs")[0] for line in lines] == \
         [f"{k}/20" for k in range(2, 21, 2)]
     assert lines[-1].endswith(", 1 not completed")
+
+
+def test_a_sweep_of_one_run_says_run_and_row(tmp_path):
+    f = tmp_path / "one.yaml"
+    f.write_text(f"base: {PAPER}\nset: {{duration: 0.1}}\naxes:\n  seed: [1]\n")
+    p = _cli("sweep", str(f), "-o", "one.csv", "--workers", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "one: 1 run of paper.yaml on 1 worker -> one.csv" in p.stderr
+    assert p.stdout.startswith("one.csv: 1 row (1 completed) in "), p.stdout

@@ -31,6 +31,11 @@ RANDOM = "mode: random\nsamples: 3\naxes:\n"
      "samples: required in random mode: the number of runs, an integer >= 1"),
     ("mode: random\nsamples: 0\naxes:\n  seed: {choices: [1, 2]}",
      "samples: must be an integer >= 1, got 0"),
+    ("samples: 4\naxes:\n  seed: [1, 2]", "samples: only in random mode (a grid runs every "
+                                         "combination of its axes); give mode: random, or "
+                                         "leave samples out"),
+    ("axis:\n  seed: [1, 2]", "axis: unknown field; did you mean axes? (a sweep file's "
+                             "fields: base, set, mode, samples, seed, axes)"),
     (RANDOM + "  plant.payload_mass: {low: 1, hihg: 2}",     # a typo is caught, not ignored
      "axes.plant.payload_mass.hihg: unknown field; allowed: low, high, integer, choices"),
     (RANDOM + "  plant.payload_mass: {low: a, high: 2}",

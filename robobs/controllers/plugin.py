@@ -87,8 +87,12 @@ def load_class(type_name: str, where: str = "controller.type") -> type:
         try:
             obj = importlib.import_module(module)
         except Exception as exc:           # ModuleNotFoundError, or the module itself fails
+            hint = ("; robobs imports it from Python's path: is its directory on PYTHONPATH, "
+                    "or the package installed?" if isinstance(exc, ModuleNotFoundError)
+                    and exc.name == module.split(".")[0] else "")
             raise PluginError(f"{where}: cannot import the module {excerpt(module, quoted=True)} "
-                              f"of {excerpt(type_name, quoted=True)} ({raised(exc)})") from None
+                              f"of {excerpt(type_name, quoted=True)} ({raised(exc)}){hint}") \
+                from None
         for part in qualname.split("."):
             if not part or not hasattr(obj, part):
                 raise PluginError(f"{where}: the module {module} has no "
