@@ -180,7 +180,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
                             model_path=scenario.plant.model, joint_names=plant.joint_names,
-                            run_info=_run_info(scenario, plant, overrides),
+                            run_info=_run_info(scenario, plant, overrides,
+                                               controller is not None),
                             payload_body=scenario.plant.payload_body,
                             unknown_bodies=tuple(getattr(scenario.controller, "unknown_bodies",
                                                          None) or ()),
@@ -557,7 +558,8 @@ def _which(values, bound: str, limit: float) -> str:
     return f"is beyond {bound} = {limit:g}"
 
 
-def _run_info(scenario: Scenario, plant, overrides: dict | None = None) -> dict:
+def _run_info(scenario: Scenario, plant, overrides: dict | None = None,
+              controller_object: bool = False) -> dict:
     auto = scenario.physics_substeps == "auto"
     return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
             "rerun_version": lazy.rerun.__version__, "seed": scenario.seed,
@@ -571,6 +573,9 @@ def _run_info(scenario: Scenario, plant, overrides: dict | None = None) -> dict:
             **({"physics_tolerance": scenario.plant.tolerance} if auto else {}),
             "controller": scenario.controller.type,
             "oracle": is_oracle(scenario.controller.type),
+            # the controller was an object handed to run(controller=...), not built from the
+            # scenario's settings: ``robobs show`` says so
+            "controller_object": controller_object,
             "overrides": json.dumps(overrides or {}, default=str)}
 
 

@@ -121,3 +121,26 @@ def test_show_warns_that_a_scripts_own_controller_cannot_be_rerun(tmp_path):
                             "the script that made the run (robobs.run(controller=...)): robobs "
                             "run cannot import it; move the class to an importable module and "
                             "name it there\n")
+
+
+def test_show_warns_that_a_handed_controller_object_may_not_be_rebuilt_as_it_was(
+        tmp_path, monkeypatch):
+    """An object of an importable class handed to robobs.run: robobs run can build one, but
+    from the YAML's settings, which need not be how the object was made: show says so. A run
+    that built its controller from the scenario gets no such line."""
+    import robobs
+    from conftest import ROOT
+
+    monkeypatch.syspath_prepend(str(ROOT / "tests"))
+    from plugin_examples import DictPD
+
+    s = robobs.load_scenario(PAPER, {"duration": 0.1})
+    robobs.run(s, tmp_path / "a.rrd", controller=DictPD({"kp": 50.0, "kd": 5.0}, 0.01))
+    robobs.run(s, tmp_path / "b.rrd")
+    a = _cli("show", "a.rrd", cwd=tmp_path)
+    assert a.returncode == 0 and "type: plugin_examples:DictPD" in a.stdout
+    assert a.stderr == ("robobs: warning: a.rrd: the controller was an object handed to "
+                        "robobs.run(controller=...): robobs run builds a new "
+                        "plugin_examples:DictPD from the settings in this YAML, which need not "
+                        "be how that object was made\n")
+    assert _cli("show", "b.rrd", cwd=tmp_path).stderr == ""
