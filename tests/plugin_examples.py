@@ -63,6 +63,17 @@ class BadTorqueFrom:
         return [0.0] * len(y)
 
 
+class BadSignals:
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y, ref):
+        return [0.0] * len(y)
+
+    def signals(self):
+        raise ValueError("no signal yet")
+
+
 class GrowingSignals:
     def __init__(self, params, dt):
         self.k = 0

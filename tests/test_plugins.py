@@ -178,6 +178,9 @@ BROKEN_AT_LOAD = {
     "the module fails": ({"type": "plugin_broken_import:X"},
                          "cannot import the module 'plugin_broken_import' of "
                          "'plugin_broken_import:X' (ImportError: this module needs"),
+    "signals raise": ({"type": "plugin_examples:BadSignals"},   # named with its file too
+                      "controller.type plugin_examples:BadSignals: BadSignals.signals() before "
+                      "the first step: ValueError: no signal yet"),
     "no such class": ({"type": "plugin_examples:Missing"},
                       "the module plugin_examples has no 'Missing'"),
     "not a class": ({"type": "plugin_examples:not_a_class"}, "must name a class, got int"),

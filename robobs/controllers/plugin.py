@@ -204,6 +204,7 @@ class PluginController:
 
     def __init__(self, obj, spec: Plugin):
         self.obj, self.where = obj, spec.where
+        label = f"{spec.label}: " if spec.label else ""      # the scenario file, for load
         self.n = spec.context.n if spec.context is not None else None
         self._name = type(obj).__qualname__
         self._signals = getattr(obj, "signals", None)
@@ -212,8 +213,8 @@ class PluginController:
             try:
                 first = self._extra()
             except Exception as exc:
-                raise PluginError(f"{self.where}: {self._name}.signals() before the first "
-                                  f"step: {raised(exc)}") from None
+                raise PluginError(f"{label}{self.where}: {self._name}.signals() before the "
+                                  f"first step: {raised(exc)}") from None
             self.layout = tuple((path, len(v)) for path, v in first.items())
         nan = (math.nan,) * (self.n or 0)
         self._standard = {"observer/qdot_hat": nan, "observer/theta_hat": (math.nan,),
