@@ -115,12 +115,17 @@ def test_show_warns_that_a_scripts_own_controller_cannot_be_rerun(tmp_path):
     made = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                           text=True, timeout=600)
     assert made.returncode == 0, made.stderr
-    shown = _cli("show", "a.rrd", cwd=tmp_path)
-    assert shown.returncode == 0 and "type: __main__:Hold" in shown.stdout
-    assert shown.stderr == ("robobs: warning: a.rrd: controller.type __main__:Hold is a class of "
-                            "the script that made the run (robobs.run(controller=...)): robobs "
-                            "run cannot import it; move the class to an importable module and "
-                            "name it there\n")
+    assert _warned(tmp_path, "a.rrd", "__main__:Hold") == (
+        "robobs: warning: a.rrd: controller.type __main__:Hold is a class of the script that "
+        "made the run (robobs.run(controller=...)): robobs run cannot import it; move the class "
+        "to an importable module and name it there\n")
+
+
+def _warned(tmp_path, rrd: str, kind: str) -> str:
+    """What ``robobs show RRD`` warns, having printed the scenario with its controller type."""
+    shown = _cli("show", rrd, cwd=tmp_path)
+    assert shown.returncode == 0 and f"type: {kind}" in shown.stdout
+    return shown.stderr
 
 
 def test_show_warns_that_a_handed_controller_object_may_not_be_rebuilt_as_it_was(
@@ -137,10 +142,8 @@ def test_show_warns_that_a_handed_controller_object_may_not_be_rebuilt_as_it_was
     s = robobs.load_scenario(PAPER, {"duration": 0.1})
     robobs.run(s, tmp_path / "a.rrd", controller=DictPD({"kp": 50.0, "kd": 5.0}, 0.01))
     robobs.run(s, tmp_path / "b.rrd")
-    a = _cli("show", "a.rrd", cwd=tmp_path)
-    assert a.returncode == 0 and "type: plugin_examples:DictPD" in a.stdout
-    assert a.stderr == ("robobs: warning: a.rrd: the controller was an object handed to "
-                        "robobs.run(controller=...): robobs run builds a new "
-                        "plugin_examples:DictPD from the settings in this YAML, which need not "
-                        "be how that object was made\n")
-    assert _cli("show", "b.rrd", cwd=tmp_path).stderr == ""
+    assert _warned(tmp_path, "a.rrd", "plugin_examples:DictPD") == (
+        "robobs: warning: a.rrd: the controller was an object handed to "
+        "robobs.run(controller=...): robobs run builds a new plugin_examples:DictPD from the "
+        "settings in this YAML, which need not be how that object was made\n")
+    assert _warned(tmp_path, "b.rrd", "observer_backstepping") == ""
