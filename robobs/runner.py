@@ -421,8 +421,6 @@ class Table:
         # the loop's row: the _ROW signals, then the user controller's own, side by side
         order = [*_ROW, *range(len(SIGNALS), len(paths))]
         edges = np.cumsum([0] + [widths[k] for k in order]).tolist()
-        self._row_parts = [(self.buf[paths[k]], a, b)
-                           for k, a, b in zip(order, edges[:-1], edges[1:])]
         #: path: where the signal lies in the loop's row
         self.in_row = {paths[k]: slice(a, b) for k, a, b in zip(order, edges[:-1], edges[1:])}
         self._reference = tuple(zip(("reference/q", "reference/qdot", "reference/qddot"),
@@ -442,8 +440,8 @@ class Table:
         if upto <= lo:
             return
         block = rows[lo - first:upto - first]
-        for values, a, b in self._row_parts:
-            values[lo:upto] = block[:, a:b]
+        for path, where in self.in_row.items():
+            self.buf[path][lo:upto] = block[:, where]
         for path, values in self._reference:
             self.buf[path][lo:upto] = values[lo:upto]
         for k, mass in enumerate(self._truth_theta):
