@@ -47,12 +47,10 @@ class Plant:
         check="positive", length=JOINTS, default=None)
     joint_damping: Vector = setting("N m s/rad per joint, viscous friction the controller does "
                                    "not know, added to the MJCF's own", check="nonnegative",
-                                   length=JOINTS,
-                                   default=(0.0, 0.0))
+                                   length=JOINTS, default=(0.0, 0.0))
     joint_friction: Vector = setting("N m per joint, Coulomb friction (MuJoCo frictionloss) the "
                                     "controller does not know, added to the MJCF's own",
-                                    check="nonnegative",
-                                    length=JOINTS, default=(0.0, 0.0))
+                                    check="nonnegative", length=JOINTS, default=(0.0, 0.0))
     link_inertia: Vector = setting("kg m^2 per link about its joint axis, beyond the point "
                                   "masses of eq. (38); the controller does not know it",
                                   check="nonnegative", length=JOINTS, default=(0.0, 0.0))

@@ -438,7 +438,8 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
                             f"index (a per-joint list takes one per joint, 0 to {n - 1} for "
                             f"the n = {n} joints{of})")
     length = meta["length"] // JOINTS * n
-    if _entry(index) is None or not 0 <= _entry(index) < length:
+    k = _entry(index)
+    if k is None or not 0 <= k < length:
         raise ScenarioError(f"{where}: the index must be an integer from 0 to {length - 1} "
                             f"(the list holds {length} entries for the n = {n} joints{of}), "
                             f"got {excerpt(index, quoted=True)}")
@@ -447,7 +448,6 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
                             f"entries to keep; give the whole list")
     if every_entry(meta, old):
         old = [old] * length
-    k = _entry(index)
     if not isinstance(old, list) or k >= len(old):
         return old                        # not a list of n: the schema's check reports it
     return [*old[:k], value, *old[k + 1:]]

@@ -44,12 +44,15 @@ def warnings(data: RecordingData) -> list[str]:
     an object of a script's own (``robobs.run(controller=...)`` from ``__main__``), which
     ``robobs run`` cannot import."""
     kind = str((data.scenario.get("controller") or {}).get("type", ""))
-    script = [f"{data.path}: controller.type {kind} is a class of the script that made the run "
-              f"(robobs.run(controller=...)): robobs run cannot import it; move the class to an "
-              f"importable module and name it there"] if kind.startswith("__main__:") else \
-        [f"{data.path}: the controller was an object handed to robobs.run(controller=...): "
-         f"robobs run builds a new {kind} from the settings in this YAML, which need not be "
-         f"how that object was made"] if data.run_info.get("controller_object") else []
+    script = []
+    if kind.startswith("__main__:"):
+        script = [f"{data.path}: controller.type {kind} is a class of the script that made the "
+                  f"run (robobs.run(controller=...)): robobs run cannot import it; move the "
+                  f"class to an importable module and name it there"]
+    elif data.run_info.get("controller_object"):
+        script = [f"{data.path}: the controller was an object handed to "
+                  f"robobs.run(controller=...): robobs run builds a new {kind} from the "
+                  f"settings in this YAML, which need not be how that object was made"]
     recorded = data.run_info.get("mjcf_sha256")
     if recorded is None:
         return [f"{data.path}: holds no MJCF hashes (an older recording): cannot tell whether "

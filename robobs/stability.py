@@ -241,8 +241,6 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
 def _sampled(spec: Controller, payloads) -> tuple:
     """(sigma, where, C_M, p_l of M, p_u of M, states sampled): ``workspace``'s estimates on
     the controller's model with its payload body at the run's payloads."""
-    import mujoco
-
     from . import workspace
     from .nominal import NominalModel
     from .plant import compiled_mjcf
@@ -254,9 +252,7 @@ def _sampled(spec: Controller, payloads) -> tuple:
     sig = workspace.sigma(model, payloads, spec.K, box)
     low, high = workspace.inertia_bounds(model, payloads, box)
     cm = workspace.c_m(model, payloads, box)
-    # a hinge without a range is sampled over every angle; a slide, over an arbitrary span
-    free = [m.joint(j).name or f"joint{j}" for j in range(m.njnt) if not m.jnt_limited[j]
-            and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE]
+    free = workspace.unranged_slides(m)
     at = f"q = {_fmt(sig.q)} rad" + (
         f"; the slide joint{'s' * (len(free) > 1)} {', '.join(free)} without a range sampled "
         f"over [-pi, pi] m: give {'them' if len(free) > 1 else 'it'} a range in the MJCF"

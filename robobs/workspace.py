@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from .nominal import NominalModel
@@ -47,12 +48,19 @@ class Extreme:
 
 def workspace(model: NominalModel, mjmodel) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi): the box of joint ranges of the compiled ``mjmodel`` (n joints), [-pi, pi]
-    for a joint without a range."""
+    for a joint without a range (every angle of a hinge; for a slide, ``unranged_slides``)."""
     lo, hi = np.full(model.n, -math.pi), np.full(model.n, math.pi)
     for j in range(model.n):
         if mjmodel.jnt_limited[j]:
             lo[j], hi[j] = mjmodel.jnt_range[j]
     return lo, hi
+
+
+def unranged_slides(mjmodel) -> list[str]:
+    """The slide joints of ``mjmodel`` without a range: ``workspace`` samples them over
+    [-pi, pi] m, a span nothing in the MJCF says (``robobs check`` names them)."""
+    return [mjmodel.joint(j).name or f"joint{j}" for j in range(mjmodel.njnt)
+            if not mjmodel.jnt_limited[j] and mjmodel.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE]
 
 
 def samples(box, count: int, seed: int = SEED) -> np.ndarray:
