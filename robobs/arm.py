@@ -164,13 +164,13 @@ def largest(x: np.ndarray) -> float:
 
 #: up to this many entries, ``within`` and ``finite`` test a list: its min, max and sum cost
 #: less than numpy's reductions (their setup dominates, measured); above it, numpy's
-_FEW = 24
+FEW = 24
 
 
 def within(x: np.ndarray, bound: float, *, nan: bool = False) -> bool:
     """Whether every entry of ``x`` lies in [-bound, bound]; a NaN entry fails it, or with
     ``nan`` is left out. The loop's test of each step's numbers, for all runs at once."""
-    if x.size > _FEW:
+    if x.size > FEW:
         a = np.abs(x)
         return not np.fmax.reduce(a, axis=None) > bound if nan else largest(a) <= bound
     values = x.ravel().tolist()
@@ -186,7 +186,7 @@ def within(x: np.ndarray, bound: float, *, nan: bool = False) -> bool:
 def finite(x: np.ndarray) -> bool:
     """Whether no entry of ``x`` is NaN or infinite (or so large that the sum overflows:
     a gate, the caller tests the entries when it fails)."""
-    return math.isfinite(np.add.reduce(x, axis=None) if x.size > _FEW else
+    return math.isfinite(np.add.reduce(x, axis=None) if x.size > FEW else
                          sum(x.ravel().tolist()))
 
 

@@ -43,7 +43,7 @@ from .outputs import check_output, default_output, partial_path
 from .plant import torque_motors_note
 from .readback import RecordingData, RecordingError, read_recording
 from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
-from .runner import DEFINITE_AGAIN, NOT_DEFINITE, ORACLES, Outcome, RunInterrupted, run
+from .runner import ORACLES, Outcome, RunInterrupted, episode_end, run
 from .scenario import ScenarioError, excerpt, load_scenario, parse_yaml
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -214,11 +214,11 @@ def check_after(after: float | None, duration, label: str) -> float:
 
 
 def _until(events, k: int) -> str:
-    """For the warning that M_hat(q) is not positive definite, events[k]: when it is again."""
-    if not events[k].text.startswith(NOT_DEFINITE):
+    """For a warning that starts an episode, events[k] (``runner.episode_end``): when it ends."""
+    end = episode_end(events, k)
+    if end is False:
         return ""
-    again = next((e for e in events[k + 1:] if e.text == DEFINITE_AGAIN), None)
-    return f", until t = {again.time:.2f} s" if again else ", to the end of the run"
+    return f", until t = {end:.2f} s" if end is not None else ", to the end of the run"
 
 
 def cmd_run(args) -> int:

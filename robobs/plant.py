@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Literal, Optional
 import mujoco
 import numpy as np
 
-from .arm import clip
+from .arm import FEW, clip
 from .error_control import StepDoubling
 from .schema import JOINTS, ScenarioError, Vector, setting
 
@@ -295,6 +295,41 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
     return None
 
 
+def joint_limits(m: mujoco.MjModel, joints: list[int]):
+    """(lo, hi, margin) of ``joints``' ranges, each (n,), -inf and inf for a joint without a
+    range; None where no joint is limited or the model switches limits off."""
+    off = mujoco.mjtDisableBit
+    limited = m.jnt_limited[joints].astype(bool)
+    if m.opt.disableflags & (off.mjDSBL_LIMIT | off.mjDSBL_CONSTRAINT) or not limited.any():
+        return None
+    return (np.where(limited, m.jnt_range[joints, 0], -np.inf),
+            np.where(limited, m.jnt_range[joints, 1], np.inf), m.jnt_margin[joints].copy())
+
+
+def at_limit(q: np.ndarray, lo, hi, margin) -> np.ndarray:
+    """Where a joint's range limit acts at positions ``q``: MuJoCo's test for a hinge or slide
+    limit (mj_instantiateLimit), q - lo < margin or hi - q < margin; element-wise, on arrays
+    or on floats."""
+    return (q - lo < margin) | (hi - q < margin)
+
+
+def can_collide(m: mujoco.MjModel) -> bool:
+    """Whether contacts may act: collisions on and some geom with a contype and some with a
+    conaffinity, or an explicit contact pair (a cheap, conservative test)."""
+    off = mujoco.mjtDisableBit
+    if m.opt.disableflags & (off.mjDSBL_CONTACT | off.mjDSBL_CONSTRAINT):
+        return False
+    return bool(m.npair) or bool(m.geom_contype.any() and m.geom_conaffinity.any())
+
+
+def equality_note(m: mujoco.MjModel) -> str:
+    """The event that names the MJCF's equality constraints: they act in the plant only."""
+    on = np.flatnonzero(m.eq_active0)
+    names = ", ".join(m.eq(int(i)).name or str(i) for i in on)
+    return (f"the MJCF's {len(on)} equality constraint{'s' if len(on) > 1 else ''} ({names}) "
+            f"act in the plant; the controller's model has none")
+
+
 class PlantError(RuntimeError):
     """The physics can no longer be trusted (a MuJoCo warning fired)."""
 
@@ -348,6 +383,12 @@ class MujocoPlant:
                                 f"set plant.integrator: RK4 or give a number of substeps")
         self.substeps = scenario.physics_substeps     # for auto: the current choice (below)
         self._unmodelled(spec, m)
+        #: what of the MJCF acts in the plant and not in the controller's model, watched by the
+        #: loop (``Plants.acting``): the joint limits (``joint_limits``, None: none) and whether
+        #: geoms can touch
+        self.limits, self.collides = joint_limits(m, self._joints()), can_collide(m)
+        if m.eq_active0.any():
+            self.notes += (equality_note(m),)
         self.error_control = None       # (set below, after the payload)
         self.data = d = mujoco.MjData(m)
         self._scratch = d               # mj_setConst may overwrite it: qpos is set below
@@ -365,9 +406,13 @@ class MujocoPlant:
         if auto:
             self.substeps = self.error_control.substeps
 
+    def _joints(self) -> list[int]:
+        """The joint of each of the n joints' sensors, in the plant's joint order."""
+        return [int(j) for j in self.model.sensor_objid[self._sensors]]
+
     def _unmodelled(self, spec, m: mujoco.MjModel) -> None:
         """Torque limits, joint damping and friction, link inertia: the plant's, not eq. (38)'s."""
-        joints = [int(j) for j in m.sensor_objid[self._sensors]]
+        joints = self._joints()
         self.torque_limit = None
         if spec.torque_limit is not None:
             self.torque_limit = tuple(float(x) for x in spec.torque_limit)
@@ -499,9 +544,46 @@ class Plants:
         #: whether a plant may apply other torques than commanded (``applied``): a torque
         #: limit, or a plant that does not say (``torque_limit`` absent)
         self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
+        limits = [getattr(p, "limits", None) for p in self.plants]
+        self._collides = [bool(getattr(p, "collides", False)) for p in self.plants]
+        #: whether the loop watches joint limits or contacts (``acting``): some plant has them
+        self._any_collides = any(self._collides)
+        self.watched = any(x is not None for x in limits) or self._any_collides
+        self._no_contact = np.zeros((1, len(self.plants)), dtype=bool)
+        if self.watched:                # (joints, runs) each; a run without limits: +-inf
+            n = len(self.plants[0].joint_names)
+            self._range = tuple(np.array([x[i] if x is not None else np.full(n, none)
+                                          for x in limits], dtype=float).T
+                                for i, none in ((0, -np.inf), (1, np.inf), (2, 0.0)))
+            #: the same as lists in ``measure()``'s (runs, joints) order, for a few joints
+            self._listed = [x.T.ravel().tolist() for x in self._range] \
+                if len(self.plants) * n <= FEW else None
 
     def payload_mass(self, k: int) -> float:
         return self.plants[k].payload_mass
+
+    def acting(self) -> np.ndarray:
+        """What of the MJCF the controller's model lacks acts now, per run: (joints + 1,
+        runs) bools, row j where joint j's range limit acts at the true positions
+        (``at_limit``, MuJoCo's test: it acts in the next period), the last row where
+        contacts act (``contacts``); or None, nothing acts. For ``watched`` physics."""
+        q = self.measure()
+        if self._listed is not None and not self._any_collides and not any(
+                map(at_limit, q.ravel().tolist(), *self._listed)):
+            return None                      # the common case: at_limit on a few floats
+        limits = at_limit(q.T, *self._range)
+        if not self._any_collides:
+            return np.vstack((limits, self._no_contact))
+        return np.vstack((limits, self.contacts()[None] > 0))
+
+    def contacts(self) -> np.ndarray:
+        """The number of contacts MuJoCo found at each run's last substep, (runs,)."""
+        return np.array([p.data.ncon if c else 0 for p, c in zip(self.plants, self._collides)])
+
+    def limit(self, k: int, j: int) -> float:
+        """The bound of joint j's range that acts for run k (``acting``)."""
+        lo, hi, margin = (x[j, k] for x in self._range)
+        return float(lo if self.measure()[k, j] - lo < margin else hi)
 
     def set_payload_mass(self, k: int, mass: float) -> None:
         self.plants[k].set_payload_mass(mass)
@@ -575,6 +657,8 @@ class BatchPlant(Plants):
             for f, rows in self._state.items():
                 rows[k] = getattr(p.data, f)
         self.q, self.qdot = self._state["qpos"], self._state["qvel"]
+        if self._any_collides:
+            self._ncon = b.bind("ncon")                          # each simulation's
         self._time, self._ctrl = self._state["time"], self._state["ctrl"]
         #: what a step changes, saved before it (ctrl is set from tau)
         self._saved = [f for f in _STATE if f != "ctrl" and self._state[f].size]
@@ -609,6 +693,9 @@ class BatchPlant(Plants):
 
     def measure(self) -> np.ndarray:
         return self.q[:, self._adr]
+
+    def contacts(self) -> np.ndarray:
+        return np.where(self._collides, self._ncon, 0)
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
         every = len(ids) == len(self.plants)

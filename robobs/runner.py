@@ -316,6 +316,8 @@ class Loop:
             ends.setdefault(n - 1, []).append(k)
         recorder, log0, done, failure = self.recorder, self.logs[0], self.done, self.failure
         limited = physics.limited
+        watch = Unmodelled(physics, dts, joint_names) if getattr(physics, "watched", False) \
+            else None
 
         def truth(k: int):                         # ground truth, for an oracle baseline only
             return physics.qdot[k].tolist(), physics.payload_mass(k)
@@ -395,6 +397,9 @@ class Loop:
                 for k in ids[bad].tolist():
                     stop(k, Diverged(i + 1, velocity_reason(qdot[k].tolist(),
                                                              float(max_v[k, 0]))), i + 1)
+            if watch is not None:                    # unknown to the controller: events
+                for k, text, level in watch.update(i + 1, active):
+                    event(k, i + 1, text, level)
             if i + 1 - self._first == WINDOW:       # the window is full: into the logs
                 self._flush(i + 1)
                 self._first = i + 1
@@ -495,6 +500,78 @@ def payload_text(old: float, new: float) -> str:
 def saturation_text(joint: str, saturated: bool, applied: float, tau: float) -> str:
     return (f"{joint} torque saturated at {applied:.4g} Nm (commanded {tau:.4g})" if saturated
             else f"{joint} torque back within its limit")
+
+
+#: seconds a joint limit or contacts must stay off before the event that says they are: a
+#: bouncing contact or a chattering limit is one episode, not an event per control period
+UNMODELLED_HOLD = 0.1
+#: the end of the event when contacts start to act (``Unmodelled``)
+CONTACTS_ACT = "on the arm (the MJCF's geoms collide); the controller's model has none"
+
+
+class Unmodelled:
+    """The events of what acts in the plant but not in the controller's model: a joint's
+    range limit or contacts (``Plants.acting``) start to act (WARN, at once), and stop (INFO,
+    once they have stayed off for ``UNMODELLED_HOLD`` s, naming when they stopped)."""
+
+    def __init__(self, physics, dts, joint_names):
+        self.physics, self.dts, self.names = physics, dts, joint_names
+        runs, joints = len(dts), len(joint_names[0])
+        self._hold = np.array([max(1, round(UNMODELLED_HOLD / dt)) for dt in dts])
+        self._on = np.zeros((joints + 1, runs), dtype=bool)       # reported as acting
+        self._seen = np.zeros((joints + 1, runs), dtype=np.int64)  # the last step it acted
+        self._any_on = False
+
+    def update(self, step: int, active: np.ndarray) -> list[tuple[int, str, str]]:
+        """The events at ``step`` (the state after the period before it), (run, text, level)."""
+        now = self.physics.acting()
+        if now is None:                                 # nothing acts
+            if not self._any_on:
+                return []
+            now = np.zeros_like(self._on)
+        self._seen[now] = step
+        starts = now & ~self._on & active
+        ends = ~now & self._on & active & (step - self._seen >= self._hold)
+        if not (starts.any() or ends.any()):
+            return []
+        out = []
+        for j, k in zip(*np.nonzero(starts | ends)):
+            j, k = int(j), int(k)
+            self._on[j, k] = on = bool(starts[j, k])
+            out.append((k, *self._text(k, j, on)))
+        self._any_on = bool(self._on.any())
+        return out
+
+    def _text(self, k: int, j: int, on: bool) -> tuple[str, str]:
+        joints, physics = self.names[k], self.physics
+        since = f"since t = {step_time(int(self._seen[j, k]) + 1, self.dts[k]):g} s"
+        if j == len(joints):
+            n = int(physics.contacts()[k])
+            return ((f"{n} contact{'s act' if n > 1 else ' acts'} {CONTACTS_ACT}", "WARN") if on else
+                    (f"no contact on the arm {since}", "INFO"))
+        if not on:
+            return f"{joints[j]} off its range limit {since}", "INFO"
+        return (f"{joints[j]} at its range limit {physics.limit(k, j):.4g} (q = "
+                f"{float(physics.measure()[k, j]):.4g}); the controller's model has no limits",
+                "WARN")
+
+
+def episode_end(events, k: int):
+    """For an event that starts an episode, events[k] (M_hat(q) not positive definite, a joint
+    at its range limit, contacts on the arm): the time it ends, s, or None if it lasts to the
+    end of the run; False for any other event."""
+    text = events[k].text
+    if text.startswith(NOT_DEFINITE):
+        again = next((e for e in events[k + 1:] if e.text == DEFINITE_AGAIN), None)
+        return again.time if again else None
+    if " at its range limit " in text:
+        end = f"{text.split(' at its range limit ')[0]} off its range limit since t = "
+    elif text.endswith(CONTACTS_ACT):
+        end = "no contact on the arm since t = "
+    else:
+        return False
+    off = next((e for e in events[k + 1:] if e.text.startswith(end)), None)
+    return float(off.text[len(end):-2]) if off else None
 
 
 #: the start of the warning event when M_hat(q) stops being positive definite, and the text

@@ -6,7 +6,7 @@ import pytest
 
 import robobs
 from robobs import lockstep, runner, sweep as sw
-from robobs.arm import _FEW, clip, finite, within
+from robobs.arm import FEW, clip, finite, within
 
 from conftest import PAPER, ROOT, assert_same_run
 
@@ -128,11 +128,11 @@ def test_clip_is_pythons_min_max_to_the_bit():
 
 
 def test_the_loops_bound_tests_mean_what_they_say_on_both_sides_of_few():
-    """``within`` and ``finite`` test lists up to ``_FEW`` entries and numpy above: either way
+    """``within`` and ``finite`` test lists up to ``FEW`` entries and numpy above: either way
     the verdict of their definitions, NaN and inf included, at the bound itself too."""
     rng = np.random.default_rng(7)
     specials = np.array([np.nan, np.inf, -np.inf, 2.0, -2.0, 1e308, -0.0])
-    for size in (1, 2, 7, _FEW, _FEW + 1, 200):
+    for size in (1, 2, 7, FEW, FEW + 1, 200):
         for shape in ((size, 1), (1, size)):
             for trial in range(60):
                 x = rng.uniform(-2.0, 2.0, size)
