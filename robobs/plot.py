@@ -89,6 +89,8 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
                 for k, data in enumerate(runs):
                     ax.plot(data.time, _signal(data, path)[:, j], color=f"C{k}", lw=1.1,
                             label=labels[k])
+                if c == 0:
+                    _references(ax, runs, labels, j)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
             if j == 0:
@@ -134,6 +136,19 @@ def _single(ax, data: RecordingData, curves, j: int) -> None:
         ax.plot(data.time, _signal(data, path)[:, j], style, color=color,
                 lw=0.7 if path == "sensor/q" else 1.2, label=name,
                 zorder=1 if path == "sensor/q" else 2)
+
+
+def _references(ax, runs: list[RecordingData], labels: list[str], j: int) -> None:
+    """q_d of joint j in an overlay, dashed: once for runs that share it, else once per run
+    with its label."""
+    seen: list[tuple[np.ndarray, np.ndarray, int]] = []
+    for k, data in enumerate(runs):
+        t, qd = data.time, data.signals["reference/q"][:, j]
+        if not any(np.array_equal(t, a) and np.array_equal(qd, b) for a, b, _ in seen):
+            seen.append((t, qd, k))
+    for t, qd, k in seen:
+        ax.plot(t, qd, "--", color="k" if len(seen) == 1 else f"C{k}", lw=0.9, zorder=3,
+                label="q_d" if len(seen) == 1 else f"q_d ({labels[k]})")
 
 
 def _signal(data: RecordingData, path: str) -> np.ndarray:

@@ -96,10 +96,25 @@ def test_an_overlay_has_one_line_per_run_per_panel(tmp_path, busy_run):
                          'sensor.delay_steps=1')
     assert len(set(labels)) == 3
     assert len(fig.axes) == 2 * 4 + 1
+    q_axes = [fig.axes[4 * j] for j in range(2)]
     for ax in fig.axes:
-        assert _labels(ax) == labels
-    colours = [ln.get_color() for ln in fig.axes[0].get_lines()]
+        # the q panels add each distinct q_d once, dashed: here the three runs share one
+        assert _labels(ax) == labels + (["q_d"] if ax in q_axes else [])
+    for j, ax in enumerate(q_axes):
+        qd = ax.get_lines()[-1]
+        assert qd.get_linestyle() == "--"
+        assert (qd.get_ydata() == runs[0].signals["reference/q"][:, j]).all()
+    colours = [ln.get_color() for ln in fig.axes[0].get_lines()[:3]]
     assert len(set(colours)) == 3
+
+
+def test_an_overlay_of_runs_with_different_commands_draws_each_q_d(tmp_path, busy_run):
+    other = _recording(tmp_path, "amp", PAYLOAD_STEP, {**SHORT, "reference.amplitude": 0.5})
+    fig = plot.figure([busy_run, other])
+    names = [plot.run_label(d) for d in (busy_run, other)]
+    assert _labels(fig.axes[0])[2:] == [f"q_d ({names[0]})", f"q_d ({names[1]})"]
+    assert (fig.axes[0].get_lines()[3].get_ydata()
+            == other.signals["reference/q"][:, 0]).all()
     assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
 
 
