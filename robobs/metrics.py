@@ -36,28 +36,33 @@ PER_JOINT_KEYS = frozenset({"step_overshoot_pct", "step_settling_s", "tau_rms_nm
                             "tau_total_variation_nm"})
 
 
-def _window(time: np.ndarray, after: float) -> np.ndarray:
-    """The samples t >= ``after`` of the windowed metrics; none where that is a single
-    instant (a run that ends at ``after``): their metrics are then n/a, as for a run that
-    ends before it (and as an ``--after`` at the run's end is refused)."""
-    keep = time >= after - 1e-9
-    return keep if np.count_nonzero(keep) > 1 else np.zeros_like(keep)
+def _window(time: np.ndarray, after: float) -> slice:
+    """The samples t >= ``after`` of the windowed metrics (the times ascend: a slice of the
+    last ones); none where that is a single instant (a run that ends at ``after``): their
+    metrics are then n/a, as for a run that ends before it (and as an ``--after`` at the run's
+    end is refused)."""
+    first = int(np.searchsorted(time, after - 1e-9))
+    return slice(first, None) if len(time) - first > 1 else slice(0, 0)
+
+
+def _error(signals: Mapping[str, np.ndarray], a: str, b: str, keep: slice) -> np.ndarray:
+    return signals[a][keep] - signals[b][keep]
 
 
 def tracking_rms(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """RMS of the true tracking error q - q_d per joint over t >= ``after`` (rad)."""
-    return _rms(signals["truth/q"] - signals["reference/q"], _window(time, after))
+    return _rms(_error(signals, "truth/q", "reference/q", _window(time, after)))
 
 
 def tracking_max(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """max |q - q_d| per joint over t >= ``after`` (rad)."""
-    err = np.abs(signals["truth/q"] - signals["reference/q"])[_window(time, after)]
+    err = np.abs(_error(signals, "truth/q", "reference/q", _window(time, after)))
     return err.max(axis=0) if len(err) else np.full(err.shape[1], np.nan)
 
 
 def velocity_estimate_rms(time, signals, after: float = 2.0):
     """RMS of qdot_hat - qdot per joint over t >= ``after`` (rad/s)."""
-    return _rms(signals["observer/qdot_hat"] - signals["truth/qdot"], _window(time, after))
+    return _rms(_error(signals, "observer/qdot_hat", "truth/qdot", _window(time, after)))
 
 
 def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):
@@ -71,7 +76,7 @@ def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):
 
 def torque_rms(signals: Mapping[str, np.ndarray]) -> np.ndarray:
     """sqrt(mean_i tau_i^2) per joint of the commanded torque over every step (Nm)."""
-    return _rms(signals["control/tau"], slice(None))
+    return _rms(signals["control/tau"])
 
 
 def torque_total_variation(signals: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -213,8 +218,7 @@ def per_body(time: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
     }
 
 
-def _rms(err: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    err = err[keep]
+def _rms(err: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean(err * err, axis=0)) if len(err) else np.full(err.shape[1], np.nan)
 
 
