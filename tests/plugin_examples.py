@@ -24,6 +24,27 @@ class NoStep:
         pass
 
 
+class TwoArgumentStep:
+    """step without ref: the loop's step(t, y, ref) cannot call it."""
+
+    def __init__(self, params, dt):
+        pass
+
+    def step(self, t, y):
+        return [0.0] * len(y)
+
+
+class StaticStep:
+    """step(t, y, ref) as a static method and step's extra arguments with defaults: callable."""
+
+    def __init__(self, params, dt):
+        pass
+
+    @staticmethod
+    def step(t, y, ref, gain=1.0, *rest):
+        return [0.0] * len(y)
+
+
 class RaisesInInit:
     def __init__(self, params, dt):
         raise RuntimeError("no gains given")

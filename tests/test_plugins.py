@@ -186,6 +186,8 @@ BROKEN_AT_LOAD = {
     "not a class": ({"type": "plugin_examples:not_a_class"}, "must name a class, got int"),
     "no step": ({"type": "plugin_examples:NoStep"},
                 "the class NoStep of plugin_examples:NoStep has no step(t, y, ref) method"),
+    "step without ref": ({"type": "plugin_examples:TwoArgumentStep"},
+                         "TwoArgumentStep.step(self, t, y) cannot be called as step(t, y, ref)"),
     "no such entry point": ({"type": "nobody_registered_this"},
                             "must be one of observer_backstepping, pd_gravity, erlic_lu_pd, "
                             "computed_torque_true_velocity, a user's 'package.module:ClassName' "
@@ -219,6 +221,16 @@ def test_a_plugin_broken_at_load_is_one_line_and_exit_2(case, example, tmp_path,
     assert err.count("\n") == 1 and err.startswith(f"robobs: error: {path}: "), err
     assert message in err and "Traceback" not in err
     assert not out.exists() and not Path(str(out) + ".partial").exists()
+
+
+def test_a_step_that_can_be_called_as_step_t_y_ref_loads(tmp_path, monkeypatch):
+    """The load-time check of step's signature binds the loop's call: a static step with
+    defaulted extras is accepted (and runs); a step without ref is refused above."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    result = robobs.run(robobs.load_scenario(_scenario(tmp_path, {
+        "type": "plugin_examples:StaticStep"}), {"duration": 0.05}))
+    assert result.outcome.value == "completed"
+    assert (result["control/tau"] == 0).all()
 
 
 #: where RaisesInStep raises: the message names the plug-in's own file and line

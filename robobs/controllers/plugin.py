@@ -116,6 +116,17 @@ def load_class(type_name: str, where: str = "controller.type") -> type:
     if not callable(getattr(obj, "step", None)):
         raise PluginError(f"{where}: the class {obj.__qualname__} of {type_name} has no "
                           f"step(t, y, ref) method")
+    try:
+        signature = inspect.signature(obj.step)
+    except (TypeError, ValueError):        # a builtin or C method: it says at the first step
+        return obj
+    # the loop calls step(t, y, ref) on an instance: a plain function's first argument is it
+    bound = (None,) if inspect.isfunction(inspect.getattr_static(obj, "step")) else ()
+    try:
+        signature.bind(*bound, 0.0, (), None)
+    except TypeError:
+        raise PluginError(f"{where}: {obj.__qualname__}.step{signature} cannot be called as "
+                          f"step(t, y, ref)") from None
     return obj
 
 
