@@ -11,9 +11,9 @@ stretches where a joint's torque is saturated are shaded in its row. The title s
 diverged. The legend is outside the axes, below them, so it never covers a curve.
 
 Overlaid runs (``figure`` with several recordings): one colour per run, labelled by its name
-and overrides; each panel holds exactly one line per run (the true q, the error, the true
-velocity, the commanded torque, theta_hat: one line per unknown body, the first labelled as
-the run), no reference or events.
+and overrides; each panel holds one line per run (the true q, the error, the true velocity,
+the commanded torque, theta_hat: one line per unknown body, the first labelled as the run),
+and the q panels q_d dashed, once per distinct command (``references``); no events.
 """
 
 from __future__ import annotations
@@ -75,6 +75,7 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
                                  f"{runs[0].path} has {joints}: runs overlaid must have the same "
                                  f"number of joints")
     labels = labels or _distinct([run_label(d) for d in runs], runs)
+    commands = references(runs)
     fig = plt.figure(figsize=(16, 2.3 * (joints + 1) + 1.2), layout="constrained")
     grid = fig.add_gridspec(joints + 1, len(PANELS))
     axes = [[fig.add_subplot(grid[j, c]) for c in range(len(PANELS))] for j in range(joints)]
@@ -89,8 +90,11 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
                 for k, data in enumerate(runs):
                     ax.plot(data.time, _signal(data, path)[:, j], color=f"C{k}", lw=1.1,
                             label=labels[k])
-                if c == 0:
-                    _references(ax, runs, labels, j)
+                for k in commands if c == 0 else ():         # q_d, dashed
+                    data = runs[k]
+                    ax.plot(data.time, data.signals["reference/q"][:, j], "--", lw=0.9,
+                            color="k" if len(commands) == 1 else f"C{k}", zorder=3,
+                            label="q_d" if len(commands) == 1 else f"q_d ({labels[k]})")
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
             if j == 0:
@@ -138,17 +142,21 @@ def _single(ax, data: RecordingData, curves, j: int) -> None:
                 zorder=1 if path == "sensor/q" else 2)
 
 
-def _references(ax, runs: list[RecordingData], labels: list[str], j: int) -> None:
-    """q_d of joint j in an overlay, dashed: once for runs that share it, else once per run
-    with its label."""
-    seen: list[tuple[np.ndarray, np.ndarray, int]] = []
+def references(runs: list[RecordingData]) -> list[int]:
+    """The runs whose q_d an overlay draws: one per distinct command, its longest run (a run
+    whose q_d, times included, is the start of another's, one that diverged say, shares it)."""
+    kept: list[int] = []
     for k, data in enumerate(runs):
-        t, qd = data.time, data.signals["reference/q"][:, j]
-        if not any(np.array_equal(t, a) and np.array_equal(qd, b) for a, b, _ in seen):
-            seen.append((t, qd, k))
-    for t, qd, k in seen:
-        ax.plot(t, qd, "--", color="k" if len(seen) == 1 else f"C{k}", lw=0.9, zorder=3,
-                label="q_d" if len(seen) == 1 else f"q_d ({labels[k]})")
+        for m, other in enumerate(kept):
+            a, b = runs[other], data
+            n = min(len(a.time), len(b.time))
+            if np.array_equal(a.time[:n], b.time[:n]) and np.array_equal(
+                    a.signals["reference/q"][:n], b.signals["reference/q"][:n]):
+                kept[m] = k if len(b.time) > len(a.time) else other
+                break
+        else:
+            kept.append(k)
+    return kept
 
 
 def _signal(data: RecordingData, path: str) -> np.ndarray:

@@ -87,7 +87,7 @@ def test_a_row_per_joint_and_divergence_in_the_title(tmp_path):
     assert "q (measured)" not in _labels(fig.axes[0])     # a perfect sensor: no second curve
 
 
-def test_an_overlay_has_one_line_per_run_per_panel(tmp_path, busy_run):
+def test_an_overlay_has_one_line_per_run_per_panel_and_q_d_once(tmp_path, busy_run):
     runs = [busy_run, *(_recording(tmp_path, f"d{d}", PAYLOAD_STEP,
                                    {**SHORT, "sensor.delay_steps": d}) for d in (1, 3))]
     fig = plot.figure(runs)
@@ -109,12 +109,21 @@ def test_an_overlay_has_one_line_per_run_per_panel(tmp_path, busy_run):
 
 
 def test_an_overlay_of_runs_with_different_commands_draws_each_q_d(tmp_path, busy_run):
+    """One q_d per distinct command, in every joint's row alike; a run that stopped early
+    (its q_d the start of another's) shares the longer run's."""
     other = _recording(tmp_path, "amp", PAYLOAD_STEP, {**SHORT, "reference.amplitude": 0.5})
-    fig = plot.figure([busy_run, other])
-    names = [plot.run_label(d) for d in (busy_run, other)]
-    assert _labels(fig.axes[0])[2:] == [f"q_d ({names[0]})", f"q_d ({names[1]})"]
-    assert (fig.axes[0].get_lines()[3].get_ydata()
-            == other.signals["reference/q"][:, 0]).all()
+    short = _recording(tmp_path, "short", PAYLOAD_STEP, {**SHORT, "duration": 3.0,
+                                                         "events": []})
+    assert len(short.time) < len(busy_run.time)
+    assert (short.signals["reference/q"] == busy_run.signals["reference/q"][:len(short.time)]).all()
+    runs = [short, busy_run, other]
+    assert plot.references(runs) == [1, 2]
+    fig = plot.figure(runs)
+    names = [plot.run_label(d) for d in runs]
+    for j in range(2):
+        ax = fig.axes[4 * j]
+        assert _labels(ax)[3:] == [f"q_d ({names[1]})", f"q_d ({names[2]})"]
+        assert (ax.get_lines()[4].get_ydata() == other.signals["reference/q"][:, j]).all()
     assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
 
 
