@@ -133,6 +133,10 @@ def _compiled(path: str, mtime_ns: int, size: int,
     return spec.compile(), note
 
 
+class Misfit(ValueError):
+    """A model MuJoCo loads but ``plant.torque_motors`` cannot convert (its own words)."""
+
+
 def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
     """``plant.torque_motors``: a model as MuJoCo Menagerie ships it (position servos, no
     sensors) made one the plant takes, in ``spec`` (``m``: it compiled as it was). Every
@@ -142,16 +146,19 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
     a ``jointpos`` sensor gets one (``NAME_pos``). Keyframe controls (servo targets) are
     cleared. Returns the sentence the run's events carry, which names the force limits
     dropped."""
+    misfit = _joint_kinds(m)             # before sensors are made for joints that take none
+    if misfit is not None:
+        raise Misfit(misfit)
     names = [m.joint(j).name for j in range(m.njnt)]
     if not all(names):
         j = names.index("")
-        raise ValueError(f"joint {j} has no name; plant.torque_motors names each motor after "
-                         f"its joint")
+        raise Misfit(f"joint {j} has no name; plant.torque_motors names each motor after its "
+                     f"joint")
     kinds: dict[str, int] = {}
     for a, act in enumerate(spec.actuators):
         if act.armature or np.any(act.damping):
-            raise ValueError(f"actuator '{act.name or a}' has armature or damping, which "
-                             f"plant.torque_motors would drop: put them on its joint")
+            raise Misfit(f"actuator '{act.name or a}' has armature or damping, which "
+                         f"plant.torque_motors would drop: put them on its joint")
         kind = _actuator_kind(m, a)
         kinds[kind] = kinds.get(kind, 0) + 1
     # the servos' force limits as joint torques (|gear| x the force range): dropped, said so
@@ -178,7 +185,7 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
         or "no actuators"
     dropped = "" if not limits else (
         f"; the servos' force limits ({', '.join(f'{j} {x:g}' for j, x in limits.items())} "
-        f"Nm) are dropped (plant.torque_limit sets limits)")
+        f"Nm) are dropped: the plant's torque limits are plant.torque_limit")
     return (f"plant: {replaced} replaced by torque motors, {len(added)} jointpos "
             f"sensor{'s' * (len(added) != 1)} added (plant.torque_motors){dropped}")
 
@@ -201,6 +208,8 @@ def _actuator_kind(m: mujoco.MjModel, a: int) -> str:
 def _load(path, where: str, torque_motors: bool, key=None) -> tuple[mujoco.MjModel, str]:
     try:
         return _compiled(*(key or _file_key(path)), torque_motors)
+    except Misfit as exc:
+        raise ScenarioError(f"{where}: {os.path.basename(path)}: {exc}") from None
     except ValueError as exc:   # MuJoCo's lines joined: its first may be only a heading
         lines = [x.strip() for x in str(exc).splitlines() if x.strip()] or ["invalid MJCF"]
         text = " ".join(x if x.endswith(":") else x + ";" for x in lines).rstrip(";")
@@ -250,6 +259,16 @@ def _mended(path, payload_body: str) -> bool:
         return False
 
 
+def _joint_kinds(m: mujoco.MjModel) -> str | None:
+    """The first joint of ``m`` the plant cannot take (free, ball), in a few words, or None."""
+    for j in range(m.njnt):
+        kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
+        if kind not in ("hinge", "slide"):
+            return (f"joint '{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or j}' is a "
+                    f"{kind} joint; the plant takes hinge and slide joints")
+    return None
+
+
 def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
     """What keeps ``m`` from being a plant, in a few words, or None: every joint a hinge or
     slide, driven by exactly one motor (gear 1, unit gain, no bias, no ctrl limits) and read by
@@ -258,10 +277,9 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
     joint = lambda j: name(mujoco.mjtObj.mjOBJ_JOINT, j)                     # noqa: E731
     if m.njnt == 0:
         return "the model has no joints"
-    for j in range(m.njnt):
-        kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
-        if kind not in ("hinge", "slide"):
-            return f"joint '{joint(j)}' is a {kind} joint; the plant takes hinge and slide joints"
+    kinds = _joint_kinds(m)
+    if kinds is not None:
+        return kinds
     for j in range(m.njnt):
         motors = [a for a in range(m.nu) if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
                   and m.actuator_trnid[a, 0] == j]
@@ -295,15 +313,26 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
     return None
 
 
+#: what the run's events say of what acts in the plant but not in the controller's model
+UNKNOWN = "unknown to the controller's model"
+
+
+def no_limits(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, hi, margin) of n joints without a range: -inf, inf, 0 (``at_limit`` never holds)."""
+    return np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n)
+
+
 def joint_limits(m: mujoco.MjModel, joints: list[int]):
-    """(lo, hi, margin) of ``joints``' ranges, each (n,), -inf and inf for a joint without a
-    range; None where no joint is limited or the model switches limits off."""
+    """(lo, hi, margin) of ``joints``' ranges, each (n,), as ``no_limits`` for a joint without
+    one; None where no joint is limited or the model switches limits off."""
     off = mujoco.mjtDisableBit
     limited = m.jnt_limited[joints].astype(bool)
     if m.opt.disableflags & (off.mjDSBL_LIMIT | off.mjDSBL_CONSTRAINT) or not limited.any():
         return None
-    return (np.where(limited, m.jnt_range[joints, 0], -np.inf),
-            np.where(limited, m.jnt_range[joints, 1], np.inf), m.jnt_margin[joints].copy())
+    lo, hi, margin = no_limits(len(joints))
+    return (np.where(limited, m.jnt_range[joints, 0], lo),
+            np.where(limited, m.jnt_range[joints, 1], hi),
+            np.where(limited, m.jnt_margin[joints], margin))
 
 
 def at_limit(q: np.ndarray, lo, hi, margin) -> np.ndarray:
@@ -322,12 +351,48 @@ def can_collide(m: mujoco.MjModel) -> bool:
     return bool(m.npair) or bool(m.geom_contype.any() and m.geom_conaffinity.any())
 
 
-def equality_note(m: mujoco.MjModel) -> str:
-    """The event that names the MJCF's equality constraints: they act in the plant only."""
+def contact_rows(nefc, ne, nf, nl):
+    """The constraint rows of contacts that act (MuJoCo's nefc less its equality, friction and
+    limit rows): contacts inside a geom's gap, which MuJoCo finds but excludes, have none."""
+    return nefc - ne - nf - nl
+
+
+def equality_note(m: mujoco.MjModel) -> str | None:
+    """The warning that names the MJCF's active equality constraints, which act in the plant
+    only; None if there are none, or the model switches them off."""
+    off = mujoco.mjtDisableBit
     on = np.flatnonzero(m.eq_active0)
-    names = ", ".join(m.eq(int(i)).name or str(i) for i in on)
-    return (f"the MJCF's {len(on)} equality constraint{'s' if len(on) > 1 else ''} ({names}) "
-            f"act in the plant; the controller's model has none")
+    if m.opt.disableflags & (off.mjDSBL_EQUALITY | off.mjDSBL_CONSTRAINT) or not len(on):
+        return None
+    names = ", ".join(f"'{m.eq(int(i)).name}'" if m.eq(int(i)).name else f"#{i}" for i in on)
+    return (f"the MJCF's equality constraint{'s' if len(on) > 1 else ''} {names} "
+            f"act{'' if len(on) > 1 else 's'} in the plant, {UNKNOWN}")
+
+
+def passive_note(m: mujoco.MjModel) -> str | None:
+    """The warning that names the MJCF's own passive forces and joint friction, which act in
+    the plant only (MuJoCo's bias, the controller's model, holds none): joint damping,
+    stiffness and friction loss per joint, bodies' gravity compensation; None if it has none
+    (or the model switches them off)."""
+    off, flags = mujoco.mjtDisableBit, m.opt.disableflags
+    joint = lambda j: m.joint(int(j)).name or str(j)                       # noqa: E731
+    per_joint = lambda values, of: [f"{joint(j)} {v:g}" for j, v in enumerate(values[of])  # noqa: E731
+                                    if v]
+    parts = []
+    for label, values, of, bit in (
+            ("joint damping", m.dof_damping, m.jnt_dofadr, off.mjDSBL_DAMPER),
+            ("joint stiffness", m.jnt_stiffness, slice(None), off.mjDSBL_SPRING),
+            ("joint friction loss", m.dof_frictionloss, m.jnt_dofadr,
+             off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)):
+        if not flags & bit and values.any():
+            parts.append(f"{label} ({', '.join(per_joint(values, of))})")
+    if not flags & off.mjDSBL_GRAVITY and m.body_gravcomp.any():
+        bodies = [m.body(b).name or str(b) for b in np.flatnonzero(m.body_gravcomp)]
+        parts.append(f"gravity compensation of {', '.join(bodies)}")
+    if not parts:
+        return None
+    return (f"the MJCF's {'; '.join(parts)} act{'s' if len(parts) == 1 else ''} in the plant, "
+            f"{UNKNOWN} (MuJoCo's bias holds no passive forces)")
 
 
 class PlantError(RuntimeError):
@@ -352,8 +417,10 @@ class MujocoPlant:
         where = f"{scenario.source}: plant.model"
         self.model = m = copy.copy(arm_model(spec.model, spec.payload_body, where,
                                              spec.torque_motors))       # its own
-        #: INFO texts for the run's events at step 0: what the plant did to the model
-        self.notes = (torque_motors_note(spec.model),) if spec.torque_motors else ()
+        #: (text, level) of the run's events at step 0: what the plant did to the model, and
+        #: what in it the controller's model lacks
+        self.notes = ((torque_motors_note(spec.model), "INFO"),) if spec.torque_motors else ()
+        passive = passive_note(m)              # the MJCF's own, before the scenario adds its
         n = m.njnt
         if len(spec.q0) != n:          # a scenario built for another model (load_scenario checks)
             raise ScenarioError(f"{where}: the model {spec.model.name} has {n} joints, the "
@@ -387,8 +454,10 @@ class MujocoPlant:
         #: loop (``Plants.acting``): the joint limits (``joint_limits``, None: none) and whether
         #: geoms can touch
         self.limits, self.collides = joint_limits(m, self._joints()), can_collide(m)
-        if m.eq_active0.any():
-            self.notes += (equality_note(m),)
+        #: each joint's unit (rad for a hinge, m for a slide), for messages
+        self.joint_units = tuple("m" if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else "rad"
+                                 for j in self._joints())
+        self.notes += tuple((text, "WARN") for text in (passive, equality_note(m)) if text)
         self.error_control = None       # (set below, after the payload)
         self.data = d = mujoco.MjData(m)
         self._scratch = d               # mj_setConst may overwrite it: qpos is set below
@@ -550,11 +619,10 @@ class Plants:
         self._any_collides = any(self._collides)
         self.watched = any(x is not None for x in limits) or self._any_collides
         self._no_contact = np.zeros((1, len(self.plants)), dtype=bool)
-        if self.watched:                # (joints, runs) each; a run without limits: +-inf
+        if self.watched:                # (joints, runs) each
             n = len(self.plants[0].joint_names)
-            self._range = tuple(np.array([x[i] if x is not None else np.full(n, none)
-                                          for x in limits], dtype=float).T
-                                for i, none in ((0, -np.inf), (1, np.inf), (2, 0.0)))
+            self._range = tuple(np.array(x, dtype=float).T for x in zip(
+                *(x if x is not None else no_limits(n) for x in limits)))
             #: the same as lists in ``measure()``'s (runs, joints) order, for a few joints
             self._listed = [x.T.ravel().tolist() for x in self._range] \
                 if len(self.plants) * n <= FEW else None
@@ -568,22 +636,23 @@ class Plants:
         (``at_limit``, MuJoCo's test: it acts in the next period), the last row where
         contacts act (``contacts``); or None, nothing acts. For ``watched`` physics."""
         q = self.measure()
-        if self._listed is not None and not self._any_collides and not any(
+        touching = self._any_collides and self.contacts().any()
+        if self._listed is not None and not touching and not any(
                 map(at_limit, q.ravel().tolist(), *self._listed)):
             return None                      # the common case: at_limit on a few floats
         limits = at_limit(q.T, *self._range)
-        if not self._any_collides:
-            return np.vstack((limits, self._no_contact))
-        return np.vstack((limits, self.contacts()[None] > 0))
+        return np.vstack((limits, self.contacts()[None] > 0 if touching else self._no_contact))
 
     def contacts(self) -> np.ndarray:
-        """The number of contacts MuJoCo found at each run's last substep, (runs,)."""
-        return np.array([p.data.ncon if c else 0 for p, c in zip(self.plants, self._collides)])
+        """Per run, the constraint rows of the contacts that act at its last substep
+        (``contact_rows``), (runs,)."""
+        return np.array([contact_rows(p.data.nefc, p.data.ne, p.data.nf, p.data.nl) if c else 0
+                         for p, c in zip(self.plants, self._collides)])
 
     def limit(self, k: int, j: int) -> float:
         """The bound of joint j's range that acts for run k (``acting``)."""
         lo, hi, margin = (x[j, k] for x in self._range)
-        return float(lo if self.measure()[k, j] - lo < margin else hi)
+        return float(lo if at_limit(float(self.measure()[k, j]), lo, np.inf, margin) else hi)
 
     def set_payload_mass(self, k: int, mass: float) -> None:
         self.plants[k].set_payload_mass(mass)
@@ -628,6 +697,11 @@ def _model_bytes(m: mujoco.MjModel) -> bytes:
     return buf.tobytes()
 
 
+#: the sizes of a model that shape its MjData: one ``Batch`` takes models that agree in them
+_LAYOUT = ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
+           "neq", "npair", "nexclude", "ntendon", "nwrap", "nmocap", "nuserdata", "nplugin",
+           "nflex", "nskin", "ncam", "nlight")
+
 #: the MjData fields that carry a plant's state from one control step to the next
 _STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
 
@@ -657,8 +731,8 @@ class BatchPlant(Plants):
             for f, rows in self._state.items():
                 rows[k] = getattr(p.data, f)
         self.q, self.qdot = self._state["qpos"], self._state["qvel"]
-        if self._any_collides:
-            self._ncon = b.bind("ncon")                          # each simulation's
+        if self._any_collides:                                   # each simulation's
+            self._rows = [b.bind(f) for f in ("nefc", "ne", "nf", "nl")]
         self._time, self._ctrl = self._state["time"], self._state["ctrl"]
         #: what a step changes, saved before it (ctrl is set from tau)
         self._saved = [f for f in _STATE if f != "ctrl" and self._state[f].size]
@@ -673,8 +747,8 @@ class BatchPlant(Plants):
         """Whether one ``Batch`` can step ``plants``: plain ``MujocoPlant``s of one MJCF (the
         same compiled layout), each with a fixed number of substeps."""
         first = plants[0]
-        key = lambda p: (type(p), p.model.nq, p.model.nv, p.model.nu, p.model.na,  # noqa: E731
-                         p.model.nbody, p.model.nsensor, p._motors, p.joint_names)
+        key = lambda p: (type(p), *(getattr(p.model, f) for f in _LAYOUT),  # noqa: E731
+                         p._motors, p.joint_names)
         return all(type(p) is MujocoPlant and p.error_control is None
                    and isinstance(p.substeps, int) and key(p) == key(first) for p in plants)
 
@@ -695,7 +769,7 @@ class BatchPlant(Plants):
         return self.q[:, self._adr]
 
     def contacts(self) -> np.ndarray:
-        return np.where(self._collides, self._ncon, 0)
+        return np.where(self._collides, contact_rows(*self._rows), 0)
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
         every = len(ids) == len(self.plants)

@@ -37,7 +37,7 @@ from .controllers import built_in, is_oracle, make_controller
 from .controllers.drive import OneByOne
 from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
-from .plant import ActuationDelay, MujocoPlant, Plants, captured_warnings
+from .plant import UNKNOWN, ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario, check_made_with
 from .sensor import PositionSensor
@@ -156,7 +156,8 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
     it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
     ``step(tau)``, ``applied(tau)``, ``payload_mass``, ``set_payload_mass(m)`` and
-    ``joint_names``.
+    ``joint_names``; optionally ``limits``, ``collides`` (with ``data``, its MjData) and
+    ``notes``, the joint limits, contacts and start events the run reports (``MujocoPlant``).
 
     Raises ``ScenarioError`` if the model cannot be used and ``RecordingError`` if the
     recording cannot be written (or another process is writing it); nothing is written then.
@@ -261,8 +262,8 @@ class Loop:
         self.store, self._first = None, 0     # rows of steps [_first, _first + WINDOW)
         for k, s in enumerate(scenarios):
             self.event(k, 0, f"run started: {s.name}")
-            for text in getattr(physics.plants[k], "notes", ()):   # what the plant did
-                self.event(k, 0, text)
+            for text, level in getattr(physics.plants[k], "notes", ()):   # what the plant
+                self.event(k, 0, text, level)                               # did, and lacks
 
     def record(self, recorder) -> None:
         """Record run 0 into ``recorder``, the events so far included."""
@@ -318,6 +319,9 @@ class Loop:
         limited = physics.limited
         watch = Unmodelled(physics, dts, joint_names) if getattr(physics, "watched", False) \
             else None
+        if watch is not None:                        # the start: q0 may be at a limit already
+            for k, text, level in watch.update(0, active):
+                event(k, 0, text, level)
 
         def truth(k: int):                         # ground truth, for an oracle baseline only
             return physics.qdot[k].tolist(), physics.payload_mass(k)
@@ -326,6 +330,9 @@ class Loop:
             failure[k], done[k] = exc, steps_done
             active[k] = False
             live.remove(k)
+            if watch is not None:                    # what stopped acting before its hold
+                for text, level in watch.ended(k):
+                    event(k, watch.last[k], text, level)
 
         for i in range(max(steps)):
             if interrupts.requested:                 # Ctrl-C: stop before step i
@@ -505,14 +512,16 @@ def saturation_text(joint: str, saturated: bool, applied: float, tau: float) -> 
 #: seconds a joint limit or contacts must stay off before the event that says they are: a
 #: bouncing contact or a chattering limit is one episode, not an event per control period
 UNMODELLED_HOLD = 0.1
-#: the end of the event when contacts start to act (``Unmodelled``)
-CONTACTS_ACT = "on the arm (the MJCF's geoms collide); the controller's model has none"
+#: how the events of ``Unmodelled`` start and end (``episode_end`` reads them back)
+AT_LIMIT, OFF_LIMIT = " at its range limit ", " off its range limit since t = "
+CONTACTS_ON, CONTACTS_OFF = "contacts act on the arm", "no contact acts on the arm since t = "
 
 
 class Unmodelled:
     """The events of what acts in the plant but not in the controller's model: a joint's
     range limit or contacts (``Plants.acting``) start to act (WARN, at once), and stop (INFO,
-    once they have stayed off for ``UNMODELLED_HOLD`` s, naming when they stopped)."""
+    once they have stayed off for ``UNMODELLED_HOLD`` s, or the run ends, naming when they
+    stopped)."""
 
     def __init__(self, physics, dts, joint_names):
         self.physics, self.dts, self.names = physics, dts, joint_names
@@ -521,14 +530,19 @@ class Unmodelled:
         self._on = np.zeros((joints + 1, runs), dtype=bool)       # reported as acting
         self._seen = np.zeros((joints + 1, runs), dtype=np.int64)  # the last step it acted
         self._any_on = False
+        #: per run, the last step ``update`` looked at
+        self.last = [0] * runs
 
     def update(self, step: int, active: np.ndarray) -> list[tuple[int, str, str]]:
         """The events at ``step`` (the state after the period before it), (run, text, level)."""
         now = self.physics.acting()
         if now is None:                                 # nothing acts
             if not self._any_on:
+                self.last = [step] * len(self.last)
                 return []
             now = np.zeros_like(self._on)
+        for k in np.flatnonzero(active).tolist():
+            self.last[k] = step
         self._seen[now] = step
         starts = now & ~self._on & active
         ends = ~now & self._on & active & (step - self._seen >= self._hold)
@@ -536,24 +550,35 @@ class Unmodelled:
             return []
         out = []
         for j, k in zip(*np.nonzero(starts | ends)):
-            j, k = int(j), int(k)
-            self._on[j, k] = on = bool(starts[j, k])
-            out.append((k, *self._text(k, j, on)))
-        self._any_on = bool(self._on.any())
+            out.append((int(k), *self._toggle(int(k), int(j))))
         return out
 
-    def _text(self, k: int, j: int, on: bool) -> tuple[str, str]:
+    def ended(self, k: int) -> list[tuple[str, str]]:
+        """Run k stops: the end events of what stopped acting within its hold before."""
+        off = self._on[:, k] & (self._seen[:, k] < self.last[k])
+        return [self._toggle(k, int(j)) for j in np.flatnonzero(off)]
+
+    def _toggle(self, k: int, j: int) -> tuple[str, str]:
+        self._on[j, k] = on = not self._on[j, k]
+        self._any_on = bool(self._on.any())
         joints, physics = self.names[k], self.physics
-        since = f"since t = {step_time(int(self._seen[j, k]) + 1, self.dts[k]):g} s"
+        since = f"{step_time(int(self._seen[j, k]) + 1, self.dts[k]):.10g} s"
         if j == len(joints):
-            n = int(physics.contacts()[k])
-            return ((f"{n} contact{'s act' if n > 1 else ' acts'} {CONTACTS_ACT}", "WARN") if on else
-                    (f"no contact on the arm {since}", "INFO"))
+            return ((f"{CONTACTS_ON} (the MJCF's geoms collide), {UNKNOWN}", "WARN") if on
+                    else (f"{CONTACTS_OFF}{since}", "INFO"))
         if not on:
-            return f"{joints[j]} off its range limit {since}", "INFO"
-        return (f"{joints[j]} at its range limit {physics.limit(k, j):.4g} (q = "
-                f"{float(physics.measure()[k, j]):.4g}); the controller's model has no limits",
-                "WARN")
+            return f"{joints[j]}{OFF_LIMIT}{since}", "INFO"
+        unit = getattr(physics.plants[k], "joint_units", ("",) * len(joints))[j]
+        return (f"{joints[j]}{AT_LIMIT}{physics.limit(k, j):.6g} {unit} (q = "
+                f"{float(physics.measure()[k, j]):.6g} {unit}), {UNKNOWN}", "WARN")
+
+
+def episode_kind(text: str) -> str | None:
+    """Which episode an event's text starts: "limit" (a joint at its range limit), "contact"
+    (contacts on the arm), or None."""
+    if AT_LIMIT in text and not text.startswith(NOT_DEFINITE):
+        return "limit"
+    return "contact" if text.startswith(CONTACTS_ON) else None
 
 
 def episode_end(events, k: int):
@@ -564,10 +589,11 @@ def episode_end(events, k: int):
     if text.startswith(NOT_DEFINITE):
         again = next((e for e in events[k + 1:] if e.text == DEFINITE_AGAIN), None)
         return again.time if again else None
-    if " at its range limit " in text:
-        end = f"{text.split(' at its range limit ')[0]} off its range limit since t = "
-    elif text.endswith(CONTACTS_ACT):
-        end = "no contact on the arm since t = "
+    kind = episode_kind(text) if events[k].level == "WARN" else None
+    if kind == "limit":
+        end = text.split(AT_LIMIT)[0] + OFF_LIMIT
+    elif kind == "contact":
+        end = CONTACTS_OFF
     else:
         return False
     off = next((e for e in events[k + 1:] if e.text.startswith(end)), None)

@@ -401,7 +401,8 @@ def _row(job: Job, result) -> dict:
     """The CSV row of a run; ``wall_s`` is its loop with the analysis (``Result.wall_time``;
     in a lockstep batch, its share of the batch's)."""
     row = {**_head(job), "outcome": result.outcome.value, "diverged_at_s": result.diverged_at,
-           "reason": result.reason or None, "wall_s": round(result.wall_time, 4)}
+           "reason": result.reason or None, "wall_s": round(result.wall_time, 4),
+           **episodes(result.events)}
     if result.outcome.value == "completed":
         summary = metrics.summarize(result.time, result.signals,
                                     reference=result.scenario.reference)
@@ -412,6 +413,20 @@ def _row(job: Job, result) -> dict:
             else:
                 row[key] = value
     return row
+
+
+#: the columns that count what acted in the plant but not in the controller's model
+EPISODE_COLUMNS = ("limit_episodes", "contact_episodes")
+
+
+def episodes(events) -> dict[str, int]:
+    """How often a joint reached its range limit, and contacts started to act on the arm, in a
+    run (its warnings that start such an episode, ``runner.Unmodelled``): a sweep's rows say
+    which runs the MJCF's limits or contacts touched."""
+    from .runner import episode_kind
+
+    kinds = [episode_kind(e.text) for e in events if e.level == "WARN"]
+    return {"limit_episodes": kinds.count("limit"), "contact_episodes": kinds.count("contact")}
 
 
 def _cell(v: Any) -> Any:
@@ -427,7 +442,7 @@ def columns(sweep_axes: list[str], joints: int = JOINTS) -> list[str]:
     for key in METRIC_COLUMNS + metrics.SWEEP_KEYS:
         cols += ([f"{key}[{j}]" for j in range(joints)] if key in per_joint | metrics.PER_JOINT_KEYS
                  else [key])
-    return cols
+    return cols + list(EPISODE_COLUMNS)
 
 
 def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:

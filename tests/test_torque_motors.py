@@ -133,8 +133,8 @@ def test_the_conversion_gives_one_torque_motor_and_one_sensor_per_joint(tmp_path
                                          "motors, 7 jointpos sensors added "
                                          "(plant.torque_motors); the servos' force limits "
                                          "(joint1 87, joint2 87, joint3 87, joint4 87, "
-                                         "joint5 12, joint6 12, joint7 12 Nm) are dropped "
-                                         "(plant.torque_limit sets limits)")   # SERVOS'
+                                         "joint5 12, joint6 12, joint7 12 Nm) are dropped"
+                                         ": the plant's torque limits are plant.torque_limit")   # SERVOS'
 
 
 def test_the_converted_panda_runs_exactly_as_the_hand_written_one(tmp_path):
@@ -146,7 +146,7 @@ def test_the_converted_panda_runs_exactly_as_the_hand_written_one(tmp_path):
     assert servo.controller.model == model            # the file as written, servos and all
     shipped = load(raw(PANDA), tmp_path)
     plant = MujocoPlant(servo)
-    assert plant.notes == (torque_motors_note(model),)
+    assert plant.notes == ((torque_motors_note(model), "INFO"),)
     assert MujocoPlant(shipped).notes == ()
     a, b = robobs.run(servo), robobs.run(shipped)
     assert [e.text for e in a.events if e.step == 0][1:] == [torque_motors_note(model)]
@@ -164,6 +164,33 @@ def test_servo_armature_is_refused_not_dropped(tmp_path):
     spec.actuators[2].armature = 0.1
     with pytest.raises(ValueError, match="actuator 'actuator3' has armature or damping"):
         _torque_motors(spec, spec.compile())
+
+
+FLOATING = '<worldbody><body name="ball" pos="0 1 1">{}<geom size="0.05" mass="1"/></body>'
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('<joint name="elbow"/>', '<joint name="elbow" type="ball" range="0 1"/>',
+     "joint 'elbow' is a ball joint"),
+    ("<worldbody>", FLOATING.format('<freejoint name="float"/>'), "joint 'float' is a free joint"),
+    ("<worldbody>", FLOATING.format("<freejoint/>"), "joint '0' is a free joint"),   # unnamed
+])
+def test_a_joint_the_plant_cannot_take_is_named_before_the_conversion(tmp_path, old, new,
+                                                                      message):
+    """A ball or free joint in a model converted by torque_motors is refused as the plant
+    refuses it, not by MuJoCo over the jointpos sensor the conversion would add to it, nor for
+    the name it lacks."""
+    example = ROOT / "examples" / "own_arm"
+    for name in ("servo_arm.yaml", "servo_arm.xml"):
+        (tmp_path / name).write_text((example / name).read_text())
+    xml = tmp_path / "servo_arm.xml"
+    text = xml.read_text()
+    assert old in text
+    xml.write_text(text.replace(old, new, 1))
+    with pytest.raises(ScenarioError) as err:
+        robobs.load_scenario(tmp_path / "servo_arm.yaml")
+    assert str(err.value).endswith(f"plant.model: servo_arm.xml: {message}; the plant takes "
+                                   f"hinge and slide joints")
 
 
 MESH_ARM = """<mujoco model="mesh_arm">
@@ -215,8 +242,8 @@ def test_a_model_with_meshes_in_its_meshdir_converts_and_runs(tmp_path, monkeypa
     assert torque_motors_note(model) == ("plant: 2 position actuators replaced by torque "
                                          "motors, 2 jointpos sensors added "
                                          "(plant.torque_motors); the servos' force limits "
-                                         "(j1 87 Nm) are dropped (plant.torque_limit sets "
-                                         "limits)")       # a1's, from its default class
+                                         "(j1 87 Nm) are dropped: the plant's torque limits "
+                                         "are plant.torque_limit")       # a1's, from its default class
 
 
 def test_existing_jointpos_sensors_are_kept_and_unnamed_joints_refused(tmp_path):
@@ -242,7 +269,7 @@ def test_the_note_names_each_servos_force_limit_as_a_joint_torque():
         'forcelimited="true" forcerange="-10 7"')
     spec = mujoco.MjSpec.from_string(xml)
     note = _torque_motors(spec, spec.compile())
-    assert note.endswith("; the servos' force limits (j1 87, j2 20 Nm) are dropped "
-                         "(plant.torque_limit sets limits)"), note
+    assert note.endswith("; the servos' force limits (j1 87, j2 20 Nm) are dropped"
+                         ": the plant's torque limits are plant.torque_limit"), note
     m = spec.compile()
     assert not m.actuator_forcelimited.any()

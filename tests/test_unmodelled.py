@@ -1,12 +1,14 @@
 """What acts in the plant but not in the controller's model (the MJCF's joint limits, contacts
 and equality constraints): the run says so in its events, at the step the recorded truth
-shows it, alone and in a batch alike, and never for an arm without them."""
+shows it, alone and in a batch alike (each lane its own), and never where MuJoCo would not
+act (limits or contacts switched off, contacts inside a geom's gap) or for the shipped arms."""
 
 import numpy as np
 import pytest
 
 import robobs
 from robobs import lockstep
+from robobs.cli import main
 from robobs.runner import UNMODELLED_HOLD
 
 from conftest import PAPER, ROOT
@@ -14,10 +16,13 @@ from conftest import PAPER, ROOT
 ARM = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
 LO, HI = -0.5, 0.8               # the elbow's range in the limited arm; the paper's swings +-1
 FLOOR = -1.5                     # m, the floor's height in the arm with contacts
+RADIUS = 0.06                    # m, the payload's sphere
 DURATION = 12.0                  # s: the square's first period and a bit, both ends of it
+ELBOW = '<joint name="elbow_joint"/>'
+UNKNOWN = "unknown to the controller's model"
 
 
-def _arm(tmp_path, *edits, name="arm.xml"):
+def _arm(tmp_path, *edits, name="arm.xml", **overrides):
     text = ARM.read_text()
     for old, new in edits:
         assert old in text
@@ -27,131 +32,272 @@ def _arm(tmp_path, *edits, name="arm.xml"):
     # fixed substeps: one Batch takes the runs (``auto``, whose error control is each plant's,
     # would step them one by one, and takes many substeps in contact)
     return robobs.load_scenario(PAPER, {"plant.model": str(path), "physics_substeps": 2,
-                                        "duration": DURATION})
+                                        "duration": DURATION, **overrides})
 
 
-def _limited(tmp_path):
-    return _arm(tmp_path, ('<joint name="elbow_joint"/>',
-                           f'<joint name="elbow_joint" range="{LO} {HI}"/>'))
+def _limited(tmp_path, lo=LO, hi=HI, margin=0.0, name="arm.xml", **overrides):
+    return _arm(tmp_path, (ELBOW, f'<joint name="elbow_joint" range="{lo} {hi}" '
+                                  f'margin="{margin}"/>'), name=name, **overrides)
 
 
-def _floor(tmp_path):
-    """The paper's arm with collisions on, a colliding payload and a floor at z = FLOOR, which
-    the payload reaches when the square swings both joints down."""
+def _floor(tmp_path, payload='contype="1" conaffinity="1"', floor=FLOOR, name="floor.xml"):
+    """The paper's arm with collisions on, a colliding payload and a floor at z = ``floor``,
+    which the payload reaches when the square swings both joints down."""
     return _arm(tmp_path, ('<flag contact="disable"/>', ''),
-                ('<geom name="payload_geom"/>',
-                 '<geom name="payload_geom" contype="1" conaffinity="1"/>'),
+                ('<geom name="payload_geom"/>', f'<geom name="payload_geom" {payload}/>'),
                 ('<light pos="0 -3 3" dir="0 1 -1"/>',
                  f'<light pos="0 -3 3" dir="0 1 -1"/><geom name="floor" type="plane" '
-                 f'pos="0 0 {FLOOR}" size="3 3 .1" contype="1" conaffinity="1"/>'))
+                 f'pos="0 0 {floor}" size="3 3 .1" contype="1" conaffinity="1"/>'), name=name)
 
 
-def _episodes(acting: np.ndarray, hold: int) -> list[tuple[int, int | None]]:
-    """(first step, end-event step or None) of each episode of ``acting`` (per recorded row),
-    an episode ending once ``hold`` rows have passed without it acting."""
+def _episodes(acting: np.ndarray, hold: int) -> list[tuple[int, int | None, int]]:
+    """(first step, end-event step or None, last step acting) of each episode of ``acting``
+    (per recorded row), an episode ending once ``hold`` rows have passed without it acting."""
     out, last = [], None
     for i, on in enumerate(acting):
         if on:
             if last is None:
-                out.append([i, None])
-            last = i
+                out.append([i, None, i])
+            last = out[-1][2] = i
         elif last is not None and i - last >= hold:
             out[-1][1], last = i, None
     return [tuple(e) for e in out]
 
 
-def _unmodelled(result, words):
-    return [(e.step, e.level, e.text) for e in result.events if any(w in e.text for w in words)]
+def _at_limit(q, lo=LO, hi=HI, margin=0.0):
+    return (q - lo < margin) | (hi - q < margin)        # MuJoCo's test (mj_instantiateLimit)
+
+
+def _unmodelled(result):
+    return [(e.step, e.level, e.text) for e in result.events
+            if any(w in e.text for w in ("range limit", "contact", "equality"))]
+
+
+def _hold(scenario):
+    return round(UNMODELLED_HOLD / scenario.control_period)
 
 
 def test_a_joint_limit_is_reported_when_the_recorded_position_reaches_it(tmp_path):
     scenario = _limited(tmp_path)
     result = robobs.run(scenario)
     q2 = result["truth/q"][:, 1]
-    # MuJoCo's limit test (margin 0): the limit acts where q is beyond the range
-    hold = round(UNMODELLED_HOLD / scenario.control_period)
-    expected = _episodes((q2 - LO < 0) | (HI - q2 < 0), hold)
+    expected = _episodes(_at_limit(q2), _hold(scenario))
     assert len(expected) >= 2                    # the square drives the elbow into both ends
-    events = _unmodelled(result, ("range limit",))
+    events = _unmodelled(result)
     starts = [(s, text) for s, level, text in events if level == "WARN"]
     ends = [(s, text) for s, level, text in events if level == "INFO"]
-    assert [s for s, _ in starts] == [a for a, _ in expected]
-    assert [s for s, _ in ends] == [b for _, b in expected if b is not None]
+    assert [s for s, _ in starts] == [a for a, _, _ in expected]
+    assert [s for s, _ in ends] == [b for _, b, _ in expected if b is not None]
     assert {HI if q2[s] > HI else LO for s, _ in starts} == {HI, LO}
-    for (s, text) in starts:
+    for s, text in starts:
         bound = HI if q2[s] > HI else LO
-        assert text.startswith(f"elbow_joint at its range limit {bound:.4g} (q = {q2[s]:.4g})")
-        assert "the controller's model has no limits" in text
+        assert text == (f"elbow_joint at its range limit {bound:.6g} rad (q = {q2[s]:.6g} "
+                        f"rad), {UNKNOWN}")
     # the end names the first step after the last one at the limit
-    for (s, text), (a, b) in zip(ends, [e for e in expected if e[1] is not None]):
-        last = max(i for i in range(a, b) if q2[i] - LO < 0 or HI - q2[i] < 0)
-        assert text == f"elbow_joint off its range limit since t = {(last + 1) * 0.01:g} s"
+    for (s, text), (_, _, last) in zip(ends, expected):
+        assert text == f"elbow_joint off its range limit since t = {(last + 1) * 0.01:.10g} s"
     assert result.outcome.value == "completed"
 
 
-def test_contacts_are_reported_when_the_payload_reaches_the_floor(tmp_path):
-    radius = 0.06                                        # the payload's sphere
-    scenario = _floor(tmp_path)
+def test_a_margin_moves_the_limit_in_and_a_q0_at_it_is_reported_at_step_0(tmp_path):
+    margin = 0.05
+    scenario = _limited(tmp_path, margin=margin, **{"plant.q0": [0.0, HI - margin / 2]})
     result = robobs.run(scenario)
-    q = result["truth/q"]
-    z = np.sin(q[:, 0]) + np.sin(q[:, 0] + q[:, 1])      # the payload's height, l1 = l2 = 1 m
-    first = int(np.argmax(z - radius < FLOOR))
-    assert first > 0
-    events = _unmodelled(result, ("contact",))
-    step, level, text = events[0]
-    # MuJoCo counts the contacts of its last substep, half a period before the recorded state
-    assert step in (first, first + 1) and level == "WARN"
-    assert text == "1 contact acts on the arm (the MJCF's geoms collide); the controller's " \
-        "model has none"
-    assert any(level == "INFO" and text.startswith("no contact on the arm since t = ")
-               for _, level, text in events)
-    # nothing is reported while the payload is clear of the floor by more than a period's travel
-    clear = z - radius > FLOOR + 0.05
-    assert all(not clear[s] for s, level, _ in events if level == "WARN")
+    q2 = result["truth/q"][:, 1]
+    expected = _episodes(_at_limit(q2, margin=margin), _hold(scenario))
+    assert expected[0][0] == 0
+    starts = [s for s, level, _ in _unmodelled(result) if level == "WARN"]
+    assert starts == [a for a, _, _ in expected]
 
 
-@pytest.mark.parametrize("make", [_limited, lambda tmp_path: _floor(tmp_path)])
-def test_a_batch_reports_what_each_run_alone_does(tmp_path, make):
-    scenario = make(tmp_path)
-    alone = robobs.run(scenario)
-    assert _unmodelled(alone, ("range limit", "contact"))
-    # one Batch (BatchPlant) for 20 runs, and the runs one by one through the same loop
-    for result in lockstep.run_batch([scenario] * 20):
-        assert result.events == alone.events
-        np.testing.assert_array_equal(result["truth/q"], alone["truth/q"])
-
-
-def test_an_equality_constraint_is_named_at_the_start(tmp_path):
-    scenario = _arm(tmp_path, ('</actuator>', '</actuator><equality><joint name="lock" '
-                               'joint1="elbow_joint"/></equality>'))
-    result = robobs.run(scenario)
-    assert result.events[1].step == 0
-    assert result.events[1].text == ("the MJCF's 1 equality constraint (lock) act in the plant; "
-                                     "the controller's model has none")
-    # it acts: the elbow stays at its q0 within the soft constraint's give
-    assert np.abs(result["truth/q"][:, 1]).max() < 0.05
-
-
-@pytest.mark.parametrize("name", ["paper.yaml", "panda.yaml", "planar_3link.yaml"])
-def test_the_shipped_arms_report_nothing_unmodelled(name):
-    result = robobs.run(robobs.load_scenario(ROOT / "scenarios" / name))
-    assert not _unmodelled(result, ("range limit", "contact", "equality"))
+def test_an_episode_ending_within_its_hold_before_the_run_ends_is_closed(tmp_path, capsys):
+    """The run ends less than UNMODELLED_HOLD after the elbow left its limit: the end event
+    still comes (at the last step), and ``robobs run`` says when the episode ended."""
+    full = robobs.run(_limited(tmp_path))
+    first = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0]
+    left = first[2] + 1                                   # the first step off the limit
+    duration = (left + 5) * 0.01                          # 5 steps on: within the hold
+    result = robobs.run(_limited(tmp_path, duration=duration))
+    events = _unmodelled(result)
+    # the last step of a run of n = left + 6 rows is n - 1
+    assert events[-1] == (left + 5, "INFO", f"elbow_joint off its range limit since t = "
+                                            f"{left * 0.01:.10g} s")
+    start = next(text for _, level, text in events if level == "WARN")
+    assert main(["run", str(PAPER), "--set", f"plant.model={tmp_path / 'arm.xml'}",
+                 "--set", "physics_substeps=2", "--set", f"duration={duration}",
+                 "-o", str(tmp_path / "a.rrd")]) == 0
+    assert f"{start}, until t = {left * 0.01:.2f} s" in capsys.readouterr().out
 
 
 def test_robobs_run_says_when_each_limit_episode_ends(tmp_path, capsys):
     """``robobs run``'s summary gives each warning of a joint at its limit with the time the
-    joint left it: the first step after its last one at the limit, from the recorded q."""
-    from robobs.cli import main
-
-    scenario = _limited(tmp_path)
-    result = robobs.run(scenario)
-    q2 = result["truth/q"][:, 1]
-    at = (q2 - LO < 0) | (HI - q2 < 0)
-    first = int(np.argmax(at))
-    left = first + int(np.argmax(~at[first:]))          # the first step off the limit
+    joint left it, from the recorded q."""
+    result = robobs.run(_limited(tmp_path))
+    expected = _episodes(_at_limit(result["truth/q"][:, 1]), 10)
     assert main(["run", str(PAPER), "--set", f"plant.model={tmp_path / 'arm.xml'}",
                  "--set", "physics_substeps=2", "--set", f"duration={DURATION}",
                  "-o", str(tmp_path / "a.rrd")]) == 0
-    start = next(e for e in result.events if "range limit" in e.text)
-    assert f"t = {first * 0.01:.2f} s: {start.text}, until t = {left * 0.01:.2f} s" \
-        in capsys.readouterr().out
+    out = capsys.readouterr().out
+    starts = [e for e in result.events if e.level == "WARN" and "range limit" in e.text]
+    for e, (first, end, last) in zip(starts, expected):
+        until = f"until t = {(last + 1) * 0.01:.2f} s" if end is not None else \
+            "to the end of the run"
+        assert f"t = {first * 0.01:.2f} s: {e.text}, {until}" in out, out
+
+
+def test_contacts_are_reported_when_the_payload_reaches_the_floor(tmp_path):
+    result = robobs.run(_floor(tmp_path))
+    q = result["truth/q"]
+    z = np.sin(q[:, 0]) + np.sin(q[:, 0] + q[:, 1])      # the payload's height, l1 = l2 = 1 m
+    first = int(np.argmax(z - RADIUS < FLOOR))
+    assert first > 0
+    events = _unmodelled(result)
+    step, level, text = events[0]
+    # MuJoCo finds the contacts of its last substep, half a period before the recorded state
+    assert step in (first, first + 1) and level == "WARN"
+    assert text == f"contacts act on the arm (the MJCF's geoms collide), {UNKNOWN}"
+    assert any(level == "INFO" and text.startswith("no contact acts on the arm since t = ")
+               for _, level, text in events)
+    # nothing is reported while the payload is clear of the floor by more than a period's travel
+    clear = z - RADIUS > FLOOR + 0.05
+    assert all(not clear[s] for s, level, _ in events if level == "WARN")
+
+
+@pytest.mark.parametrize("edit", [
+    ("flag", ('<flag contact="disable"/>', '<flag limit="disable"/>')),
+    ("equality off", ('<flag contact="disable"/>', '<flag contact="disable" '
+                      'equality="disable"/>')),
+])
+def test_nothing_is_reported_where_mujoco_switches_it_off(tmp_path, edit):
+    _, change = edit
+    scenario = _arm(tmp_path, (ELBOW, f'<joint name="elbow_joint" range="{LO} {HI}"/>'),
+                    ('</actuator>', '</actuator><equality><joint joint1="elbow_joint"/>'
+                                    '</equality>'), change)
+    result = robobs.run(scenario)
+    kinds = {text.split(" ")[-1] for _, _, text in _unmodelled(result)}
+    if "limit" in change[1]:
+        assert not any("range limit" in t for _, _, t in _unmodelled(result))
+    else:
+        assert not any("equality" in t for _, _, t in _unmodelled(result)), kinds
+        assert np.ptp(result["truth/q"][:, 1]) > 0.5        # the elbow is free: it swings
+
+
+def test_contacts_mujoco_finds_but_excludes_are_not_reported(tmp_path):
+    """With a margin and a gap on the payload, MuJoCo finds the floor's contact well before it
+    acts, and marks it excluded (no constraint rows): nothing is reported."""
+    import mujoco
+    from robobs.plant import MujocoPlant
+
+    scenario = _floor(tmp_path, 'contype="1" conaffinity="1" margin="0.5" gap="0.5"',
+                      floor=-2.55)
+    result = robobs.run(scenario)
+    assert not _unmodelled(result)
+    q = result["truth/q"]
+    lowest = int(np.argmin(np.sin(q[:, 0]) + np.sin(q[:, 0] + q[:, 1])))
+    plant = MujocoPlant(scenario)
+    plant.data.qpos[:] = q[lowest]
+    mujoco.mj_forward(plant.model, plant.data)
+    assert plant.data.ncon == 1 and plant.data.contact[0].exclude == 1    # found, excluded
+
+
+def test_a_mixed_batch_reports_for_each_run_what_it_does_alone(tmp_path):
+    """Runs with other ranges, a margin, another control period and none at all, side by side:
+    each lane's events are the run's own (a bound, a hold, a joint of another lane would show),
+    with a few joints in the batch (lists) and many (numpy)."""
+    runs = [_limited(tmp_path),
+            _arm(tmp_path, name="plain.xml"),
+            _limited(tmp_path, -0.3, 0.6, name="narrow.xml"),
+            _limited(tmp_path, margin=0.05, name="margin.xml"),
+            _limited(tmp_path, -0.7, 0.9, name="fine.xml", control_period=0.005)]
+    alone = [robobs.run(s) for s in runs]
+    assert len({tuple(_unmodelled(r)) for r in alone}) == len(runs)
+    for batch in (runs, runs * 3):                         # 10 and 30 joints
+        for result, expected in zip(lockstep.run_batch(batch), alone * 3):
+            assert result.events == expected.events
+            np.testing.assert_array_equal(result["truth/q"], expected["truth/q"])
+
+
+def test_a_batch_of_arms_that_collide_and_arms_that_cannot(tmp_path):
+    """Arms of different layouts (a floor geom more) run in one batch, each as alone."""
+    runs = [_floor(tmp_path), _arm(tmp_path, name="plain.xml"), _floor(tmp_path)]
+    alone = [robobs.run(s) for s in runs]
+    for result, expected in zip(lockstep.run_batch(runs), alone):
+        assert result.events == expected.events
+
+
+def test_an_equality_constraint_is_named_at_the_start(tmp_path):
+    scenario = _arm(tmp_path, ('</actuator>', '</actuator><equality><joint name="lock" '
+                               'joint1="elbow_joint"/><joint joint1="shoulder_joint" '
+                               'active="false"/></equality>'))
+    result = robobs.run(scenario)
+    assert (result.events[1].step, result.events[1].level) == (0, "WARN")
+    assert result.events[1].text == f"the MJCF's equality constraint 'lock' acts in the plant, " \
+                                    f"{UNKNOWN}"
+    # it acts: the elbow stays at its q0 within the soft constraint's give
+    assert np.abs(result["truth/q"][:, 1]).max() < 0.05
+
+
+@pytest.mark.parametrize("path", [ROOT / "scenarios" / "panda.yaml",
+                                  ROOT / "examples" / "own_arm" / "servo_arm.yaml"])
+def test_the_shipped_arms_with_ranges_report_nothing_unmodelled(path):
+    """The Panda's and the own-arm example's joints have ranges (the watch is on): their runs
+    stay within them."""
+    scenario = robobs.load_scenario(path, {"duration": 5.0})
+    result = robobs.run(scenario)
+    assert not _unmodelled(result)
+
+
+def test_the_mjcfs_own_passive_forces_are_named_at_the_start(tmp_path):
+    """Joint damping, stiffness, friction loss and gravity compensation in the MJCF act in the
+    plant and not in MuJoCo's bias (the controller's model): one warning at step 0 names them,
+    per joint; the scenario's own joint_damping and joint_friction are not the MJCF's."""
+    scenario = _arm(tmp_path, ('<joint name="elbow_joint"/>',
+                               '<joint name="elbow_joint" damping="0.5" stiffness="2"/>'),
+                    ('<joint name="shoulder_joint"/>',
+                     '<joint name="shoulder_joint" frictionloss="0.25"/>'),
+                    ('<body name="link2" pos="1 0 0">', '<body name="link2" pos="1 0 0" '
+                                                        'gravcomp="1">'),
+                    **{"plant.joint_damping": [3.0, 3.0]})
+    result = robobs.run(scenario)
+    start = [(e.level, e.text) for e in result.events if e.step == 0][1:]
+    assert ("WARN", "the MJCF's joint damping (elbow_joint 0.5); joint stiffness "
+                    "(elbow_joint 2); joint friction loss (shoulder_joint 0.25); gravity "
+                    "compensation of link2 act in the plant, unknown to the controller's "
+                    "model (MuJoCo's bias holds no passive forces)") in start
+    # the same arm with passive forces off: nothing to name
+    off = _arm(tmp_path, ('<joint name="elbow_joint"/>', '<joint name="elbow_joint" '
+                                                         'damping="0.5"/>'),
+               ('<flag contact="disable"/>', '<flag contact="disable" damper="disable"/>'),
+               name="off.xml")
+    assert not any("MJCF's joint" in e.text for e in robobs.run(off).events)
+
+
+def test_the_own_arm_example_names_its_joint_damping():
+    result = robobs.run(robobs.load_scenario(ROOT / "examples" / "own_arm" / "servo_arm.yaml",
+                                             {"duration": 0.1}))
+    assert [e.text for e in result.events if e.level == "WARN" and e.step == 0] == [
+        "the MJCF's joint damping (shoulder 0.1, elbow 0.1) acts in the plant, unknown to the "
+        "controller's model (MuJoCo's bias holds no passive forces)"]
+
+
+def test_a_sweeps_rows_count_each_runs_limit_and_contact_episodes(tmp_path):
+    """The CSV's limit_episodes and contact_episodes: the episodes the recorded truth shows
+    (limits), the run's own warnings (contacts), 0 for the arm without either."""
+    import csv
+
+    from robobs import sweep as sw
+
+    limited, floor = _limited(tmp_path), _floor(tmp_path)
+    plain = ARM
+    expected_limits = len(_episodes(_at_limit(robobs.run(limited)["truth/q"][:, 1]), 10))
+    contacts = sum(e.level == "WARN" and e.text.startswith("contacts act")
+                   for e in robobs.run(floor).events)
+    spec = sw.Sweep(PAPER, PAPER, {"physics_substeps": 2, "duration": DURATION}, "grid",
+                    {"plant.model": [str(tmp_path / "arm.xml"), str(tmp_path / "floor.xml"),
+                                     str(plain)]}, name="episodes")
+    sw.run_sweep(spec, tmp_path / "e.csv", 1)
+    with open(tmp_path / "e.csv") as f:
+        rows = list(csv.DictReader(f))
+    got = [(int(r["limit_episodes"]), int(r["contact_episodes"])) for r in rows]
+    assert got == [(expected_limits, 0), (0, contacts), (0, 0)]
+    assert expected_limits >= 2 and contacts >= 1
