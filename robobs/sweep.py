@@ -727,8 +727,10 @@ def probe_result(probe: dict, metric: str) -> str:
     metric's value."""
     if probe["outcome"] != "completed":
         return probe["outcome"] + (f": {probe['reason']}" if probe["reason"] else "")
-    return f"completed, {metric} = {probe['metric']:.4g}" if metric != "diverged" else \
-        "completed"
+    if metric == "diverged":
+        return "completed"
+    held = f"|{metric}|" if metric == "theta_hat_error_kg" else metric    # (metric_value)
+    return f"completed, {held} = {probe['metric']:.4g}"
 
 
 #: the metrics measured after the settling time, and that time (s): ``inspect``'s default

@@ -890,3 +890,14 @@ def test_a_sweep_of_one_run_says_run_and_row(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "one: 1 run of paper.yaml on 1 worker -> one.csv" in p.stderr
     assert p.stdout.startswith("one.csv: 1 row (1 completed) in "), p.stdout
+
+
+def test_a_probe_of_the_theta_hat_error_says_it_holds_its_absolute_value():
+    """find_boundary holds |theta_hat_error_kg| below the threshold (``metric_value``), and
+    says so: inspect's value is signed."""
+    row = {"outcome": "completed", "theta_hat_error_kg": -1.2125}
+    assert sw.metric_value(row, "theta_hat_error_kg") == 1.2125
+    probe = {"outcome": "completed", "metric": 1.2125, "reason": None}
+    assert sw.probe_result(probe, "theta_hat_error_kg") == \
+        "completed, |theta_hat_error_kg| = 1.212"
+    assert sw.probe_result(probe, "tracking_rms_rad") == "completed, tracking_rms_rad = 1.212"
