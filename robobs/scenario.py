@@ -285,8 +285,10 @@ def _resolve_arm(s: Scenario, parser: Parser, arm: tuple, q0_given: bool) -> Sce
         s = dataclasses.replace(s, plant=dataclasses.replace(s.plant, q0=home))
     for j, (q, limits) in enumerate(zip(s.plant.q0, ranges)):   # the plant's limits act on q
         if limits is not None and not limits[0] <= q <= limits[1]:
-            parser.fail("plant.q0", f"{q:g} for joint {joint_names[j] or j} is outside its "
-                                    f"range [{limits[0]:g}, {limits[1]:g}] in {name}")
+            origin = "" if q0_given else " (the model's home keyframe)" if home is not None \
+                else " (the default)"
+            parser.fail("plant.q0", f"{q:g}{origin} for joint {joint_names[j] or j} is outside "
+                                    f"its range [{limits[0]:g}, {limits[1]:g}] in {name}")
     c = s.controller
     if isinstance(c, Plugin):              # its model: its own model field, or the plant's file
         own = c.params.get("model") if isinstance(c.params, dict) else getattr(c.params, "model",

@@ -2,6 +2,7 @@
 fields take the model's n entries, and the observer-backstepping controller runs on its own
 MuJoCo model (``model_controller``), checked against the closed form of eq. (38)."""
 
+import re
 import subprocess
 import sys
 
@@ -527,3 +528,24 @@ def test_a_q0_outside_a_joints_range_is_refused_in_one_line(tmp_path):
     with pytest.raises(ScenarioError, match=r"3.01 for joint shoulder is outside its range "
                                             r"\[-3, 3\] in servo_arm.xml$"):
         robobs.load_scenario(OWN, {"plant.q0": [3.01, 0.0]})
+
+
+def test_a_home_keyframe_outside_a_range_is_named_as_the_keyframe(tmp_path):
+    """q0 not given: the model's home keyframe is the q0 checked, and the message says so (the
+    user never wrote a q0); without a keyframe, the default zeros."""
+    xml = tmp_path / "servo_arm.xml"
+    text = (OWN.parent / "servo_arm.xml").read_text()
+    assert '<key name="home" qpos="' in text
+    xml.write_text(re.sub(r'<key name="home" qpos="[^"]*"', '<key name="home" qpos="3.5 0"',
+                          text))
+    raw = yaml.safe_load(OWN.read_text())
+    raw["plant"]["model"] = str(xml)
+    raw["plant"].pop("q0", None)
+    with pytest.raises(ScenarioError, match=r"plant.q0: 3.5 \(the model's home keyframe\) for "
+                                            r"joint shoulder is outside its range"):
+        robobs.load_scenario(_scenario(tmp_path, raw))
+    xml.write_text(re.sub(r'<key name="home"[^/]*/>', '', text))
+    narrow = xml.read_text().replace('range="-3 3"', 'range="0.5 3"')
+    xml.write_text(narrow)
+    with pytest.raises(ScenarioError, match=r"plant.q0: 0 \(the default\) for joint shoulder"):
+        robobs.load_scenario(_scenario(tmp_path, raw))
