@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 #: each public name and the module it is imported from on first use (PEP 562): ``import
 #: robobs`` costs nothing until then, so the ``robobs`` command can take Ctrl-C before the
 #: heavy imports (``robobs.__main__``)
-_HOMES = {"Event": "runner", "Outcome": "runner", "Result": "runner", "run": "runner",
+_HOMES = {"Event": "recording", "Outcome": "runner", "Result": "runner", "run": "runner",
           "RecordingData": "readback", "RecordingError": "readback",
           "read_recording": "readback", "Scenario": "scenario", "ScenarioError": "scenario",
           "load_scenario": "scenario", "run_batch": "lockstep"}

@@ -213,12 +213,25 @@ def check_after(after: float | None, duration, label: str) -> float:
     return after + 0.0             # -0.0 as 0.0
 
 
-def _until(events, k: int) -> str:
-    """For a warning that starts an episode, events[k] (``runner.episode_end``): when it ends."""
-    end = episode_end(events, k)
-    if end is False:
-        return ""
-    return f", until t = {end:.2f} s" if end is not None else ", to the end of the run"
+def _until_time(events, k: int):
+    """For a warning that starts an episode, events[k] (``runner.episode_end``): when it ends,
+    s; None: at the end of the run; False: not such a warning."""
+    return episode_end(events, k) if events[k].level != "INFO" else False
+
+
+def warning_lines(events, most: int = 5) -> list[str]:
+    """A run's warnings as ``robobs run`` and ``inspect`` print them: the first ``most``, each
+    with its time and, for an episode (M_hat not definite, a joint limit, contacts), its end."""
+    warnings = [k for k, e in enumerate(events) if e.level != "INFO"]
+    lines = []
+    for k in warnings[:most]:
+        end = _until_time(events, k)
+        until = "" if end is False else f", until t = {end:.2f} s" if end is not None else \
+            ", to the end of the run"
+        lines.append(f"t = {events[k].time:.2f} s: {events[k].text}{until}")
+    if len(warnings) > most:
+        lines.append(f"... and {len(warnings) - most} more events in the recording")
+    return lines
 
 
 def cmd_run(args) -> int:
@@ -251,12 +264,8 @@ def cmd_run(args) -> int:
             print(f"  final theta_hat: {_vec(theta_hat, 'kg', '.6f')} "
                   f"(true {_vec(s['truth/theta'][-1], 'kg', 'g')})")
         print(f"  peak |tau|: {_vec(peak, 'Nm')} at t = {_vec(when, 's', '.2f')}")
-    warnings = [k for k, e in enumerate(result.events) if e.level != "INFO"]
-    for k in warnings[:5]:
-        e = result.events[k]
-        print(f"  t = {e.time:.2f} s: {e.text}{_until(result.events, k)}")
-    if len(warnings) > 5:
-        print(f"  ... and {len(warnings) - 5} more events in the recording")
+    for line in warning_lines(result.events):
+        print("  " + line)
     print(f"  recording: {out}")
     if result.outcome is Outcome.DIVERGED:
         print(f"robobs: run diverged at t = {result.diverged_at:.2f} s: {result.reason}",
@@ -310,6 +319,11 @@ def describe(data: RecordingData, after: float) -> dict:
         "channels": {path: {"samples": int(v.shape[0]), "width": int(v.shape[1])}
                      for path, v in data.signals.items()},
         "metrics": metrics.summarize(data.time, data.signals, after, scenario.get("reference")),
+        # the run's events: text, level, step and time (s); an episode's warning with its end
+        "events": [{"step": e.step, "time_s": e.time, "level": e.level, "text": e.text,
+                    **({"until_s": _until_time(data.events, k)}
+                       if _until_time(data.events, k) is not False else {})}
+                   for k, e in enumerate(data.events)],
     }
 
 
@@ -354,6 +368,8 @@ def cmd_inspect(args) -> int:
     print("  channels: " + ", ".join(f"{p} ({c['samples']} x {c['width']})"
                                      for p, c in d["channels"].items()))
     for line in _metric_lines(m):
+        print("  " + line)
+    for line in warning_lines(data.events):
         print("  " + line)
     return EXIT_OK
 

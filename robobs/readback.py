@@ -22,7 +22,7 @@ import yaml
 
 from . import lazy
 from .outputs import being_written, partial_path
-from .recording import SIGNALS, RecordingError
+from .recording import SIGNALS, Event, RecordingError
 
 rr = lazy.rerun
 
@@ -42,6 +42,7 @@ class RecordingData:
     properties: dict[str, dict]      # "scenario" -> {"yaml": ...}, "run" -> {...}
     complete: bool                   # the footer was written: the run ended normally
     writing: bool = False            # a robobs process is writing the file now (its lock)
+    events: tuple[Event, ...] = ()   # the run's events (``Result.events``), by step
 
     def __getitem__(self, path: str) -> np.ndarray:
         return self.signals[path]
@@ -95,10 +96,14 @@ def read_recording(path: str | Path) -> RecordingData:
     complete, chunks = _read_chunks(path)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     properties: dict[str, dict] = {}
+    events: list[Event] = []
     for chunk in chunks:
         batch = chunk.to_record_batch()
         entity = chunk.entity_path.lstrip("/")
         names = batch.schema.names
+        if entity == "events" and "TextLog:text" in names and "step" in names:
+            events += _events(batch)
+            continue
         if entity.startswith("__properties"):
             key = entity.partition("/")[2]
             for n in names:
@@ -140,7 +145,22 @@ def read_recording(path: str | Path) -> RecordingData:
         signals = {p: v[:n] for p, v in signals.items()}
     signals.update({p: sorted_parts[p][2][:n] for p in own})
     return RecordingData(path, step_ref[:n], time_ref[:n], signals, properties, complete,
-                         not complete and being_written(path))
+                         not complete and being_written(path),
+                         tuple(sorted(events, key=lambda e: e.step)))
+
+
+def _events(batch) -> list[Event]:
+    """The events of a chunk of the ``events`` TextLog (``Recorder.event``: each text starts
+    with its time, ``t = ... s: ``, which the Event's time holds)."""
+    out = []
+    for step, time, text, level in zip(batch.column("step").to_pylist(),
+                                       batch.column("time").cast("int64").to_pylist(),
+                                       batch.column("TextLog:text").to_pylist(),
+                                       batch.column("TextLog:level").to_pylist()):
+        text = (text or [""])[0]
+        out.append(Event(int(step), time / 1e9, text.split(" s: ", 1)[-1]
+                         if text.startswith("t = ") else text, (level or ["INFO"])[0]))
+    return out
 
 
 def _read_chunks(path: Path):

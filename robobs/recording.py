@@ -203,6 +203,16 @@ def _ns(time):
     return np.rint(np.asarray(time) * 1e9).astype(np.int64).astype("timedelta64[ns]")
 
 
+@dataclass(frozen=True)
+class Event:
+    """One of a run's events (``Result.events``; the recording's ``events`` TextLog)."""
+
+    step: int
+    time: float   # s
+    text: str
+    level: str = "INFO"
+
+
 class Recorder:
     """Streams a run's signals into an ``.rrd`` file, chunk by chunk."""
 

@@ -38,7 +38,7 @@ from .controllers.drive import OneByOne
 from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
 from .plant import UNKNOWN, ActuationDelay, MujocoPlant, Plants, captured_warnings
-from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Recorder, step_time, step_times
+from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Event, Recorder, step_time, step_times
 from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario, check_made_with
 from .sensor import PositionSensor
 
@@ -95,14 +95,6 @@ class _Interrupts:
     def __exit__(self, *exc) -> None:
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
-
-
-@dataclass(frozen=True)
-class Event:
-    step: int
-    time: float   # s
-    text: str
-    level: str = "INFO"
 
 
 @dataclass(frozen=True)

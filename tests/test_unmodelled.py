@@ -301,3 +301,36 @@ def test_a_sweeps_rows_count_each_runs_limit_and_contact_episodes(tmp_path):
     got = [(int(r["limit_episodes"]), int(r["contact_episodes"])) for r in rows]
     assert got == [(expected_limits, 0), (0, contacts), (0, 0)]
     assert expected_limits >= 2 and contacts >= 1
+
+
+def test_a_recording_gives_its_events_back_and_inspect_lists_the_warnings(tmp_path, capsys):
+    """read_recording's events are the run's, to the bit; ``inspect`` prints the warnings as
+    ``robobs run`` does, each episode with its end, and ``--json`` gives every event."""
+    import json
+
+    from robobs.readback import read_recording
+
+    scenario = _limited(tmp_path)
+    out = tmp_path / "limited.rrd"
+    result = robobs.run(scenario, recording=out)
+    data = read_recording(out)
+    assert data.events == result.events and len(data.events) > 4
+    assert main(["inspect", str(out)]) == 0
+    text = capsys.readouterr().out
+    expected = _episodes(_at_limit(result["truth/q"][:, 1]), 10)
+    starts = [e for e in result.events if e.level == "WARN" and "range limit" in e.text]
+    for e, (first, end, last) in zip(starts, expected):
+        until = f"until t = {(last + 1) * 0.01:.2f} s" if end is not None else \
+            "to the end of the run"
+        assert f"  t = {first * 0.01:.2f} s: {e.text}, {until}\n" in text
+    assert main(["inspect", str(out), "--json"]) == 0
+    events = json.loads(capsys.readouterr().out)["events"]
+    assert [(e["step"], e["level"], e["text"]) for e in events] == \
+        [(e.step, e.level, e.text) for e in result.events]
+    assert [e.get("until_s") for e in events if "range limit" in e["text"]
+            and e["level"] == "WARN"][0] == pytest.approx((expected[0][2] + 1) * 0.01)
+    # a diverged run's recording holds its divergence event too
+    diverged = robobs.run(_limited(tmp_path, **{"divergence.max_velocity": 0.5}),
+                          recording=tmp_path / "d.rrd")
+    assert diverged.outcome.value == "diverged"
+    assert read_recording(tmp_path / "d.rrd").events == diverged.events
