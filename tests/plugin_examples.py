@@ -1,5 +1,6 @@
 """Plug-ins for tests/test_plugins.py: broken ones of each kind, and a plain-dict one."""
 
+import functools
 import math
 
 
@@ -42,6 +43,29 @@ class StaticStep:
 
     @staticmethod
     def step(t, y, ref, gain=1.0, *rest):
+        return [0.0] * len(y)
+
+
+class PartialStep:
+    """step as a functools.partialmethod with a keyword bound."""
+
+    def __init__(self, params, dt):
+        pass
+
+    def _step(self, t, y, ref, *, gain):
+        return [0.0 * gain] * len(y)
+
+    step = functools.partialmethod(_step, gain=1.0)
+
+
+class DispatchStep:
+    """step as a functools.singledispatchmethod (dispatching on t)."""
+
+    def __init__(self, params, dt):
+        pass
+
+    @functools.singledispatchmethod
+    def step(self, t, y, ref):
         return [0.0] * len(y)
 
 

@@ -19,6 +19,7 @@ import robobs
 from robobs import cli
 from robobs.arm import Trig, TwoLinkArm
 from robobs.controllers import make_controller
+from robobs.controllers.plugin import PluginError
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper.yaml"
@@ -187,7 +188,7 @@ BROKEN_AT_LOAD = {
     "no step": ({"type": "plugin_examples:NoStep"},
                 "the class NoStep of plugin_examples:NoStep has no step(t, y, ref) method"),
     "step without ref": ({"type": "plugin_examples:TwoArgumentStep"},
-                         "TwoArgumentStep.step(self, t, y) cannot be called as step(t, y, ref)"),
+                         "TwoArgumentStep.step(t, y) cannot be called as step(t, y, ref)"),
     "no such entry point": ({"type": "nobody_registered_this"},
                             "must be one of observer_backstepping, pd_gravity, erlic_lu_pd, "
                             "computed_torque_true_velocity, a user's 'package.module:ClassName' "
@@ -223,14 +224,30 @@ def test_a_plugin_broken_at_load_is_one_line_and_exit_2(case, example, tmp_path,
     assert not out.exists() and not Path(str(out) + ".partial").exists()
 
 
-def test_a_step_that_can_be_called_as_step_t_y_ref_loads(tmp_path, monkeypatch):
-    """The load-time check of step's signature binds the loop's call: a static step with
-    defaulted extras is accepted (and runs); a step without ref is refused above."""
+@pytest.mark.parametrize("name", ["StaticStep", "PartialStep", "DispatchStep"])
+def test_a_step_that_can_be_called_as_step_t_y_ref_runs(tmp_path, monkeypatch, name):
+    """The check of step's signature binds the loop's call to the built object's step: a
+    static step with defaulted extras, a functools.partialmethod, a singledispatchmethod are
+    accepted (and run); a step without ref is refused above."""
     monkeypatch.syspath_prepend(str(TESTS))
     result = robobs.run(robobs.load_scenario(_scenario(tmp_path, {
-        "type": "plugin_examples:StaticStep"}), {"duration": 0.05}))
+        "type": f"plugin_examples:{name}"}), {"duration": 0.05}))
     assert result.outcome.value == "completed"
     assert (result["control/tau"] == 0).all()
+
+
+def test_an_object_whose_step_the_loop_cannot_call_is_refused_before_the_run(tmp_path,
+                                                                           monkeypatch):
+    """robobs.run(controller=obj) checks the object's step as the loader checks a class's."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    import plugin_examples
+
+    scenario = robobs.load_scenario(PAPER, {"duration": 0.05})
+    with pytest.raises(PluginError, match=r"TwoArgumentStep.step\(t, y\) cannot be called as "
+                                          r"step\(t, y, ref\)$"):
+        robobs.run(scenario, controller=plugin_examples.TwoArgumentStep({}, 0.01),
+                   recording=tmp_path / "x.rrd")
+    assert not list(tmp_path.iterdir())                       # nothing written
 
 
 #: where RaisesInStep raises: the message names the plug-in's own file and line

@@ -16,8 +16,9 @@ A scenario's ``controller.type`` names a user's class as ``"package.module:Class
   called once before the first step (to learn the names and sizes) and after every step.
 
 It receives nothing else. A class that cannot be imported or lacks ``step`` is a
-``PluginError`` at load (a ``ScenarioError``: one line, exit 2); a constructor that raises is
-one too, raised before anything is written. At run time a step that raises, or returns the
+``PluginError`` at load (a ``ScenarioError``: one line, exit 2); a constructor that raises, or
+an object whose ``step`` cannot be called as ``step(t, y, ref)``, is one too, raised before
+anything is written. At run time a step that raises, or returns the
 wrong number of torques, or signals that change their names or sizes, stop the run as
 diverged with that message (``ControllerFailure``), the recording kept.
 """
@@ -116,17 +117,6 @@ def load_class(type_name: str, where: str = "controller.type") -> type:
     if not callable(getattr(obj, "step", None)):
         raise PluginError(f"{where}: the class {obj.__qualname__} of {type_name} has no "
                           f"step(t, y, ref) method")
-    try:
-        signature = inspect.signature(obj.step)
-    except (TypeError, ValueError):        # a builtin or C method: it says at the first step
-        return obj
-    # the loop calls step(t, y, ref) on an instance: a plain function's first argument is it
-    bound = (None,) if inspect.isfunction(inspect.getattr_static(obj, "step")) else ()
-    try:
-        signature.bind(*bound, 0.0, (), None)
-    except TypeError:
-        raise PluginError(f"{where}: {obj.__qualname__}.step{signature} cannot be called as "
-                          f"step(t, y, ref)") from None
     return obj
 
 
@@ -195,6 +185,27 @@ def raised(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {excerpt(exc, 4 * EXCERPT)}{at}"
 
 
+def _check_step(obj, where: str) -> None:
+    """``PluginError`` (one line) if the loop's call ``obj.step(t, y, ref)`` cannot bind to the
+    object's step as it is (its own signature, methods bound; a step without one, a C function
+    say, is left to its first call)."""
+    try:
+        step = obj.step
+    except Exception as exc:
+        raise PluginError(f"{where}.step cannot be read: {raised(exc)}") from None
+    if not callable(step):
+        raise PluginError(f"{where}.step is not callable: {excerpt(step)}")
+    try:                               # a wrapper's own (a singledispatchmethod's *args)
+        signature = inspect.signature(step, follow_wrapped=False)
+    except (TypeError, ValueError):
+        return
+    try:
+        signature.bind(0.0, (), None)
+    except TypeError:
+        raise PluginError(f"{where}.step{signature} cannot be called as step(t, y, ref)") \
+            from None
+
+
 def _numbers(value) -> tuple[float, ...]:
     """A signal's or a torque's values as floats; TypeError/ValueError if they are not numbers."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -218,6 +229,7 @@ class PluginController:
         label = f"{spec.label}: " if spec.label else ""      # the scenario file, for load
         self.n = spec.context.n if spec.context is not None else None
         self._name = type(obj).__qualname__
+        _check_step(obj, f"{label}{self.where}: {self._name}")
         self._signals = getattr(obj, "signals", None)
         self.layout: tuple[tuple[str, int], ...] = ()
         if self._signals is not None:
