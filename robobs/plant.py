@@ -697,10 +697,12 @@ def _model_bytes(m: mujoco.MjModel) -> bytes:
     return buf.tobytes()
 
 
-#: the sizes of a model that shape its MjData: one ``Batch`` takes models that agree in them
+#: the sizes of a model that shape its MjData (with the MjData's buffer size, which they all
+#: set): one ``Batch`` takes models that agree in them (``mjb_setModels`` refuses the others:
+#: a ``<size memory>`` of its own changes narena, a kinematic tree more ntree and nB)
 _LAYOUT = ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
            "neq", "npair", "nexclude", "ntendon", "nwrap", "nmocap", "nuserdata", "nplugin",
-           "nflex", "nskin", "ncam", "nlight")
+           "nflex", "nskin", "ncam", "nlight", "ntree", "nM", "nB", "nC", "nD", "narena")
 
 #: the MjData fields that carry a plant's state from one control step to the next
 _STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
@@ -746,9 +748,11 @@ class BatchPlant(Plants):
     def takes(plants) -> bool:
         """Whether one ``Batch`` can step ``plants``: plain ``MujocoPlant``s of one MJCF (the
         same compiled layout), each with a fixed number of substeps."""
+        def key(p):
+            return (*(getattr(p.model, f) for f in _LAYOUT), p.data.nbuffer, p._motors,
+                    p.joint_names)
+
         first = plants[0]
-        key = lambda p: (type(p), *(getattr(p.model, f) for f in _LAYOUT),  # noqa: E731
-                         p._motors, p.joint_names)
         return all(type(p) is MujocoPlant and p.error_control is None
                    and isinstance(p.substeps, int) and key(p) == key(first) for p in plants)
 

@@ -277,3 +277,27 @@ def test_a_results_signals_are_arrays_of_their_own():
         for x in r.signals.values():
             assert x.flags.c_contiguous and len(x) == len(r.time)
             assert x.base is None or x.base.nbytes == x.nbytes
+
+
+def test_arms_of_one_size_whose_mujoco_data_differ_run_in_batches_of_their_own(tmp_path):
+    """An MJCF like the paper's but with its own ``<size memory>`` (another arena) has the
+    same joints, bodies and sensors, yet its MjData has another layout: ``mjb_setModels``
+    would refuse it, so the loop steps each plant by itself, and each run equals the run alone."""
+    from robobs.plant import BatchPlant, MujocoPlant
+
+    arm = ROOT / "mjcf" / "two_link_arm" / "two_link_arm.xml"
+    text = arm.read_text()
+    assert "<size memory" not in text
+    big = tmp_path / "big.xml"
+    big.write_text(text.replace('<mujoco model="two_link_arm">',
+                                '<mujoco model="two_link_arm">\n  <size memory="20M"/>', 1))
+    fixed = {"physics_substeps": 2, "duration": 0.5}
+    scenarios = [robobs.load_scenario(PAPER, fixed),
+                 robobs.load_scenario(PAPER, {**fixed, "plant.model": str(big)})]
+    plants = [MujocoPlant(s) for s in scenarios]
+    assert plants[0].model.narena != plants[1].model.narena
+    assert plants[0].model.nbody == plants[1].model.nbody
+    assert not BatchPlant.takes(plants)
+    assert BatchPlant.takes(plants[:1] + [MujocoPlant(scenarios[0])])
+    for a, b in zip(lockstep.run_batch(scenarios, threads=2), map(robobs.run, scenarios)):
+        assert_same_run(a, b)
