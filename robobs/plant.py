@@ -259,12 +259,17 @@ def _mended(path, payload_body: str) -> bool:
         return False
 
 
+def joint_name(m: mujoco.MjModel, j) -> str:
+    """Joint ``j``'s MJCF name, or ``joint<j>`` for a joint without one."""
+    return m.joint(int(j)).name or f"joint{j}"
+
+
 def _joint_kinds(m: mujoco.MjModel) -> str | None:
     """The first joint of ``m`` the plant cannot take (free, ball), in a few words, or None."""
     for j in range(m.njnt):
         kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
         if kind not in ("hinge", "slide"):
-            return (f"joint '{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or j}' is a "
+            return (f"joint '{joint_name(m, j)}' is a "
                     f"{kind} joint; the plant takes hinge and slide joints")
     return None
 
@@ -273,8 +278,6 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
     """What keeps ``m`` from being a plant, in a few words, or None: every joint a hinge or
     slide, driven by exactly one motor (gear 1, unit gain, no bias, no ctrl limits) and read by
     exactly one ``jointpos`` sensor, and a body named ``payload_body``."""
-    name = lambda kind, i: mujoco.mj_id2name(m, kind, i) or str(i)          # noqa: E731
-    joint = lambda j: name(mujoco.mjtObj.mjOBJ_JOINT, j)                     # noqa: E731
     if m.njnt == 0:
         return "the model has no joints"
     kinds = _joint_kinds(m)
@@ -287,12 +290,12 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
                    if m.sensor_type[k] == mujoco.mjtSensor.mjSENS_JOINTPOS
                    and m.sensor_objid[k] == j]
         if len(motors) != 1:
-            return f"joint '{joint(j)}' has {len(motors) or 'no'} motor{'s' * (len(motors) > 1)}"
+            return f"joint '{joint_name(m, j)}' has {len(motors) or 'no'} motor{'s' * (len(motors) > 1)}"
         if len(sensors) != 1:
-            return (f"joint '{joint(j)}' has {len(sensors) or 'no'} jointpos "
+            return (f"joint '{joint_name(m, j)}' has {len(sensors) or 'no'} jointpos "
                     f"sensor{'s' * (len(sensors) > 1)}")
     for a in range(m.nu):
-        act = f"actuator '{name(mujoco.mjtObj.mjOBJ_ACTUATOR, a)}'"
+        act = f"actuator '{m.actuator(a).name or a}'"
         if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             return f"{act} does not drive a joint"
         if m.actuator_gear[a, 0] != 1 or m.actuator_gear[a, 1:].any():
@@ -370,25 +373,38 @@ def equality_note(m: mujoco.MjModel) -> str | None:
 
 
 def passive_note(m: mujoco.MjModel) -> str | None:
-    """The warning that names the MJCF's own passive forces and joint friction, which act in
-    the plant only (MuJoCo's bias, the controller's model, holds none): joint damping,
-    stiffness and friction loss per joint, bodies' gravity compensation; None if it has none
-    (or the model switches them off)."""
+    """The warning that names the MJCF's own passive forces and friction loss, which act in
+    the plant only (MuJoCo's bias, the controller's model, holds none): damping, stiffness and
+    friction loss per joint and per tendon, bodies' gravity compensation, the medium's fluid
+    forces (``option density`` or ``viscosity``); None if it has none (or the model switches
+    them off: springs and dampers both off switch off every passive force)."""
     off, flags = mujoco.mjtDisableBit, m.opt.disableflags
-    joint = lambda j: m.joint(int(j)).name or str(j)                       # noqa: E731
-    per_joint = lambda values, of: [f"{joint(j)} {v:g}" for j, v in enumerate(values[of])  # noqa: E731
-                                    if v]
-    parts = []
-    for label, values, of, bit in (
-            ("joint damping", m.dof_damping, m.jnt_dofadr, off.mjDSBL_DAMPER),
-            ("joint stiffness", m.jnt_stiffness, slice(None), off.mjDSBL_SPRING),
-            ("joint friction loss", m.dof_frictionloss, m.jnt_dofadr,
-             off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)):
-        if not flags & bit and values.any():
-            parts.append(f"{label} ({', '.join(per_joint(values, of))})")
-    if not flags & off.mjDSBL_GRAVITY and m.body_gravcomp.any():
+    passive = (flags & off.mjDSBL_SPRING) == 0 or (flags & off.mjDSBL_DAMPER) == 0
+
+    def each(values, name) -> str:
+        return ", ".join(f"{name(i)} {v:g}" for i, v in enumerate(values) if v)
+
+    def tendon(i) -> str:
+        return m.tendon(i).name or f"tendon{i}"
+
+    def joint(j) -> str:
+        return joint_name(m, j)
+
+    friction = off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT
+    parts = [f"{label} ({each(values, name)})" for label, values, name, bit in (
+        ("joint damping", m.dof_damping[m.jnt_dofadr], joint, off.mjDSBL_DAMPER),
+        ("joint stiffness", m.jnt_stiffness, joint, off.mjDSBL_SPRING),
+        ("joint friction loss", m.dof_frictionloss[m.jnt_dofadr], joint, friction),
+        ("tendon damping", m.tendon_damping, tendon, off.mjDSBL_DAMPER),
+        ("tendon stiffness", m.tendon_stiffness, tendon, off.mjDSBL_SPRING),
+        ("tendon friction loss", m.tendon_frictionloss, tendon, friction))
+        if not flags & bit and values.any()]
+    if passive and not flags & off.mjDSBL_GRAVITY and m.body_gravcomp.any():
         bodies = [m.body(b).name or str(b) for b in np.flatnonzero(m.body_gravcomp)]
         parts.append(f"gravity compensation of {', '.join(bodies)}")
+    if passive and (m.opt.density > 0 or m.opt.viscosity > 0):
+        parts.append(f"fluid forces (density {m.opt.density:g} kg/m^3, viscosity "
+                     f"{m.opt.viscosity:g} Pa s)")
     if not parts:
         return None
     return (f"the MJCF's {'; '.join(parts)} act{'s' if len(parts) == 1 else ''} in the plant, "
@@ -438,7 +454,7 @@ class MujocoPlant:
         # A jointpos sensor of a hinge reads qpos at its joint's address: read it there, exactly,
         # without paying for mj_forward (after mj_step sensordata lags one substep behind).
         self._sensor_qpos = m.jnt_qposadr[m.sensor_objid[self._sensors]].copy()
-        self.joint_names = tuple(m.joint(j).name or f"joint{j}" for j in range(n))
+        self.joint_names = tuple(joint_name(m, j) for j in range(n))
         m.opt.timestep = scenario.physics_timestep
         if spec.integrator is not None:
             m.opt.integrator = _INTEGRATORS[spec.integrator]

@@ -173,7 +173,7 @@ FLOATING = '<worldbody><body name="ball" pos="0 1 1">{}<geom size="0.05" mass="1
     ('<joint name="elbow"/>', '<joint name="elbow" type="ball" range="0 1"/>',
      "joint 'elbow' is a ball joint"),
     ("<worldbody>", FLOATING.format('<freejoint name="float"/>'), "joint 'float' is a free joint"),
-    ("<worldbody>", FLOATING.format("<freejoint/>"), "joint '0' is a free joint"),   # unnamed
+    ("<worldbody>", FLOATING.format("<freejoint/>"), "joint 'joint0' is a free joint"),   # unnamed
 ])
 def test_a_joint_the_plant_cannot_take_is_named_before_the_conversion(tmp_path, old, new,
                                                                       message):

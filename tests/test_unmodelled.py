@@ -334,3 +334,43 @@ def test_a_recording_gives_its_events_back_and_inspect_lists_the_warnings(tmp_pa
                           recording=tmp_path / "d.rrd")
     assert diverged.outcome.value == "diverged"
     assert read_recording(tmp_path / "d.rrd").events == diverged.events
+
+
+TENDON = ('</mujoco>', '<tendon><fixed name="coupling" damping="0.3" stiffness="1" '
+                       'frictionloss="0.1"><joint joint="shoulder_joint" coef="1"/>'
+                       '<joint joint="elbow_joint" coef="-1"/></fixed></tendon></mujoco>')
+FLUID = ('<option timestep="0.001"', '<option density="1.2" viscosity="1.8e-5" '
+                                     'timestep="0.001"')
+
+
+@pytest.mark.parametrize("flags, named", [
+    ("", ["tendon damping (coupling 0.3)", "tendon stiffness (coupling 1)",
+          "tendon friction loss (coupling 0.1)", "fluid forces (density 1.2 kg/m^3, "
+                                                 "viscosity 1.8e-05 Pa s)"]),
+    ('frictionloss="disable"', ["tendon damping", "tendon stiffness", "fluid forces"]),
+    ('damper="disable"', ["tendon stiffness", "tendon friction loss", "fluid forces"]),
+    ('damper="disable" spring="disable"', ["tendon friction loss"]),
+])
+def test_tendons_and_the_medium_are_named_where_mujoco_applies_them(tmp_path, flags, named):
+    """A tendon's damping, stiffness and friction loss and the medium's fluid forces are named
+    as the joints' are, each only where MuJoCo applies it: what the warning names equals what
+    MuJoCo's own forces show (qfrc_spring, qfrc_damper, qfrc_fluid, friction-loss rows) at a
+    moving state off the tendon's rest length."""
+    import mujoco
+
+    from robobs.plant import passive_note
+
+    scenario = _arm(tmp_path, TENDON, FLUID,
+                    ('<flag contact="disable"/>', f'<flag contact="disable" {flags}/>'))
+    m = mujoco.MjModel.from_xml_path(str(scenario.plant.model))
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = [0.4, -0.3], [1.0, 2.0]
+    mujoco.mj_forward(m, d)
+    acting = {"tendon damping": d.qfrc_damper.any(), "tendon stiffness": d.qfrc_spring.any(),
+              "tendon friction loss": d.nf > 0, "fluid forces": d.qfrc_fluid.any()}
+    note = passive_note(m)
+    assert sorted(k for k, on in acting.items() if on) == sorted(
+        k for k in acting if f"{k} (" in note)
+    assert all(part in note for part in named)
+    result = robobs.run(scenario)
+    assert note in [e.text for e in result.events if e.step == 0 and e.level == "WARN"]
