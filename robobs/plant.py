@@ -652,12 +652,13 @@ class Plants:
         (``at_limit``, MuJoCo's test: it acts in the next period), the last row where
         contacts act (``contacts``); or None, nothing acts. For ``watched`` physics."""
         q = self.measure()
-        touching = self._any_collides and self.contacts().any()
+        contacts = self.contacts() if self._any_collides else None
+        touching = contacts is not None and bool(contacts.any())
         if self._listed is not None and not touching and not any(
                 map(at_limit, q.ravel().tolist(), *self._listed)):
             return None                      # the common case: at_limit on a few floats
         limits = at_limit(q.T, *self._range)
-        return np.vstack((limits, self.contacts()[None] > 0 if touching else self._no_contact))
+        return np.vstack((limits, contacts[None] > 0 if touching else self._no_contact))
 
     def contacts(self) -> np.ndarray:
         """Per run, the constraint rows of the contacts that act at its last substep

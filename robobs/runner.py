@@ -322,9 +322,10 @@ class Loop:
             failure[k], done[k] = exc, steps_done
             active[k] = False
             live.remove(k)
-            if watch is not None:                    # what stopped acting before its hold
+            if watch is not None:                    # what stopped acting before its hold,
+                at = max(0, min(watch.last, steps_done - 1))   # at a step of the run's rows
                 for text, level in watch.ended(k):
-                    event(k, watch.last[k], text, level)
+                    event(k, at, text, level)
 
         for i in range(max(steps)):
             if interrupts.requested:                 # Ctrl-C: stop before step i
@@ -522,19 +523,17 @@ class Unmodelled:
         self._on = np.zeros((joints + 1, runs), dtype=bool)       # reported as acting
         self._seen = np.zeros((joints + 1, runs), dtype=np.int64)  # the last step it acted
         self._any_on = False
-        #: per run, the last step ``update`` looked at
-        self.last = [0] * runs
+        #: the last step ``update`` looked at (every run going then)
+        self.last = 0
 
     def update(self, step: int, active: np.ndarray) -> list[tuple[int, str, str]]:
         """The events at ``step`` (the state after the period before it), (run, text, level)."""
+        self.last = step
         now = self.physics.acting()
         if now is None:                                 # nothing acts
             if not self._any_on:
-                self.last = [step] * len(self.last)
                 return []
             now = np.zeros_like(self._on)
-        for k in np.flatnonzero(active).tolist():
-            self.last[k] = step
         self._seen[now] = step
         starts = now & ~self._on & active
         ends = ~now & self._on & active & (step - self._seen >= self._hold)
@@ -547,7 +546,7 @@ class Unmodelled:
 
     def ended(self, k: int) -> list[tuple[str, str]]:
         """Run k stops: the end events of what stopped acting within its hold before."""
-        off = self._on[:, k] & (self._seen[:, k] < self.last[k])
+        off = self._on[:, k] & (self._seen[:, k] < self.last)
         return [self._toggle(k, int(j)) for j in np.flatnonzero(off)]
 
     def _toggle(self, k: int, j: int) -> tuple[str, str]:

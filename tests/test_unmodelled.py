@@ -374,3 +374,33 @@ def test_tendons_and_the_medium_are_named_where_mujoco_applies_them(tmp_path, fl
     assert all(part in note for part in named)
     result = robobs.run(scenario)
     assert note in [e.text for e in result.events if e.step == 0 and e.level == "WARN"]
+
+
+def test_ctrl_c_within_the_hold_closes_the_episode_at_the_last_recorded_step(tmp_path):
+    """Ctrl-C a few steps after the elbow left its limit: the end event lands on the run's
+    last recorded row (the recording has rows 0..steps-1), not at the step that never ran."""
+    import signal
+
+    from robobs.plant import MujocoPlant
+    from robobs.runner import RunInterrupted
+
+    scenario = _limited(tmp_path)
+    full = robobs.run(scenario)
+    left = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0][2] + 1   # first step off it
+    stop_at = left + 3                                 # steps made: the periods 0..left+2
+
+    class CtrlC(MujocoPlant):
+        def step(self, tau):
+            super().step(tau)
+            self.steps = getattr(self, "steps", 0) + 1
+            if self.steps == stop_at:
+                signal.raise_signal(signal.SIGINT)
+
+    with pytest.raises(RunInterrupted) as caught:
+        robobs.run(scenario, recording=tmp_path / "c.rrd", plant=CtrlC(scenario))
+    steps = caught.value.steps
+    assert steps == stop_at
+    events = robobs.read_recording(caught.value.recording).events
+    end = [e for e in events if "off its range limit" in e.text]
+    assert [e.step for e in end] == [steps - 1]
+    assert end[0].text.endswith(f"since t = {left * 0.01:.10g} s")
