@@ -213,21 +213,16 @@ def check_after(after: float | None, duration, label: str) -> float:
     return after + 0.0             # -0.0 as 0.0
 
 
-def _until_time(events, k: int):
-    """For a warning that starts an episode, events[k] (``runner.episode_end``): when it ends,
-    s; None: at the end of the run; False: not such a warning."""
-    return episode_end(events, k) if events[k].level != "INFO" else False
-
-
-def warning_lines(events, most: int = 5) -> list[str]:
+def warning_lines(events, most: int = 5, last: str = "the run") -> list[str]:
     """A run's warnings as ``robobs run`` and ``inspect`` print them: the first ``most``, each
-    with its time and, for an episode (M_hat not definite, a joint limit, contacts), its end."""
+    with its time and, for an episode (M_hat not definite, a joint limit, contacts), its end
+    (or "to the end of ``last``": of a recording cut short, what it holds)."""
     warnings = [k for k, e in enumerate(events) if e.level != "INFO"]
     lines = []
     for k in warnings[:most]:
-        end = _until_time(events, k)
+        end = episode_end(events, k)
         until = "" if end is False else f", until t = {end:.2f} s" if end is not None else \
-            ", to the end of the run"
+            f", to the end of {last}"
         lines.append(f"t = {events[k].time:.2f} s: {events[k].text}{until}")
     if len(warnings) > most:
         lines.append(f"... and {len(warnings) - most} more events in the recording")
@@ -289,6 +284,7 @@ def describe(data: RecordingData, after: float) -> dict:
     info = data.run_info
     scenario = _scenario_of(data)
     outcome = info.get("outcome") or "unfinished"
+    ends = [episode_end(data.events, k) for k in range(len(data.events))]
     return {
         "file": str(data.path),
         "name": scenario.get("name"),
@@ -321,9 +317,8 @@ def describe(data: RecordingData, after: float) -> dict:
         "metrics": metrics.summarize(data.time, data.signals, after, scenario.get("reference")),
         # the run's events: text, level, step and time (s); an episode's warning with its end
         "events": [{"step": e.step, "time_s": e.time, "level": e.level, "text": e.text,
-                    **({"until_s": _until_time(data.events, k)}
-                       if _until_time(data.events, k) is not False else {})}
-                   for k, e in enumerate(data.events)],
+                    **({"until_s": end} if end is not False else {})}
+                   for e, end in zip(data.events, ends)],
     }
 
 
@@ -369,7 +364,8 @@ def cmd_inspect(args) -> int:
                                      for p, c in d["channels"].items()))
     for line in _metric_lines(m):
         print("  " + line)
-    for line in warning_lines(data.events):
+    cut = not d["complete"] or d["outcome"] == "interrupted"
+    for line in warning_lines(data.events, last="the recording" if cut else "the run"):
         print("  " + line)
     return EXIT_OK
 

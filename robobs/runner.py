@@ -149,7 +149,8 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
     it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
     ``step(tau)``, ``applied(tau)``, ``payload_mass``, ``set_payload_mass(m)`` and
     ``joint_names``; optionally ``limits``, ``collides`` (with ``data``, its MjData) and
-    ``notes``, the joint limits, contacts and start events the run reports (``MujocoPlant``).
+    ``notes``, the joint limits, contacts and start events the run reports (``MujocoPlant``;
+    ``notes`` are (text, level) pairs, level "INFO" or "WARN").
 
     Raises ``ScenarioError`` if the model cannot be used and ``RecordingError`` if the
     recording cannot be written (or another process is writing it); nothing is written then.
@@ -564,29 +565,29 @@ class Unmodelled:
                 f"{float(physics.measure()[k, j]):.6g} {unit}), {UNKNOWN}", "WARN")
 
 
-def episode_kind(text: str) -> str | None:
-    """Which episode an event's text starts: "limit" (a joint at its range limit), "contact"
-    (contacts on the arm), or None."""
-    if AT_LIMIT in text and not text.startswith(NOT_DEFINITE):
+def episode_kind(event) -> str | None:
+    """Which episode a warning starts: "definite" (M_hat(q) is not positive definite),
+    "limit" (a joint at its range limit), "contact" (contacts on the arm); None for any other
+    event."""
+    if event.level != "WARN":
+        return None
+    if event.text.startswith(NOT_DEFINITE):
+        return "definite"
+    if AT_LIMIT in event.text:
         return "limit"
-    return "contact" if text.startswith(CONTACTS_ON) else None
+    return "contact" if event.text.startswith(CONTACTS_ON) else None
 
 
 def episode_end(events, k: int):
-    """For an event that starts an episode, events[k] (M_hat(q) not positive definite, a joint
-    at its range limit, contacts on the arm): the time it ends, s, or None if it lasts to the
-    end of the run; False for any other event."""
-    text = events[k].text
-    if text.startswith(NOT_DEFINITE):
+    """For a warning that starts an episode, events[k] (``episode_kind``): the time it ends,
+    s, or None if it lasts to the end of the run; False for any other event."""
+    kind, text = episode_kind(events[k]), events[k].text
+    if kind is None:
+        return False
+    if kind == "definite":
         again = next((e for e in events[k + 1:] if e.text == DEFINITE_AGAIN), None)
         return again.time if again else None
-    kind = episode_kind(text) if events[k].level == "WARN" else None
-    if kind == "limit":
-        end = text.split(AT_LIMIT)[0] + OFF_LIMIT
-    elif kind == "contact":
-        end = CONTACTS_OFF
-    else:
-        return False
+    end = text.split(AT_LIMIT)[0] + OFF_LIMIT if kind == "limit" else CONTACTS_OFF
     off = next((e for e in events[k + 1:] if e.text.startswith(end)), None)
     return float(off.text[len(end):-2]) if off else None
 

@@ -425,7 +425,7 @@ def episodes(events) -> dict[str, int]:
     which runs the MJCF's limits or contacts touched."""
     from .runner import episode_kind
 
-    kinds = [episode_kind(e.text) for e in events if e.level == "WARN"]
+    kinds = [episode_kind(e) for e in events]
     return {"limit_episodes": kinds.count("limit"), "contact_episodes": kinds.count("contact")}
 
 

@@ -9,6 +9,7 @@ import pytest
 import robobs
 from robobs import lockstep
 from robobs.cli import main
+from robobs.outputs import partial_path
 from robobs.runner import UNMODELLED_HOLD
 
 from conftest import PAPER, ROOT
@@ -40,10 +41,11 @@ def _limited(tmp_path, lo=LO, hi=HI, margin=0.0, name="arm.xml", **overrides):
                                   f'margin="{margin}"/>'), name=name, **overrides)
 
 
-def _floor(tmp_path, payload='contype="1" conaffinity="1"', floor=FLOOR, name="floor.xml"):
+def _floor(tmp_path, payload='contype="1" conaffinity="1"', floor=FLOOR, name="floor.xml",
+           edits=()):
     """The paper's arm with collisions on, a colliding payload and a floor at z = ``floor``,
-    which the payload reaches when the square swings both joints down."""
-    return _arm(tmp_path, ('<flag contact="disable"/>', ''),
+    which the payload reaches when the square swings both joints down (and ``edits``)."""
+    return _arm(tmp_path, *edits, ('<flag contact="disable"/>', ''),
                 ('<geom name="payload_geom"/>', f'<geom name="payload_geom" {payload}/>'),
                 ('<light pos="0 -3 3" dir="0 1 -1"/>',
                  f'<light pos="0 -3 3" dir="0 1 -1"/><geom name="floor" type="plane" '
@@ -106,8 +108,13 @@ def test_a_margin_moves_the_limit_in_and_a_q0_at_it_is_reported_at_step_0(tmp_pa
     q2 = result["truth/q"][:, 1]
     expected = _episodes(_at_limit(q2, margin=margin), _hold(scenario))
     assert expected[0][0] == 0
-    starts = [s for s, level, _ in _unmodelled(result) if level == "WARN"]
-    assert starts == [a for a, _, _ in expected]
+    starts = [(s, text) for s, level, text in _unmodelled(result) if level == "WARN"]
+    assert [s for s, _ in starts] == [a for a, _, _ in expected]
+    for s, text in starts:                               # the bound within the margin
+        bound = LO if q2[s] - LO < margin else HI
+        assert text.startswith(f"elbow_joint at its range limit {bound:.6g} rad (q = "
+                               f"{q2[s]:.6g} rad)"), text
+    assert {LO, HI} == {LO if q2[s] - LO < margin else HI for s, _ in starts}
 
 
 def test_an_episode_ending_within_its_hold_before_the_run_ends_is_closed(tmp_path, capsys):
@@ -218,9 +225,14 @@ def test_a_mixed_batch_reports_for_each_run_what_it_does_alone(tmp_path):
 
 
 def test_a_batch_of_arms_that_collide_and_arms_that_cannot(tmp_path):
-    """Arms of different layouts (a floor geom more) run in one batch, each as alone."""
-    runs = [_floor(tmp_path), _arm(tmp_path, name="plain.xml"), _floor(tmp_path)]
+    """Arms of different layouts (a floor geom more) run in one batch, each as alone; one
+    reaches both its elbow's limit and the floor."""
+    both = _floor(tmp_path, name="both.xml", edits=[(ELBOW, f'<joint name="elbow_joint" '
+                                                            f'range="{LO} {HI}"/>')])
+    runs = [_floor(tmp_path), _arm(tmp_path, name="plain.xml"), both, _floor(tmp_path)]
     alone = [robobs.run(s) for s in runs]
+    texts = " ".join(e.text for e in alone[2].events)
+    assert "range limit" in texts and "contacts act" in texts
     for result, expected in zip(lockstep.run_batch(runs), alone):
         assert result.events == expected.events
 
@@ -376,31 +388,60 @@ def test_tendons_and_the_medium_are_named_where_mujoco_applies_them(tmp_path, fl
     assert note in [e.text for e in result.events if e.step == 0 and e.level == "WARN"]
 
 
-def test_ctrl_c_within_the_hold_closes_the_episode_at_the_last_recorded_step(tmp_path):
-    """Ctrl-C a few steps after the elbow left its limit: the end event lands on the run's
-    last recorded row (the recording has rows 0..steps-1), not at the step that never ran."""
+def _interrupted(scenario, steps: int, out):
+    """The ``RunInterrupted`` of ``scenario`` recorded to ``out``, a real SIGINT arriving
+    during the plant step that makes ``steps`` steps."""
     import signal
 
     from robobs.plant import MujocoPlant
     from robobs.runner import RunInterrupted
 
-    scenario = _limited(tmp_path)
-    full = robobs.run(scenario)
-    left = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0][2] + 1   # first step off it
-    stop_at = left + 3                                 # steps made: the periods 0..left+2
-
     class CtrlC(MujocoPlant):
         def step(self, tau):
             super().step(tau)
             self.steps = getattr(self, "steps", 0) + 1
-            if self.steps == stop_at:
+            if self.steps == steps:
                 signal.raise_signal(signal.SIGINT)
 
     with pytest.raises(RunInterrupted) as caught:
-        robobs.run(scenario, recording=tmp_path / "c.rrd", plant=CtrlC(scenario))
-    steps = caught.value.steps
+        robobs.run(scenario, recording=out, plant=CtrlC(scenario))
+    assert caught.value.steps == steps
+    return caught.value
+
+
+def test_ctrl_c_within_the_hold_closes_the_episode_at_the_last_recorded_step(tmp_path):
+    """Ctrl-C a few steps after the elbow left its limit: the end event lands on the run's
+    last recorded row (the recording has rows 0..steps-1), not at the step that never ran."""
+    scenario = _limited(tmp_path)
+    full = robobs.run(scenario)
+    left = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0][2] + 1   # first step off it
+    stop_at = left + 3                                 # steps made: the periods 0..left+2
+    steps = _interrupted(scenario, stop_at, tmp_path / "c.rrd").steps
     assert steps == stop_at
-    events = robobs.read_recording(caught.value.recording).events
+    events = robobs.read_recording(partial_path(tmp_path / "c.rrd")).events
     end = [e for e in events if "off its range limit" in e.text]
     assert [e.step for e in end] == [steps - 1]
     assert end[0].text.endswith(f"since t = {left * 0.01:.10g} s")
+
+
+def test_an_episode_going_on_when_the_run_ends_lasts_to_its_end(tmp_path, capsys):
+    """The run ends (or Ctrl-C stops it) with the elbow at its limit: no end event; ``robobs
+    run`` says the episode lasts to the end of the run, ``inspect`` of the interrupted
+    recording to the end of the recording (what it holds)."""
+    full = robobs.run(_limited(tmp_path))
+    first = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0]
+    steps = first[0] + 3
+    assert first[2] >= steps                             # still at the limit at the end
+    ended = _limited(tmp_path, duration=(steps - 1) * 0.01)
+    assert ended.steps == steps
+    result = robobs.run(ended)
+    start = [e for e in _unmodelled(result) if e[1] == "WARN"]
+    assert _unmodelled(result)[-1] == start[-1] and start[-1][0] == first[0]
+    assert main(["run", str(PAPER), "--set", f"plant.model={tmp_path / 'arm.xml'}",
+                 "--set", "physics_substeps=2", "--set", f"duration={(steps - 1) * 0.01}",
+                 "-o", str(tmp_path / "a.rrd")]) == 0
+    assert f"{start[-1][2]}, to the end of the run\n" in capsys.readouterr().out
+    _interrupted(_limited(tmp_path), steps, tmp_path / "i.rrd")
+    assert main(["inspect", str(partial_path(tmp_path / "i.rrd"))]) == 0
+    out = capsys.readouterr().out
+    assert f"{start[-1][2]}, to the end of the recording\n" in out, out
