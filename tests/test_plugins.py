@@ -133,6 +133,29 @@ def test_an_object_from_python_is_recorded_as_what_ran(tmp_path):
         robobs.run(robobs.load_scenario(PAPER), controller=object())
 
 
+def test_an_object_of_a_class_defined_in_a_function_runs_as_it_is(tmp_path, capsys):
+    """A notebook's or a test's local class has no importable name: run(controller=obj) runs
+    the object without looking its class up (it used to fail with "the module has no
+    'f.<locals>.Local'"), the same numbers as the module-level class, and records its name."""
+    sys.path.insert(0, str(TESTS))
+    from plugin_examples import DictPD
+
+    class LocalPD(DictPD):
+        pass
+
+    scenario = robobs.load_scenario(PAPER, {"duration": 1.0})
+    out = tmp_path / "local.rrd"
+    local = robobs.run(scenario, out, controller=LocalPD({"kp": 100, "kd": 10}, 0.01))
+    module = robobs.run(scenario, controller=DictPD({"kp": 100, "kd": 10}, 0.01))
+    assert local.outcome.value == "completed"
+    assert np.array_equal(local["control/tau"], module["control/tau"])
+    name = f"{__name__}:{LocalPD.__qualname__}"
+    assert "<locals>" in name
+    assert robobs.read_recording(out).properties["run"]["controller"] == name
+    assert cli.main(["inspect", str(out)]) == 0
+    assert f"controller: {name}" in capsys.readouterr().out
+
+
 def test_a_plain_dict_plugin_gets_its_block_and_round_trips(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(TESTS))
     path = _scenario(tmp_path, {"type": "plugin_examples:DictPD", "kp": 100, "kd": 10,

@@ -44,5 +44,10 @@ def is_oracle(type_name: str) -> bool:
 
 def make_controller(spec, dt: float) -> Controller:
     """One run's controller from its settings block ``spec`` and the control period (s)
-    alone: never the plant, the true velocity or the true payload."""
+    alone: never the plant, the true velocity or the true payload. An object given from
+    Python (``robobs.run(scenario, controller=obj)``) runs as it is: its class is not looked
+    up by its name (a class defined in a function has none to import)."""
+    if getattr(spec, "instance", None) is not None:
+        from .plugin import build
+        return build(spec, dt)
     return kind(spec.type).build(spec, dt)
