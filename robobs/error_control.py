@@ -92,6 +92,7 @@ class StepDoubling:
         self.control_period, self.tolerance, self.periods = control_period, tolerance, periods
         self.substeps = MIN_AUTO_SUBSTEPS   # n for the next period
         self.largest = MIN_AUTO_SUBSTEPS    # the largest n any period took
+        self.last = MIN_AUTO_SUBSTEPS       # the n the last period took
         self.taken = 0              # substeps whose results the run kept
         self.checking = 0           # substeps spent on estimates and rejected passes only
         self.checks = 0             # periods checked
@@ -171,8 +172,7 @@ class StepDoubling:
         m = max(1, n // 2)
         if not ((regular and self._affords(m)) or (other and self._affords(m, regular=False))):
             self._advance(self.data, n)
-            self.taken += n
-            self._period += 1
+            self._took(n)
             return
         mm, d = self.model, self.data
         self.checks += 1
@@ -196,9 +196,7 @@ class StepDoubling:
             self.rejected += 1
             n = self.substeps = wanted
             mujoco.mj_copyData(d, mm, self._start)
-        self.taken += n
-        self._period += 1
-        self.largest = max(self.largest, n)
+        self._took(n)
         self.error_estimate = max(self.error_estimate, err)
         constant = err * n ** 4
         self._dense = err > DENSE * self.tolerance and constant > GROWING * self._constant
@@ -213,9 +211,16 @@ class StepDoubling:
                     self.substeps = lower
         self._timestep(self.substeps)
 
+    def _took(self, n: int) -> None:
+        """A period was taken with n substeps (checked or not: a kept pass's new n is taken
+        unchecked by the periods after it)."""
+        self.taken += n
+        self._period += 1
+        self.largest, self.last = max(self.largest, n), n
+
     def properties(self) -> dict:
         """The choice, for the run's recorded properties."""
-        return {"physics_substeps_final": self.substeps,
+        return {"physics_substeps_final": self.last,    # not the next n: no period takes it
                 "physics_substeps_max": self.largest,
                 "physics_error_estimate": self.error_estimate,
                 "physics_checks": self.checks,

@@ -464,3 +464,41 @@ def test_a_boundary_search_still_probes_physics_substeps_as_an_integer():
     found = sw.find_boundary(spec, "physics_substeps", 1, 3, workers=1)
     assert [p["value"] for p in found.probes] == [1, 3]
     assert all(p["outcome"] == "completed" for p in found.probes)
+
+
+@pytest.mark.parametrize("overrides", [{"duration": 2.0}, {"duration": 0.2}, {"duration": 0.5}])
+def test_the_substeps_recorded_are_those_the_periods_took(monkeypatch, overrides):
+    """``physics_substeps_max`` and ``_final`` are the largest and the last n the periods
+    integrated the run's state with, counted here at MuJoCo's own step (a check's kept pass
+    raises n for the unchecked periods after it; the final n is not the next period's, which
+    none takes). A zero torque from a plug-in object makes the arm fall freely, as in the
+    0.2 s run that reported 21 substeps at the end and at most 20."""
+    taken: list = []
+    step, advance = StepDoubling.step, StepDoubling._advance
+
+    def counted_step(self, tau):
+        taken.append(None)
+        step(self, tau)
+
+    def counted_advance(self, d, n):
+        if d is self.data:                 # the run's state (a rejected pass is overwritten)
+            taken[-1] = n
+        advance(self, d, n)
+
+    monkeypatch.setattr(StepDoubling, "step", counted_step)
+    monkeypatch.setattr(StepDoubling, "_advance", counted_advance)
+
+    class Zero:
+        def step(self, t, y, ref):
+            return [0.0, 0.0]
+
+    for controller in (None, Zero()):
+        taken.clear()
+        scenario = robobs.load_scenario(PAPER, overrides)
+        plant = MujocoPlant(scenario)
+        robobs.run(scenario, plant=plant, controller=controller)
+        info = plant.physics_properties()
+        assert len(taken) > 10 and None not in taken
+        assert (info["physics_substeps_max"], info["physics_substeps_final"]) == \
+            (max(taken), taken[-1])
+        assert info["physics_substeps_taken"] == sum(taken)
