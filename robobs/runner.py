@@ -312,9 +312,6 @@ class Loop:
         limited = physics.limited
         watch = Unmodelled(physics, dts, joint_names) if getattr(physics, "watched", False) \
             else None
-        if watch is not None:                        # the start: q0 may be at a limit already
-            for k, text, level in watch.update(0, active):
-                event(k, 0, text, level)
 
         def truth(k: int):                         # ground truth, for an oracle baseline only
             return physics.qdot[k].tolist(), physics.payload_mass(k)
@@ -334,6 +331,9 @@ class Loop:
                 for k in list(live):
                     stop(k, None, i)
                 break
+            if watch is not None:                    # unknown to the controller: the state
+                for k, text, level in watch.update(i, active):   # step i starts from (q0 may
+                    event(k, i, text, level)                      # be at a limit already)
             for k in with_events:                    # unknown to the controller
                 dt = dts[k]
                 while active[k] and pending[k] and pending[k][0].time <= i * dt + 1e-9 * dt:
@@ -398,9 +398,6 @@ class Loop:
                 for k in ids[bad].tolist():
                     stop(k, Diverged(i + 1, velocity_reason(qdot[k].tolist(),
                                                              float(max_v[k, 0]))), i + 1)
-            if watch is not None:                    # unknown to the controller: events
-                for k, text, level in watch.update(i + 1, active):
-                    event(k, i + 1, text, level)
             if i + 1 - self._first == WINDOW:       # the window is full: into the logs
                 self._flush(i + 1)
                 self._first = i + 1
