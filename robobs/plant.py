@@ -374,15 +374,18 @@ def equality_note(m: mujoco.MjModel) -> str | None:
 
 def passive_note(m: mujoco.MjModel) -> str | None:
     """The warning that names the MJCF's own passive forces and friction loss, which act in
-    the plant only (MuJoCo's bias, the controller's model, holds none): damping, stiffness and
-    friction loss per joint and per tendon, bodies' gravity compensation, the medium's fluid
-    forces (``option density`` or ``viscosity``); None if it has none (or the model switches
-    them off: springs and dampers both off switch off every passive force)."""
+    the plant only (MuJoCo's bias, the controller's model, holds none): damping (with its
+    polynomial terms, written as the MJCF's attribute: linear first), stiffness and friction
+    loss per joint and per tendon, motors' damping, bodies' gravity compensation, the
+    medium's fluid forces (``option density`` or ``viscosity``); None if it has none (or the
+    model switches them off: springs and dampers both off switch off every passive force)."""
     off, flags = mujoco.mjtDisableBit, m.opt.disableflags
     passive = (flags & off.mjDSBL_SPRING) == 0 or (flags & off.mjDSBL_DAMPER) == 0
 
-    def each(values, name) -> str:
-        return ", ".join(f"{name(i)} {v:g}" for i, v in enumerate(values) if v)
+    def each(linear, poly, name) -> str:
+        rows = linear[:, None] if poly is None else np.column_stack((linear, poly))
+        return ", ".join(f"{name(i)} {' '.join(f'{v:g}' for v in np.trim_zeros(row, 'b'))}"
+                         for i, row in enumerate(rows) if row.any())
 
     def tendon(i) -> str:
         return m.tendon(i).name or f"tendon{i}"
@@ -390,16 +393,22 @@ def passive_note(m: mujoco.MjModel) -> str | None:
     def joint(j) -> str:
         return joint_name(m, j)
 
-    friction = off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT
-    parts = [f"{label} ({each(values, name)})" for label, values, name, bit in (
-        ("joint damping", m.dof_damping[m.jnt_dofadr], joint, off.mjDSBL_DAMPER),
-        ("joint stiffness", m.jnt_stiffness, joint, off.mjDSBL_SPRING),
-        ("joint friction loss", m.dof_frictionloss[m.jnt_dofadr], joint, friction),
-        ("tendon damping", m.tendon_damping, tendon, off.mjDSBL_DAMPER),
-        ("tendon stiffness", m.tendon_stiffness, tendon, off.mjDSBL_SPRING),
-        ("tendon friction loss", m.tendon_frictionloss, tendon, friction))
-        if not flags & bit and values.any()]
-    if passive and not flags & off.mjDSBL_GRAVITY and m.body_gravcomp.any():
+    def motor(a) -> str:
+        return m.actuator(a).name or f"actuator{a}"
+
+    dof, friction = m.jnt_dofadr, off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT
+    damper, spring = off.mjDSBL_DAMPER, off.mjDSBL_SPRING
+    parts = [f"{label} ({each(linear, poly, name)})" for label, linear, poly, name, bit in (
+        ("joint damping", m.dof_damping[dof], m.dof_dampingpoly[dof], joint, damper),
+        ("joint stiffness", m.jnt_stiffness, m.jnt_stiffnesspoly, joint, spring),
+        ("joint friction loss", m.dof_frictionloss[dof], None, joint, friction),
+        ("tendon damping", m.tendon_damping, m.tendon_dampingpoly, tendon, damper),
+        ("tendon stiffness", m.tendon_stiffness, m.tendon_stiffnesspoly, tendon, spring),
+        ("tendon friction loss", m.tendon_frictionloss, None, tendon, friction),
+        ("motor damping", m.actuator_damping, m.actuator_dampingpoly, motor, damper))
+        if not flags & bit and (linear.any() or poly is not None and poly.any())]
+    if (passive and not flags & off.mjDSBL_GRAVITY and m.opt.gravity.any()
+            and m.body_gravcomp.any()):
         bodies = [m.body(b).name or str(b) for b in np.flatnonzero(m.body_gravcomp)]
         parts.append(f"gravity compensation of {', '.join(bodies)}")
     if passive and (m.opt.density > 0 or m.opt.viscosity > 0):
@@ -407,8 +416,9 @@ def passive_note(m: mujoco.MjModel) -> str | None:
                      f"{m.opt.viscosity:g} Pa s)")
     if not parts:
         return None
-    return (f"the MJCF's {'; '.join(parts)} act{'s' if len(parts) == 1 else ''} in the plant, "
-            f"{UNKNOWN} (MuJoCo's bias holds no passive forces)")
+    one = len(parts) == 1 and not parts[0].startswith("fluid forces")
+    return (f"the MJCF's {'; '.join(parts)} act{'s' * one} in the plant, {UNKNOWN} (MuJoCo's "
+            f"bias holds no passive forces)")
 
 
 class PlantError(RuntimeError):

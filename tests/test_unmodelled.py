@@ -348,44 +348,74 @@ def test_a_recording_gives_its_events_back_and_inspect_lists_the_warnings(tmp_pa
     assert read_recording(tmp_path / "d.rrd").events == diverged.events
 
 
-TENDON = ('</mujoco>', '<tendon><fixed name="coupling" damping="0.3" stiffness="1" '
-                       'frictionloss="0.1"><joint joint="shoulder_joint" coef="1"/>'
-                       '<joint joint="elbow_joint" coef="-1"/></fixed></tendon></mujoco>')
-FLUID = ('<option timestep="0.001"', '<option density="1.2" viscosity="1.8e-5" '
-                                     'timestep="0.001"')
+#: each passive force of the MJCF, the edit of the paper's arm that adds it alone, and the
+#: MuJoCo force (at a moving state off every rest length) that shows whether it acts
+PASSIVE = {
+    "joint damping": ((ELBOW, '<joint name="elbow_joint" damping="0 1"/>'),
+                      lambda d: d.qfrc_damper),                   # a polynomial term only
+    "joint stiffness": ((ELBOW, '<joint name="elbow_joint" stiffness="0 1"/>'),
+                        lambda d: d.qfrc_spring),
+    "joint friction loss": ((ELBOW, '<joint name="elbow_joint" frictionloss="0.1"/>'),
+                            lambda d: [d.nf]),
+    "tendon damping": (('</mujoco>', '<tendon><fixed name="coupling" damping="0.3"><joint '
+                        'joint="shoulder_joint" coef="1"/><joint joint="elbow_joint" '
+                        'coef="-1"/></fixed></tendon></mujoco>'), lambda d: d.qfrc_damper),
+    "tendon stiffness": (('</mujoco>', '<tendon><fixed name="coupling" stiffness="1"><joint '
+                          'joint="shoulder_joint" coef="1"/><joint joint="elbow_joint" '
+                          'coef="-1"/></fixed></tendon></mujoco>'), lambda d: d.qfrc_spring),
+    "tendon friction loss": (('</mujoco>', '<tendon><fixed name="coupling" frictionloss="0.1">'
+                              '<joint joint="shoulder_joint" coef="1"/><joint '
+                              'joint="elbow_joint" coef="-1"/></fixed></tendon></mujoco>'),
+                             lambda d: [d.nf]),
+    "motor damping": (('<motor name="elbow" joint="elbow_joint" class="arm"/>',
+                       '<motor name="elbow" joint="elbow_joint" class="arm" damping="2"/>'),
+                      lambda d: d.qfrc_damper),
+    "gravity compensation": (('<body name="link2" pos="1 0 0">',
+                              '<body name="link2" pos="1 0 0" gravcomp="1">'),
+                             lambda d: d.qfrc_gravcomp),
+    "fluid forces": (('<option timestep="0.001"', '<option density="1.2" viscosity="1.8e-5" '
+                                                  'timestep="0.001"'), lambda d: d.qfrc_fluid),
+}
+FLAGS = ['', 'damper="disable"', 'spring="disable"', 'damper="disable" spring="disable"',
+         'frictionloss="disable"', 'constraint="disable"', 'gravity="disable"']
 
 
-@pytest.mark.parametrize("flags, named", [
-    ("", ["tendon damping (coupling 0.3)", "tendon stiffness (coupling 1)",
-          "tendon friction loss (coupling 0.1)", "fluid forces (density 1.2 kg/m^3, "
-                                                 "viscosity 1.8e-05 Pa s)"]),
-    ('frictionloss="disable"', ["tendon damping", "tendon stiffness", "fluid forces"]),
-    ('damper="disable"', ["tendon stiffness", "tendon friction loss", "fluid forces"]),
-    ('damper="disable" spring="disable"', ["tendon friction loss"]),
-])
-def test_tendons_and_the_medium_are_named_where_mujoco_applies_them(tmp_path, flags, named):
-    """A tendon's damping, stiffness and friction loss and the medium's fluid forces are named
-    as the joints' are, each only where MuJoCo applies it: what the warning names equals what
-    MuJoCo's own forces show (qfrc_spring, qfrc_damper, qfrc_fluid, friction-loss rows) at a
-    moving state off the tendon's rest length."""
+def test_each_passive_force_is_named_exactly_where_mujoco_applies_it(tmp_path):
+    """Each of the MJCF's passive forces alone, under every switch that could turn it off (and
+    gravity compensation in zero gravity): the warning names it exactly when MuJoCo's own
+    force of that kind is nonzero at a moving state, with the value as the MJCF writes it."""
     import mujoco
 
     from robobs.plant import passive_note
 
-    scenario = _arm(tmp_path, TENDON, FLUID,
-                    ('<flag contact="disable"/>', f'<flag contact="disable" {flags}/>'))
-    m = mujoco.MjModel.from_xml_path(str(scenario.plant.model))
-    d = mujoco.MjData(m)
-    d.qpos[:], d.qvel[:] = [0.4, -0.3], [1.0, 2.0]
-    mujoco.mj_forward(m, d)
-    acting = {"tendon damping": d.qfrc_damper.any(), "tendon stiffness": d.qfrc_spring.any(),
-              "tendon friction loss": d.nf > 0, "fluid forces": d.qfrc_fluid.any()}
-    note = passive_note(m)
-    assert sorted(k for k, on in acting.items() if on) == sorted(
-        k for k in acting if f"{k} (" in note)
-    assert all(part in note for part in named)
-    result = robobs.run(scenario)
-    assert note in [e.text for e in result.events if e.step == 0 and e.level == "WARN"]
+    for label, (edit, force) in PASSIVE.items():
+        for flags in FLAGS + (['gravity="0 0 0"'] if label == "gravity compensation" else []):
+            where = ('gravity="0 0 -9.81"', flags) if flags == 'gravity="0 0 0"' else \
+                ('<flag contact="disable"/>', f'<flag contact="disable" {flags}/>')
+            name = f"{label.replace(' ', '_')}_{len(flags)}.xml"
+            path = _arm(tmp_path, edit, where, name=name).plant.model
+            m = mujoco.MjModel.from_xml_path(str(path))
+            d = mujoco.MjData(m)
+            d.qpos[:], d.qvel[:] = [0.4, -0.3], [1.0, 2.0]
+            mujoco.mj_forward(m, d)
+            note = passive_note(m)
+            acts = bool(np.any(force(d)))
+            assert (note is not None and f"MJCF's {label}" in note) == acts, (label, flags)
+            assert acts or note is None, (label, flags, note)
+            if label == "joint damping" and acts:
+                assert "joint damping (elbow_joint 0 1) acts in the plant" in note
+            if label == "fluid forces" and acts:
+                assert "viscosity 1.8e-05 Pa s) act in the plant" in note     # plural
+    assert sum(1 for _ in PASSIVE) == 9
+
+
+def test_several_passive_forces_are_named_in_one_warning_at_the_start(tmp_path):
+    edits = [PASSIVE[k][0] for k in ("tendon damping", "fluid forces", "motor damping")]
+    result = robobs.run(_arm(tmp_path, *edits))
+    assert ("WARN", "the MJCF's tendon damping (coupling 0.3); motor damping (elbow 2); fluid "
+                    "forces (density 1.2 kg/m^3, viscosity 1.8e-05 Pa s) act in the plant, "
+                    f"{UNKNOWN} (MuJoCo's bias holds no passive forces)") in \
+        [(e.level, e.text) for e in result.events if e.step == 0]
 
 
 def _interrupted(scenario, steps: int, out):
@@ -422,6 +452,15 @@ def test_ctrl_c_within_the_hold_closes_the_episode_at_the_last_recorded_step(tmp
     end = [e for e in events if "off its range limit" in e.text]
     assert [e.step for e in end] == [steps - 1]
     assert end[0].text.endswith(f"since t = {left * 0.01:.10g} s")
+    # Ctrl-C just as the elbow reaches its limit: the state of that step is never a row, and
+    # neither is its warning; every event lies on a row of the recording
+    first = _episodes(_at_limit(full["truth/q"][:, 1]), 10)[0][0]
+    for made in (first, first + 1):
+        _interrupted(scenario, made, tmp_path / f"c{made}.rrd")
+        data = robobs.read_recording(partial_path(tmp_path / f"c{made}.rrd"))
+        assert len(data.time) == made and all(e.step < made for e in data.events)
+        assert [e.step for e in data.events if "at its range limit" in e.text] == \
+            [first] * (made > first)
 
 
 def test_an_episode_going_on_when_the_run_ends_lasts_to_its_end(tmp_path, capsys):
