@@ -129,8 +129,21 @@ def test_an_object_from_python_is_recorded_as_what_ran(tmp_path):
     assert data.properties["run"]["controller"] == "plugin_examples:DictPD"
     assert yaml.safe_load(data.properties["scenario"]["yaml"])["controller"] == {
         "type": "plugin_examples:DictPD"}
-    with pytest.raises(robobs.ScenarioError, match="no step"):
+    with pytest.raises(robobs.ScenarioError, match="object has no step"):
         robobs.run(robobs.load_scenario(PAPER), controller=object())
+
+    class Unreadable:
+        @property
+        def step(self):
+            raise RuntimeError("no hardware")
+
+    for obj, message in ((Unreadable(), "Unreadable.step cannot be read: RuntimeError: no "
+                                        "hardware"),
+                         (type("Number", (), {"step": 3})(), "Number.step is not callable: 3")):
+        with pytest.raises(robobs.ScenarioError, match=message) as caught:
+            robobs.run(robobs.load_scenario(PAPER), tmp_path / "bad.rrd", controller=obj)
+        assert "\n" not in str(caught.value)
+    assert not list(tmp_path.glob("bad.rrd*"))                # refused before any writing
 
 
 def test_an_object_of_a_class_defined_in_a_function_runs_as_it_is(tmp_path, capsys):

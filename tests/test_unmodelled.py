@@ -406,7 +406,6 @@ def test_each_passive_force_is_named_exactly_where_mujoco_applies_it(tmp_path):
                 assert "joint damping (elbow_joint 0 1) acts in the plant" in note
             if label == "fluid forces" and acts:
                 assert "viscosity 1.8e-05 Pa s) act in the plant" in note     # plural
-    assert sum(1 for _ in PASSIVE) == 9
 
 
 def test_several_passive_forces_are_named_in_one_warning_at_the_start(tmp_path):

@@ -191,6 +191,8 @@ def _check_step(obj, where: str) -> None:
     say, is left to its first call)."""
     try:
         step = obj.step
+    except AttributeError:
+        raise PluginError(f"{where} has no step(t, y, ref) method") from None
     except Exception as exc:
         raise PluginError(f"{where}.step cannot be read: {raised(exc)}") from None
     if not callable(step):
@@ -296,11 +298,9 @@ def _shape(layout) -> str:
 
 def from_object(obj, n: int, joint_names: tuple[str, ...], dt: float, model=None) -> Plugin:
     """The block of an object given from Python (``robobs.run(scenario, controller=obj)``):
-    its type is its class's ``module:qualname``; ``PluginError`` if it has no ``step``."""
+    its type is its class's ``module:qualname`` (its step is checked as it is built:
+    ``PluginController``)."""
     cls = type(obj)
     type_name = f"{cls.__module__}:{cls.__qualname__}"
-    if not callable(getattr(obj, "step", None)):
-        raise PluginError(f"controller={cls.__qualname__}: the object has no step(t, y, ref) "
-                          f"method")
     return Plugin(type_name, {}, Context(n, joint_names, dt, model),
                   where=f"controller={type_name}", instance=obj)
