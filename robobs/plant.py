@@ -724,9 +724,10 @@ def _model_bytes(m: mujoco.MjModel) -> bytes:
     return buf.tobytes()
 
 
-#: the sizes of a model that shape its MjData (with the MjData's buffer size, which they all
-#: set): one ``Batch`` takes models that agree in them (``mjb_setModels`` refuses the others:
-#: a ``<size memory>`` of its own changes narena, a kinematic tree more ntree and nB)
+#: the sizes of a model that shape its MjData, with the MjData's buffer size, which every size
+#: sets (those not listed too: nJmom, nbvh, the flexes' ...): one ``Batch`` takes models that
+#: agree in them (``mjb_setModels`` refuses the others: a ``<size memory>`` of its own changes
+#: narena, a kinematic tree more ntree and nB)
 _LAYOUT = ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
            "neq", "npair", "nexclude", "ntendon", "nwrap", "nmocap", "nuserdata", "nplugin",
            "nflex", "nskin", "ncam", "nlight", "ntree", "nM", "nB", "nC", "nD", "narena")
