@@ -295,7 +295,7 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
             return (f"joint '{joint_name(m, j)}' has {len(sensors) or 'no'} jointpos "
                     f"sensor{'s' * (len(sensors) > 1)}")
     for a in range(m.nu):
-        act = f"actuator '{m.actuator(a).name or a}'"
+        act = f"actuator '{m.actuator(a).name or f'actuator{a}'}'"
         if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             return f"{act} does not drive a joint"
         if m.actuator_gear[a, 0] != 1 or m.actuator_gear[a, 1:].any():

@@ -51,6 +51,9 @@ def _planar_raw(model=THREE) -> dict:
     ('<motor name="wrist" joint="wrist_joint" class="arm"/>',
      '<motor name="wrist" joint="wrist_joint" class="arm" gear="2"/>',
      "actuator 'wrist' has gear 2, the plant needs gear 1"),
+    ('<motor name="wrist" joint="wrist_joint" class="arm"/>',     # unnamed: as it is listed
+     '<motor joint="wrist_joint" class="arm" gear="2"/>',
+     "actuator 'actuator2' has gear 2, the plant needs gear 1"),
     ('<motor name="wrist" joint="wrist_joint" class="arm"/>',
      '<motor name="wrist" joint="wrist_joint" class="arm" ctrllimited="true" ctrlrange="-1 1"/>',
      "actuator 'wrist' has ctrl limits"),
