@@ -372,6 +372,20 @@ def equality_note(m: mujoco.MjModel) -> str | None:
             f"act{'' if len(on) > 1 else 's'} in the plant, {UNKNOWN}")
 
 
+def tendon_limit_note(m: mujoco.MjModel) -> str | None:
+    """The warning that names the MJCF's tendon range limits, which act in the plant only (the
+    run watches joint ranges, not tendons': it does not say when they act); None if there are
+    none, or the model switches limits off."""
+    off = mujoco.mjtDisableBit
+    on = np.flatnonzero(m.tendon_limited)
+    if m.opt.disableflags & (off.mjDSBL_LIMIT | off.mjDSBL_CONSTRAINT) or not len(on):
+        return None
+    names = ", ".join(f"{m.tendon(int(i)).name or f'tendon{i}'} [{m.tendon_range[i, 0]:g}, "
+                      f"{m.tendon_range[i, 1]:g}]" for i in on)
+    return (f"the MJCF's tendon range limit{'s' * (len(on) > 1)} ({names}) act"
+            f"{'' if len(on) > 1 else 's'} in the plant, {UNKNOWN} (the run does not say when)")
+
+
 def passive_note(m: mujoco.MjModel) -> str | None:
     """The warning that names the MJCF's own passive forces and friction loss, which act in
     the plant only (MuJoCo's bias, the controller's model, holds none): damping (with its
@@ -483,7 +497,8 @@ class MujocoPlant:
         #: each joint's unit (rad for a hinge, m for a slide), for messages
         self.joint_units = tuple("m" if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE else "rad"
                                  for j in self._joints())
-        self.notes += tuple((text, "WARN") for text in (passive, equality_note(m)) if text)
+        self.notes += tuple((text, "WARN") for text in (passive, equality_note(m),
+                                                       tendon_limit_note(m)) if text)
         self.error_control = None       # (set below, after the payload)
         self.data = d = mujoco.MjData(m)
         self._scratch = d               # mj_setConst may overwrite it: qpos is set below

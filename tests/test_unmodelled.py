@@ -249,6 +249,27 @@ def test_an_equality_constraint_is_named_at_the_start(tmp_path):
     assert np.abs(result["truth/q"][:, 1]).max() < 0.05
 
 
+def test_a_tendons_range_limit_is_named_at_the_start(tmp_path):
+    """A fixed tendon coupling the joints, its length shoulder + elbow limited to +-0.3:
+    named at the start (the run watches joints' ranges, not tendons'), and it acts: the
+    recorded q keep the length to 0.62 (the soft limit gives under the controller's torques)
+    where the run without it reaches 2; nothing is named where limits are off."""
+    tendon = ('</mujoco>', '<tendon><fixed name="coupler" range="-0.3 0.3"><joint '
+                           'joint="shoulder_joint" coef="1"/><joint joint="elbow_joint" '
+                           'coef="1"/></fixed></tendon></mujoco>')
+    limited = robobs.run(_arm(tmp_path, tendon))
+    assert (0, "WARN", "the MJCF's tendon range limit (coupler [-0.3, 0.3]) acts in the "
+                       f"plant, {UNKNOWN} (the run does not say when)") in \
+        [(e.step, e.level, e.text) for e in limited.events]
+    length = limited["truth/q"] @ [1.0, 1.0]
+    free = robobs.run(_arm(tmp_path, name="free.xml"))["truth/q"] @ [1.0, 1.0]
+    assert np.abs(length).max() < 0.7 and np.abs(free).max() > 1.9
+    off = robobs.run(_arm(tmp_path, tendon, ('<flag contact="disable"/>',
+                                             '<flag contact="disable" limit="disable"/>'),
+                          name="off.xml"))
+    assert not any("tendon range" in e.text for e in off.events)
+
+
 @pytest.mark.parametrize("path", [ROOT / "scenarios" / "panda.yaml",
                                   ROOT / "examples" / "own_arm" / "servo_arm.yaml"])
 def test_the_shipped_arms_with_ranges_report_nothing_unmodelled(path):
