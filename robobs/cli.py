@@ -698,6 +698,9 @@ def cmd_compare_controllers(args) -> int:
     widths = [max(len(row[c]) for row in table) for c in range(len(table[0]))]  # any n joints
     for row in table:
         print("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+    for kind, result, m, out in rows:
+        if result.outcome is Outcome.DIVERGED:
+            print(f"  {kind} diverged at t = {result.diverged_at:.2f} s: {result.reason}")
     print("  recordings: " + ", ".join(str(r[3]) for r in rows))
     for note in notes:
         print(f"  note: {note}")

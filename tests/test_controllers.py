@@ -121,3 +121,26 @@ def test_pd_without_gravity_compensation_runs(paper_scenario):
     summary = metrics.summarize(result.time, result.signals)     # no estimate: no figures
     assert summary["theta_hat_final_kg"] is None and summary["theta_hat_error_kg"] is None
     assert summary["theta_hat_settle_s"] is None
+
+
+def test_compare_controllers_says_when_and_why_each_diverged_run_stopped(tmp_path, capsys):
+    """A run that diverges is a row of the table (``diverged``, its metrics n/a) and a line
+    with its time and reason, those of its recording; the command still exits 0 (a
+    divergence is a result)."""
+    from robobs.cli import main
+
+    assert main(["compare-controllers", str(PAPER), "--controllers",
+                 "observer_backstepping,pd_gravity", "--set", "duration=1.0", "--set",
+                 "divergence.max_torque=60", "-o", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    diverged = 0
+    for rrd in sorted(tmp_path.glob("paper_*.rrd")):
+        info = robobs.read_recording(rrd).run_info
+        kind = info["controller"]
+        if info["outcome"] == "diverged":
+            diverged += 1
+            assert (f"  {kind} diverged at t = {info['diverged_at']:.2f} s: {info['reason']}\n"
+                    in out), out
+        else:
+            assert f"{kind} diverged" not in out
+    assert diverged == 1
