@@ -218,6 +218,18 @@ class StepDoubling:
         self._period += 1
         self.largest, self.last = max(self.largest, n), n
 
+    def missed(self) -> str | None:
+        """The warning a completed run ends with when an accepted error estimate exceeded the
+        tolerance (n at its cap, or the checks' budget spent), else None (a run that diverged
+        says why it stopped instead: near its blow-up the estimates grow anyway)."""
+        if self.error_estimate <= self.tolerance:
+            return None
+        why = f"n reached its cap of {MAX_AUTO_SUBSTEPS} substeps" \
+            if self.largest >= MAX_AUTO_SUBSTEPS else "the checks' budget kept n lower"
+        return (f"physics_substeps auto missed plant.tolerance = {self.tolerance:g} rad: the "
+                f"largest error estimate of a period was {self.error_estimate:.2g} rad ({why}; "
+                f"see docs/accuracy.md)")
+
     def properties(self) -> dict:
         """The choice, for the run's recorded properties."""
         return {"physics_substeps_final": self.last,    # not the next n: no period takes it

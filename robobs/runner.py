@@ -277,6 +277,9 @@ class Loop:
                 log.fill(self.store[:, :, k], upto if self._active[k] else self.done[k], first)
 
     def ending(self, k: int):
+        missed = getattr(getattr(self.physics.plants[k], "error_control", None), "missed", None)
+        if self.failure[k] is None and missed is not None and missed():  # a completed run's,
+            self.event(k, max(self.done[k] - 1, 0), missed(), "WARN")   # at its last row
         return ending(self.failure[k], self.dts[k], lambda *a: self.event(k, *a))
 
     def advance(self, interrupts) -> None:

@@ -502,3 +502,39 @@ def test_the_substeps_recorded_are_those_the_periods_took(monkeypatch, overrides
         assert (info["physics_substeps_max"], info["physics_substeps_final"]) == \
             (max(taken), taken[-1])
         assert info["physics_substeps_taken"] == sum(taken)
+
+
+def test_a_run_that_missed_the_tolerance_says_so_at_its_end(tmp_path, capsys):
+    """Coulomb friction's stick-slip takes n to its cap of 1000 substeps within 0.5 s, where
+    the estimate stays above the tolerance: the run ends with a warning that says so, alone
+    and in a batch, and ``robobs run`` prints it; so does a short paper run, whose last
+    periods leave the checks too little budget for the n they ask; a 1 s run has none."""
+    from robobs.error_control import MAX_AUTO_SUBSTEPS
+
+    friction = robobs.load_scenario(ROOT / "scenarios" / "friction.yaml", {"duration": 0.5})
+    paper = robobs.load_scenario(PAPER, {"duration": 1.0})
+    short = robobs.load_scenario(PAPER, {"duration": 0.5})   # its last periods' budget is small
+    plant = MujocoPlant(friction)
+    result = robobs.run(friction, plant=plant)
+    info = plant.physics_properties()
+    assert info["physics_error_estimate"] > TOLERANCE
+    assert info["physics_substeps_max"] == MAX_AUTO_SUBSTEPS
+    text = (f"physics_substeps auto missed plant.tolerance = 1e-14 rad: the largest error "
+            f"estimate of a period was {info['physics_error_estimate']:.2g} rad (n reached "
+            f"its cap of 1000 substeps; see docs/accuracy.md)")
+    last = len(result.time) - 1
+    assert (last, "WARN", text) in [(e.step, e.level, e.text) for e in result.events]
+    alone = robobs.run(paper)
+    assert not any("missed plant.tolerance" in e.text for e in alone.events)
+    plant = MujocoPlant(short)
+    cut = robobs.run(short, plant=plant)
+    estimate = plant.physics_properties()["physics_error_estimate"]
+    assert estimate > TOLERANCE and [e.text for e in cut.events if "missed" in e.text] == [
+        f"physics_substeps auto missed plant.tolerance = 1e-14 rad: the largest error estimate "
+        f"of a period was {estimate:.2g} rad (the checks' budget kept n lower; see "
+        f"docs/accuracy.md)"]
+    for a, b in zip(lockstep.run_batch([friction, paper, short]), (result, alone, cut)):
+        assert a.events == b.events
+    assert cli.main(["run", str(ROOT / "scenarios" / "friction.yaml"), "--set",
+                     "duration=0.5", "-o", str(tmp_path / "f.rrd")]) == 0
+    assert f"t = 0.50 s: {text}\n" in capsys.readouterr().out
