@@ -349,7 +349,8 @@ def cmd_inspect(args) -> int:
     print(f"  controller: {d['controller']}" + ("  (ORACLE baseline: given the true velocity "
                                                 "and payload)" if d["oracle"] else ""))
     print(f"  {d['steps']} steps, t = 0 .. {_num(d['last_time_s'], '.2f')} s; integrator "
-          f"{d['integrator']}, physics timestep {d['physics_timestep_s']} s, control period "
+          f"{d['integrator']}, physics timestep {_num(d['physics_timestep_s'], '.6g')} s"
+          f"{' at the start' if d['physics_error_control'] == 'auto' else ''}, control period "
           f"{d['control_period_s']} s, seed {d['seed']}")
     if d["physics_error_control"] == "auto":
         print(f"  physics_substeps: auto, tolerance {_num(d['physics_tolerance_rad'], 'g')} rad: "

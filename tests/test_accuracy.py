@@ -355,10 +355,11 @@ def test_inspect_shows_what_the_error_control_chose(tmp_path, capsys):
     robobs.run(dataclasses.replace(scenario, physics_substeps=3), recording=fixed)
     info = robobs.read_recording(auto).run_info
     assert cli.main(["inspect", str(auto)]) == 0
+    out = capsys.readouterr().out
     assert (f"  physics_substeps: auto, tolerance 1e-14 rad: 178 substeps at the end (at most "
             f"599), largest error estimate {info['physics_error_estimate']:.2g} rad, checks "
-            f"cost {info['physics_check_cost']:.1%} of the substeps taken\n"
-            in capsys.readouterr().out)
+            f"cost {info['physics_check_cost']:.1%} of the substeps taken\n" in out)
+    assert "physics timestep 0.005 s at the start, control period 0.01 s" in out
     assert cli.main(["inspect", str(auto), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert (d["physics_error_control"], d["physics_substeps"], d["physics_tolerance_rad"],
@@ -367,8 +368,9 @@ def test_inspect_shows_what_the_error_control_chose(tmp_path, capsys):
     assert d["physics_error_estimate_rad"] == info["physics_error_estimate"] <= TOLERANCE
     assert d["physics_check_cost"] == info["physics_check_cost"] < 0.25
     assert cli.main(["inspect", str(fixed)]) == 0
-    assert "  physics_substeps: 3 per control period (no error control)\n" in \
-        capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "  physics_substeps: 3 per control period (no error control)\n" in out
+    assert "physics timestep 0.00333333 s, control period 0.01 s" in out
     assert cli.main(["inspect", str(fixed), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert (d["physics_error_control"], d["physics_substeps"], d["physics_substeps_final"],
