@@ -98,7 +98,7 @@ def _run_loop(scenarios: list[Scenario], threads: int, analysis: bool) -> list[R
         for k, s in enumerate(scenarios):
             done, log = loop.done[k], loop.logs[k]
             outcome, diverged_at, reason = loop.ending(k)
-            results.append((s, log.time[:done], log.signals(done), outcome, diverged_at,
-                            reason, tuple(loop.events[k])))
+            results.append(((s, log.time[:done], log.signals(done), outcome, diverged_at,
+                             reason, tuple(loop.events[k])), loop.controller_failed(k)))
         wall = (wallclock.perf_counter() - start) / len(scenarios)   # the loop and the analysis
-        return [Result(*r, wall) for r in results]
+        return [Result(*r, wall, controller_failed=failed) for r, failed in results]

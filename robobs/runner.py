@@ -115,6 +115,9 @@ class Result:
     events: tuple[Event, ...] = ()
     wall_time: float = 0.0                # s, the loop with its analysis and recording
     recording: Path | None = field(default=None)
+    #: diverged because its controller failed: a plug-in's step raised or broke the contract
+    #: (``plugin.ControllerFailure``), not the closed loop (a sweep's row is ``error``)
+    controller_failed: bool = False
 
     def __getitem__(self, path: str) -> np.ndarray:
         return self.signals[path]
@@ -200,7 +203,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
     if interrupts.requested:                     # Ctrl-C after the last step: still honoured
         raise KeyboardInterrupt
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
-                  tuple(loop.events[0]), wall, Path(recording) if recording is not None else None)
+                  tuple(loop.events[0]), wall, Path(recording) if recording is not None else None,
+                  loop.controller_failed(0))
 
 
 #: the loop keeps the rows of this many steps of every run, then moves them into the logs
@@ -275,6 +279,10 @@ class Loop:
             first = self._first
             for k, log in enumerate(self.logs):
                 log.fill(self.store[:, :, k], upto if self._active[k] else self.done[k], first)
+
+    def controller_failed(self, k: int) -> bool:
+        """Whether run k stopped because its controller failed (``Result.controller_failed``)."""
+        return getattr(self.failure[k], "controller", False)
 
     def ending(self, k: int):
         missed = getattr(getattr(self.physics.plants[k], "error_control", None), "missed", None)
@@ -352,7 +360,8 @@ class Loop:
             tau = controller.step(i, y, live, active, truth)
             theta_hat = controller.largest
             for k, exc in controller.singular.items():
-                stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k])), i)
+                stop(k, Diverged(i, step_failure(exc, None, float(theta_hat[k]), bounds[k]),
+                                 isinstance(exc, ControllerFailure)), i)
             if not (within(tau, min_tau) and within(theta_hat, min_theta, nan=True)):
                 bad = active & ~(np.all(np.abs(tau) <= max_tau, axis=0)
                                  & ~(np.abs(theta_hat) > max_theta))  # a NaN: no estimate
@@ -479,9 +488,12 @@ def truth_theta(scenario: Scenario) -> list[float | None]:
 
 
 class Diverged(Exception):
-    def __init__(self, step: int, reason: str):
+    """Why and at which step a run stopped; ``controller``: its controller failed
+    (``plugin.ControllerFailure``), not the closed loop."""
+
+    def __init__(self, step: int, reason: str, controller: bool = False):
         super().__init__(reason)
-        self.step, self.reason = step, reason
+        self.step, self.reason, self.controller = step, reason, controller
 
 
 def ending(failure: Diverged | None, dt: float, event) -> tuple[Outcome, float | None, str]:

@@ -399,8 +399,11 @@ def _head(job: Job) -> dict[str, Any]:
 
 def _row(job: Job, result) -> dict:
     """The CSV row of a run; ``wall_s`` is its loop with the analysis (``Result.wall_time``;
-    in a lockstep batch, its share of the batch's)."""
-    row = {**_head(job), "outcome": result.outcome.value, "diverged_at_s": result.diverged_at,
+    in a lockstep batch, its share of the batch's). A run whose controller failed (a plug-in's
+    step raised or broke the contract) is an ``error``: it gave no result, as the sweep's exit
+    status says (its reason and diverged_at_s say where)."""
+    outcome = "error" if result.controller_failed else result.outcome.value
+    row = {**_head(job), "outcome": outcome, "diverged_at_s": result.diverged_at,
            "reason": result.reason or None, "wall_s": round(result.wall_time, 4),
            **episodes(result.events)}
     if result.outcome.value == "completed":
@@ -648,7 +651,8 @@ class Progress:
     from the first 10 %: rows come back a batch at a time, and a rate from the first row alone
     said nothing)."""
 
-    def __init__(self, total: int, stream=sys.stderr, width: int = 30):
+    def __init__(self, total: int, stream=None, width: int = 30):
+        stream = sys.stderr if stream is None else stream     # the one of now (not of import)
         self.total, self.stream, self.width = total, stream, width
         self.start, self.failed, self.done, self._last_decile = time.monotonic(), 0, 0, -1
         self.tty = hasattr(stream, "isatty") and stream.isatty()

@@ -3,6 +3,7 @@
 states (its observer discretised independently with scipy's matrix exponential, its gravity
 term from the closed form of eq. (38)); and every kind of broken plug-in, one line each."""
 
+import csv
 import importlib
 import os
 import subprocess
@@ -426,3 +427,35 @@ def test_compare_controllers_refuses_in_one_line_what_cannot_sit_beside_a_plugin
                    "field is missing (1/s, observer gain of (64))); use a scenario whose "
                    "controller is observer_backstepping\n")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_sweep_whose_plugin_fails_gives_error_rows_and_exits_1(tmp_path, monkeypatch, capsys,
+                                                                 workers):
+    """A plug-in whose step raises, or returns the wrong number of torques, gave no result:
+    its row is ``error`` with the failure's message and time, and the sweep exits 1 (it
+    exited 0, "2 diverged": a CI run over a sweep passed on a controller that never ran). A
+    plug-in's NaN torque is the closed loop's divergence, a result, as the run says; and a
+    single run of the failing plug-in is diverged, as the plug-in contract says."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH",
+                                                                                  "")]))
+    base = _scenario(tmp_path, {"type": "plugin_examples:RaisesInStep"}, duration=1.0)
+    spec = tmp_path / "sweep.yaml"
+    types = ["plugin_examples:RaisesInStep", "plugin_examples:WrongCount",
+             "plugin_examples:BadTorqueFrom"]
+    spec.write_text(yaml.safe_dump({"base": str(base), "axes": {"controller.type": types}}))
+    out = tmp_path / "s.csv"
+    assert cli.main(["sweep", str(spec), "-o", str(out), "--workers", str(workers)]) == 1
+    printed = capsys.readouterr()
+    assert "2 of 3 runs gave no result" in printed.err
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    alone = [robobs.run(robobs.load_scenario(base, {"controller.type": t})) for t in types]
+    assert [r.outcome.value for r in alone] == ["diverged"] * 3
+    assert [r.controller_failed for r in alone] == [True, True, False]
+    assert [r["outcome"] for r in rows] == ["error", "error", "diverged"]
+    for row, result in zip(rows, alone):
+        assert row["reason"] == result.reason and \
+            float(row["diverged_at_s"]) == result.diverged_at
+    assert "lost the bus at t = 0.5 s" in rows[0]["reason"]
