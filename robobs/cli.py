@@ -742,6 +742,8 @@ def cmd_check(args) -> int:
     for c in checks:
         mark = {True: "holds", False: "FAILS", None: ""}[c.holds]
         print(f"  {c.name:<{width}}  {c.value:<30s} {mark:6s} {c.meaning}")
+    for text in _unmodelled(scenario):
+        print(f"  not checked: {text}")
     failed = [c.name for c in checks if c.holds is False]
     if failed:
         print(f"verdict: the sufficient conditions do NOT hold ({'; '.join(failed)}); the "
@@ -754,6 +756,25 @@ def cmd_check(args) -> int:
         return EXIT_DIVERGED
     print("verdict: every condition holds")
     return EXIT_OK
+
+
+def _unmodelled(scenario) -> list[str]:
+    """What acts in the scenario's plant but not in the controller's model, which the proof
+    assumes away and ``check`` does not evaluate: the plant's warnings at the start, the
+    MJCF's joint ranges and contacts, the scenario's own damping, friction and torque limits."""
+    from .plant import MujocoPlant
+
+    plant, spec = MujocoPlant(scenario), scenario.plant
+    out = [text for text, level in plant.notes if level == "WARN"]
+    if plant.limits is not None:
+        out.append("the MJCF's joint ranges act in the plant (a run says when a joint reaches "
+                   "one)")
+    if plant.collides:
+        out.append("the MJCF's geoms may collide (a run says when contacts act)")
+    out += [f"plant.{name} = {list(value)}" for name, value in (
+        ("joint_damping", spec.joint_damping), ("joint_friction", spec.joint_friction),
+        ("torque_limit", spec.torque_limit or ())) if any(value)]
+    return out
 
 
 def _vec(x, unit: str, fmt: str = ".4g") -> str:

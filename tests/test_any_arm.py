@@ -552,3 +552,24 @@ def test_a_home_keyframe_outside_a_range_is_named_as_the_keyframe(tmp_path):
     xml.write_text(narrow)
     with pytest.raises(ScenarioError, match=r"plant.q0: 0 \(the default\) for joint shoulder"):
         robobs.load_scenario(_scenario(tmp_path, raw))
+
+
+def test_check_names_what_acts_in_the_plant_that_it_does_not_evaluate(capsys):
+    """The proof assumes a plant with nothing the controller's model lacks: ``check`` names
+    what the plant has besides (the plant's start warnings, the MJCF's ranges and contacts,
+    the scenario's damping, friction and torque limits), and nothing for the paper's arm."""
+    from robobs.cli import main
+
+    main(["check", str(ROOT / "scenarios" / "paper.yaml")])
+    assert "not checked:" not in capsys.readouterr().out
+    main(["check", str(OWN)])
+    assert [x for x in capsys.readouterr().out.splitlines() if "not checked:" in x] == [
+        "  not checked: the MJCF's joint damping (shoulder 0.1, elbow 0.1) acts in the plant, "
+        "unknown to the controller's model (MuJoCo's bias holds no passive forces)",
+        "  not checked: the MJCF's joint ranges act in the plant (a run says when a joint "
+        "reaches one)",
+        "  not checked: plant.torque_limit = [80.0, 40.0]"]
+    main(["check", str(ROOT / "scenarios" / "friction.yaml")])
+    assert [x for x in capsys.readouterr().out.splitlines() if "not checked:" in x] == [
+        "  not checked: plant.joint_damping = [0.2, 0.2]",
+        "  not checked: plant.joint_friction = [0.5, 0.5]"]

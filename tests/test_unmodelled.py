@@ -504,3 +504,10 @@ def test_an_episode_going_on_when_the_run_ends_lasts_to_its_end(tmp_path, capsys
     assert main(["inspect", str(partial_path(tmp_path / "i.rrd"))]) == 0
     out = capsys.readouterr().out
     assert f"{start[-1][2]}, to the end of the recording\n" in out, out
+
+
+def test_check_says_the_mjcfs_geoms_may_collide(tmp_path, capsys):
+    scenario = _floor(tmp_path)
+    main(["check", str(PAPER), "--set", f"plant.model={scenario.plant.model}"])
+    assert "  not checked: the MJCF's geoms may collide (a run says when contacts act)\n" in \
+        capsys.readouterr().out
