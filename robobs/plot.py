@@ -7,8 +7,10 @@ reference q_d), tracking error q - q_d, velocity (true and the observer's estima
 torque (commanded, and applied where a limit cut it). Bottom row (figure 3): theta_hat of each
 unknown body against its true mass, with the projection bounds ``adaptation.theta_bounds``
 when projection is on. Events: a payload change is a vertical line in every panel, the
-stretches where a joint's torque is saturated are shaded in its row. The title says "diverged at t = ..." for a run that
-diverged. The legend is outside the axes, below them, so it never covers a curve.
+stretches where a joint's torque is saturated or the joint is at its range limit are shaded in
+its row, and those where contacts act on the arm in every row. A row is labelled by its link
+and the plant's joint. The title says "diverged at t = ..." for a run that diverged. The legend
+is outside the axes, below them, so it never covers a curve.
 
 Overlaid runs (``figure`` with several recordings): one colour per run, labelled by its name
 and overrides; each panel holds one line per run (the true q, the error, the true velocity,
@@ -99,7 +101,9 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_title(ylabel.split(" (")[0])
-        row[0].annotate(f"link {j + 1}", (-0.32, 0.5), xycoords="axes fraction",
+        names = joint_names(runs[0])
+        row[0].annotate(f"link {j + 1}" + (f" ({names[j]})" if names else ""), (-0.32, 0.5),
+                        xycoords="axes fraction",
                         rotation=90, va="center", fontsize=11)
         if len(runs) == 1:
             _events(row, runs[0], j)
@@ -166,14 +170,45 @@ def _signal(data: RecordingData, path: str) -> np.ndarray:
 
 
 def _events(row, data: RecordingData, j: int) -> None:
-    """Payload changes (vertical lines in every panel) and where joint j's torque is saturated
-    (shaded; stretches less than ``SATURATION_GAP`` steps apart drawn as one)."""
+    """Payload changes (vertical lines in every panel), where joint j's torque is saturated
+    (shaded; stretches less than ``SATURATION_GAP`` steps apart drawn as one), where it is at
+    its range limit and where contacts act on the arm (shaded, from the run's events)."""
     changes = payload_changes(data)
+    names = joint_names(data)
+    limits = episode_spans(data, "limit", names[j]) if names else []
+    contacts = episode_spans(data, "contact")
     for ax in row:
         for x in changes:
             ax.axvline(x, color="C4", ls="--", lw=1.0, label="payload change")
         for lo, hi in saturated_spans(data, j):
             ax.axvspan(lo, hi, color="C3", alpha=0.15, lw=0, label="torque saturated")
+        for lo, hi in limits:
+            ax.axvspan(lo, hi, color="C1", alpha=0.2, lw=0, label="joint at its range limit")
+        for lo, hi in contacts:
+            ax.axvspan(lo, hi, color="C5", alpha=0.2, lw=0, label="contacts on the arm")
+
+
+def joint_names(data: RecordingData) -> list[str] | None:
+    """The plant's joints in column order, as the run's events name them (None in a recording
+    made before robobs recorded them)."""
+    names = data.run_info.get("joint_names")
+    return json.loads(names) if names else None
+
+
+def episode_spans(data: RecordingData, kind: str, joint: str | None = None
+                  ) -> list[tuple[float, float]]:
+    """(start, end) times, s, of the run's episodes of ``kind`` (``runner.episode_kind``:
+    "limit", of the joint named ``joint``, or "contact"); one still going when the recording
+    ends ends at its last time."""
+    from .runner import AT_LIMIT, episode_end, episode_kind
+
+    last = float(data.time[-1]) if len(data.time) else 0.0
+    spans = []
+    for k, e in enumerate(data.events):
+        if episode_kind(e) == kind and (joint is None or e.text.startswith(joint + AT_LIMIT)):
+            end = episode_end(data.events, k)
+            spans.append((e.time, last if end is None else end))
+    return spans
 
 
 #: control steps between two saturated stretches of a joint below which they are shaded as one

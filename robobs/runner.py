@@ -681,7 +681,9 @@ def _run_info(scenario: Scenario, plant, overrides: dict | None = None,
             # the controller was an object handed to run(controller=...), not built from the
             # scenario's settings: ``robobs show`` says so
             "controller_object": controller_object,
-            "overrides": json.dumps(overrides or {}, default=str)}
+            "overrides": json.dumps(overrides or {}, default=str),
+            # the plant's joints in its order (the columns of truth/q), as the events name them
+            "joint_names": json.dumps(list(plant.joint_names))}
 
 
 def _fmt(x: np.ndarray) -> str:

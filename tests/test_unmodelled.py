@@ -511,3 +511,35 @@ def test_check_says_the_mjcfs_geoms_may_collide(tmp_path, capsys):
     main(["check", str(PAPER), "--set", f"plant.model={scenario.plant.model}"])
     assert "  not checked: the MJCF's geoms may collide (a run says when contacts act)\n" in \
         capsys.readouterr().out
+
+
+def test_plot_shades_a_joints_limit_episodes_in_its_row_and_contacts_in_every_row(tmp_path):
+    """The episodes of the run's events, shaded: the elbow's limit episodes in the elbow's
+    row only (from when the recorded q reached the limit to when it left, the one still going
+    to the recording's end), contact episodes in every row; rows name their joint."""
+    pytest.importorskip("matplotlib")
+    from robobs import plot
+    from robobs.readback import read_recording
+
+    robobs.run(_limited(tmp_path), recording=tmp_path / "l.rrd")
+    data = read_recording(tmp_path / "l.rrd")
+    assert plot.joint_names(data) == ["shoulder_joint", "elbow_joint"]
+    expected = [(first * 0.01, (last + 1) * 0.01 if end is not None else data.time[-1])
+                for first, end, last in _episodes(_at_limit(data["truth/q"][:, 1]), 10)]
+    spans = plot.episode_spans(data, "limit", "elbow_joint")
+    assert np.allclose(spans, expected, rtol=0, atol=1e-9) and len(spans) >= 2
+    assert plot.episode_spans(data, "limit", "shoulder_joint") == []
+    fig = plot.figure([data])
+    shaded = [[p for p in ax.patches if p.get_label() == "joint at its range limit"]
+              for ax in fig.axes[:8]]
+    assert [len(s) for s in shaded] == [0] * 4 + [len(spans)] * 4
+    assert sorted(p.get_x() for p in shaded[4]) == pytest.approx([lo for lo, _ in spans])
+    assert [t.get_text() for t in fig.axes[0].texts + fig.axes[4].texts] == \
+        ["link 1 (shoulder_joint)", "link 2 (elbow_joint)"]
+    robobs.run(_floor(tmp_path), recording=tmp_path / "f.rrd")
+    floor = read_recording(tmp_path / "f.rrd")
+    contacts = plot.episode_spans(floor, "contact")
+    assert contacts and all(lo < hi for lo, hi in contacts)
+    fig = plot.figure([floor])
+    assert all(len([p for p in ax.patches if p.get_label() == "contacts on the arm"]) ==
+               len(contacts) for ax in fig.axes[:8])
