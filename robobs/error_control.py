@@ -98,6 +98,7 @@ class StepDoubling:
         self.checks = 0             # periods checked
         self.rejected = 0           # passes integrated again with more substeps
         self.error_estimate = 0.0   # rad, largest accepted estimate (at the n then in force)
+        self._at_cap = False        # that estimate's n was MAX_AUTO_SUBSTEPS
         self._start = mujoco.MjData(model)
         self._timestep_n = None     # the n whose dt / n the model's timestep holds
         self._coarse = mujoco.MjData(model)
@@ -197,7 +198,8 @@ class StepDoubling:
             n = self.substeps = wanted
             mujoco.mj_copyData(d, mm, self._start)
         self._took(n)
-        self.error_estimate = max(self.error_estimate, err)
+        if err > self.error_estimate:           # the largest, and whether n was at its cap
+            self.error_estimate, self._at_cap = err, n >= MAX_AUTO_SUBSTEPS
         constant = err * n ** 4
         self._dense = err > DENSE * self.tolerance and constant > GROWING * self._constant
         self._constant = constant
@@ -224,8 +226,8 @@ class StepDoubling:
         says why it stopped instead: near its blow-up the estimates grow anyway)."""
         if self.error_estimate <= self.tolerance:
             return None
-        why = f"n reached its cap of {MAX_AUTO_SUBSTEPS} substeps" \
-            if self.largest >= MAX_AUTO_SUBSTEPS else "the checks' budget kept n lower"
+        why = f"n was at its cap of {MAX_AUTO_SUBSTEPS} substeps" if self._at_cap else \
+            "the checks' budget kept n lower"
         return (f"physics_substeps auto missed plant.tolerance = {self.tolerance:g} rad: the "
                 f"largest error estimate of a period was {self.error_estimate:.2g} rad ({why}; "
                 f"see docs/accuracy.md)")

@@ -201,8 +201,9 @@ class NominalModel:
         for j in range(model.njnt):
             kind = mujoco.mjtJoint(int(model.jnt_type[j])).name[6:].lower()
             if kind not in ("hinge", "slide"):
-                raise ScenarioError(f"{where}: joint '{model.joint(j).name or j}' is a {kind} "
-                                    f"joint; the controller's model takes hinge and slide joints")
+                name = model.joint(j).name or f"joint{j}"     # as the plant names it
+                raise ScenarioError(f"{where}: joint '{name}' is a {kind} joint; the "
+                                    f"controller's model takes hinge and slide joints")
         self.unknown_bodies = tuple(unknown_bodies)
         self.bodies = tuple(_body_id(model, name, where) for name in self.unknown_bodies)
         for k, name in enumerate(self.unknown_bodies):

@@ -157,7 +157,7 @@ def _torque_motors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> str:
     kinds: dict[str, int] = {}
     for a, act in enumerate(spec.actuators):
         if act.armature or np.any(act.damping):
-            raise Misfit(f"actuator '{act.name or a}' has armature or damping, which "
+            raise Misfit(f"actuator '{actuator_name(m, a)}' has armature or damping, which "
                          f"plant.torque_motors would drop: put them on its joint")
         kind = _actuator_kind(m, a)
         kinds[kind] = kinds.get(kind, 0) + 1
@@ -264,6 +264,11 @@ def joint_name(m: mujoco.MjModel, j) -> str:
     return m.joint(int(j)).name or f"joint{j}"
 
 
+def actuator_name(m: mujoco.MjModel, a) -> str:
+    """Actuator ``a``'s MJCF name, or ``actuator<a>`` for one without."""
+    return m.actuator(int(a)).name or f"actuator{a}"
+
+
 def _joint_kinds(m: mujoco.MjModel) -> str | None:
     """The first joint of ``m`` the plant cannot take (free, ball), in a few words, or None."""
     for j in range(m.njnt):
@@ -295,7 +300,7 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
             return (f"joint '{joint_name(m, j)}' has {len(sensors) or 'no'} jointpos "
                     f"sensor{'s' * (len(sensors) > 1)}")
     for a in range(m.nu):
-        act = f"actuator '{m.actuator(a).name or f'actuator{a}'}'"
+        act = f"actuator '{actuator_name(m, a)}'"
         if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
             return f"{act} does not drive a joint"
         if m.actuator_gear[a, 0] != 1 or m.actuator_gear[a, 1:].any():
@@ -408,7 +413,7 @@ def passive_note(m: mujoco.MjModel) -> str | None:
         return joint_name(m, j)
 
     def motor(a) -> str:
-        return m.actuator(a).name or f"actuator{a}"
+        return actuator_name(m, a)
 
     dof, friction = m.jnt_dofadr, off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT
     damper, spring = off.mjDSBL_DAMPER, off.mjDSBL_SPRING

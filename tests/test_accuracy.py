@@ -522,7 +522,7 @@ def test_a_run_that_missed_the_tolerance_says_so_at_its_end(tmp_path, capsys):
     assert info["physics_error_estimate"] > TOLERANCE
     assert info["physics_substeps_max"] == MAX_AUTO_SUBSTEPS
     text = (f"physics_substeps auto missed plant.tolerance = 1e-14 rad: the largest error "
-            f"estimate of a period was {info['physics_error_estimate']:.2g} rad (n reached "
+            f"estimate of a period was {info['physics_error_estimate']:.2g} rad (n was at "
             f"its cap of 1000 substeps; see docs/accuracy.md)")
     last = len(result.time) - 1
     assert (last, "WARN", text) in [(e.step, e.level, e.text) for e in result.events]
@@ -537,6 +537,13 @@ def test_a_run_that_missed_the_tolerance_says_so_at_its_end(tmp_path, capsys):
         f"docs/accuracy.md)"]
     for a, b in zip(lockstep.run_batch([friction, paper, short]), (result, alone, cut)):
         assert a.events == b.events
+    # a diverged run says why it stopped, not how accurate its blow-up was
+    blown = robobs.load_scenario(PAPER, {"duration": 3.0, "sensor.delay_steps": 25})
+    plant = MujocoPlant(blown)
+    diverged = robobs.run(blown, plant=plant)
+    assert diverged.outcome.value == "diverged"
+    assert plant.physics_properties()["physics_error_estimate"] > TOLERANCE
+    assert not any("missed plant.tolerance" in e.text for e in diverged.events)
     assert cli.main(["run", str(ROOT / "scenarios" / "friction.yaml"), "--set",
                      "duration=0.5", "-o", str(tmp_path / "f.rrd")]) == 0
     assert f"t = 0.50 s: {text}\n" in capsys.readouterr().out

@@ -138,8 +138,25 @@ def test_an_object_from_python_is_recorded_as_what_ran(tmp_path):
         def step(self):
             raise RuntimeError("no hardware")
 
+    class Missing:
+        @property
+        def step(self):
+            raise AttributeError("driver missing")      # the property is there: not "no step"
+
+    class NoSignals:
+        def step(self, t, y, ref):
+            return [0.0, 0.0]
+
+        @property
+        def signals(self):
+            raise RuntimeError("no hardware")
+
     for obj, message in ((Unreadable(), "Unreadable.step cannot be read: RuntimeError: no "
                                         "hardware"),
+                         (Missing(), "Missing.step cannot be read: AttributeError: driver "
+                                     "missing"),
+                         (NoSignals(), "NoSignals.signals cannot be read: RuntimeError: no "
+                                       "hardware"),
                          (type("Number", (), {"step": 3})(), "Number.step is not callable: 3")):
         with pytest.raises(robobs.ScenarioError, match=message) as caught:
             robobs.run(robobs.load_scenario(PAPER), tmp_path / "bad.rrd", controller=obj)
@@ -459,3 +476,8 @@ def test_a_sweep_whose_plugin_fails_gives_error_rows_and_exits_1(tmp_path, monke
         assert row["reason"] == result.reason and \
             float(row["diverged_at_s"]) == result.diverged_at
     assert "lost the bus at t = 0.5 s" in rows[0]["reason"]
+    from robobs import lockstep
+    batch = lockstep.run_batch([robobs.load_scenario(base, {"controller.type": t})
+                                for t in types])
+    assert [r.controller_failed for r in batch] == [True, True, False]
+    assert [r.reason for r in batch] == [r.reason for r in alone]

@@ -185,16 +185,26 @@ def raised(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {excerpt(exc, 4 * EXCERPT)}{at}"
 
 
+def _attribute(obj, name: str, where: str):
+    """``obj.name``, None if the object has none; ``PluginError`` (one line) if reading it
+    raises (a property's own AttributeError included: the attribute is there)."""
+    try:
+        return getattr(obj, name)
+    except Exception as exc:
+        try:
+            inspect.getattr_static(obj, name)
+        except AttributeError:
+            return None
+        raise PluginError(f"{where}.{name} cannot be read: {raised(exc)}") from None
+
+
 def _check_step(obj, where: str) -> None:
     """``PluginError`` (one line) if the loop's call ``obj.step(t, y, ref)`` cannot bind to the
     object's step as it is (its own signature, methods bound; a step without one, a C function
     say, is left to its first call)."""
-    try:
-        step = obj.step
-    except AttributeError:
-        raise PluginError(f"{where} has no step(t, y, ref) method") from None
-    except Exception as exc:
-        raise PluginError(f"{where}.step cannot be read: {raised(exc)}") from None
+    step = _attribute(obj, "step", where)
+    if step is None:
+        raise PluginError(f"{where} has no step(t, y, ref) method")
     if not callable(step):
         raise PluginError(f"{where}.step is not callable: {excerpt(step)}")
     try:                               # a wrapper's own (a singledispatchmethod's *args)
@@ -232,7 +242,7 @@ class PluginController:
         self.n = spec.context.n if spec.context is not None else None
         self._name = type(obj).__qualname__
         _check_step(obj, f"{label}{self.where}: {self._name}")
-        self._signals = getattr(obj, "signals", None)
+        self._signals = _attribute(obj, "signals", f"{label}{self.where}: {self._name}")
         self.layout: tuple[tuple[str, int], ...] = ()
         if self._signals is not None:
             try:
