@@ -292,6 +292,8 @@ def describe(data: RecordingData, after: float) -> dict:
         "outcome": outcome,
         "diverged_at_s": info.get("diverged_at") if outcome == "diverged" else None,
         "reason": info.get("reason") or None,
+        # diverged because the controller failed (a plug-in's step raised or broke its contract)
+        "controller_failed": bool(info.get("controller_failed", False)),
         "steps": int(len(data.step)),
         "last_time_s": float(data.time[-1]) if len(data.time) else None,
         "duration_s": scenario.get("duration"),
@@ -329,8 +331,8 @@ def cmd_inspect(args) -> int:
         print(json.dumps(d, indent=2))
         return EXIT_OK
     m = d["metrics"]
-    outcome = d["outcome"] + (f" at t = {d['diverged_at_s']:.2f} s: {d['reason']}"
-                              if d["outcome"] == "diverged" else "")
+    outcome = d["outcome"] + (" (the controller failed)" if d["controller_failed"] else "") + (
+        f" at t = {d['diverged_at_s']:.2f} s: {d['reason']}" if d["outcome"] == "diverged" else "")
     print(f"{d['file']}: robobs recording of scenario {d['name']!r}")
     upto = (f"read up to step {d['steps'] - 1} (t = {d['last_time_s']:.2f} s) of "
             f"{d['duration_s']} s" if d["steps"] else "no complete step was written")
@@ -620,6 +622,11 @@ def _boundary(args, spec) -> int:
         return EXIT_DIVERGED
     print(f"{name}: passes at {b.passing:.6g}, fails at {b.failing:.6g} "
           f"({len(b.probes)} runs)")
+    errors = [p for p in b.probes if p["outcome"] == "error"]
+    if errors:                  # the boundary may be where the controller broke, not the loop
+        print(f"robobs: {len(errors)} of {len(b.probes)} runs gave no result (outcome error: "
+              f"{errors[0]['reason']})", file=sys.stderr)
+        return EXIT_DIVERGED
     return EXIT_OK
 
 
@@ -693,7 +700,8 @@ def cmd_compare_controllers(args) -> int:
     table = [("controller", "outcome", "RMS error (rad)", "max error (rad)", "theta_hat end",
               "peak |tau| (Nm)")]
     for kind, result, m, out in rows:
-        table.append((kind + (" (ORACLE)" if kind in ORACLES else ""), result.outcome.value,
+        table.append((kind + (" (ORACLE)" if kind in ORACLES else ""),
+                      "error" if result.controller_failed else result.outcome.value,
                       _pair(m['tracking_rms_rad']), _pair(m['tracking_max_rad']),
                       _num(m['theta_hat_final_kg'], '.4f'), _pair(m['tau_peak_nm'], '.1f')))
     widths = [max(len(row[c]) for row in table) for c in range(len(table[0]))]  # any n joints
@@ -701,7 +709,8 @@ def cmd_compare_controllers(args) -> int:
         print("  " + "  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
     for kind, result, m, out in rows:
         if result.outcome is Outcome.DIVERGED:
-            print(f"  {kind} diverged at t = {result.diverged_at:.2f} s: {result.reason}")
+            print(f"  {kind} {'failed' if result.controller_failed else 'diverged'} at t = "
+                  f"{result.diverged_at:.2f} s: {result.reason}")
     print("  recordings: " + ", ".join(str(r[3]) for r in rows))
     for note in notes:
         print(f"  note: {note}")
@@ -712,6 +721,11 @@ def cmd_compare_controllers(args) -> int:
         print(f"  overlay: {figure}")
     if any(k in ORACLES for k in kinds):
         print("  ORACLE: given the true velocity and payload; a bound, not a competitor")
+    failed = [kind for kind, result, _, _ in rows if result.controller_failed]
+    if failed:                  # a broken controller gave no result (as a sweep's error row)
+        print(f"robobs: {', '.join(failed)}: the controller failed; no result",
+              file=sys.stderr)
+        return EXIT_DIVERGED
     return EXIT_OK
 
 

@@ -198,7 +198,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
     if recorder:
         recorder.write(log.time, log.buf, done)
         recorder.close({"outcome": outcome.value, "diverged_at": diverged_at,
-                        "reason": reason, **getattr(plant, "physics_properties", dict)()})
+                        "reason": reason, "controller_failed": loop.controller_failed(0),
+                        **getattr(plant, "physics_properties", dict)()})
     wall = wallclock.perf_counter() - start      # the loop, the analysis and the recording
     if interrupts.requested:                     # Ctrl-C after the last step: still honoured
         raise KeyboardInterrupt

@@ -5,6 +5,7 @@ term from the closed form of eq. (38)); and every kind of broken plug-in, one li
 
 import csv
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -481,3 +482,32 @@ def test_a_sweep_whose_plugin_fails_gives_error_rows_and_exits_1(tmp_path, monke
                                 for t in types])
     assert [r.controller_failed for r in batch] == [True, True, False]
     assert [r.reason for r in batch] == [r.reason for r in alone]
+
+
+def test_compare_controllers_and_a_boundary_search_exit_1_where_the_plugin_failed(
+        tmp_path, monkeypatch, capsys):
+    """A plug-in that raises at t = 0.5 s: compare-controllers lists it as error, says it
+    failed and when, and exits 1; a boundary search over the duration "finds" 0.5 s, where
+    the controller broke, and exits 1 saying so; the recording says the controller failed."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH",
+                                                                                  "")]))
+    base = _scenario(tmp_path, {"type": "plugin_examples:RaisesInStep"}, duration=1.0)
+    assert cli.main(["compare-controllers", str(base), "--controllers",
+                     "plugin_examples:RaisesInStep,computed_torque_true_velocity", "-o",
+                     str(tmp_path / "cc"), "--plot", str(tmp_path / "cc.png")]) == 1
+    printed = capsys.readouterr()
+    row = next(x for x in printed.out.splitlines() if "plugin_examples:RaisesInStep  " in x)
+    assert row.split()[1] == "error"
+    assert "  plugin_examples:RaisesInStep failed at t = 0.50 s: " in printed.out
+    assert "plugin_examples:RaisesInStep: the controller failed; no result" in printed.err
+    rrd = next((tmp_path / "cc").glob("*RaisesInStep*.rrd"))
+    assert cli.main(["inspect", str(rrd), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert (d["outcome"], d["controller_failed"]) == ("diverged", True)
+    assert cli.main(["sweep", str(base), "--find-boundary", "duration", "--range", "0.2",
+                     "1.0", "--tol", "0.05", "--workers", "1"]) == 1
+    printed = capsys.readouterr()
+    assert printed.out.strip().splitlines()[-1].startswith("duration: passes at 0.4")
+    assert "runs gave no result (outcome error: " in printed.err
+    assert "lost the bus at t = 0.5 s" in printed.err
