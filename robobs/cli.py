@@ -756,7 +756,8 @@ def cmd_check(args) -> int:
     for c in checks:
         mark = {True: "holds", False: "FAILS", None: ""}[c.holds]
         print(f"  {c.name:<{width}}  {c.value:<30s} {mark:6s} {c.meaning}")
-    for text in _unmodelled(scenario):
+    unchecked = _unmodelled(scenario)
+    for text in unchecked:
         print(f"  not checked: {text}")
     failed = [c.name for c in checks if c.holds is False]
     if failed:
@@ -768,17 +769,19 @@ def cmd_check(args) -> int:
         print(f"verdict: the conditions evaluated hold, but not every one could be "
               f"evaluated ({'; '.join(unknown)})")
         return EXIT_DIVERGED
-    print("verdict: every condition holds")
+    print("verdict: every condition holds" + (" (for the scenario without what is not checked)"
+                                             if unchecked else ""))
     return EXIT_OK
 
 
 def _unmodelled(scenario) -> list[str]:
-    """What acts in the scenario's plant but not in the controller's model, which the proof
-    assumes away and ``check`` does not evaluate: the plant's warnings at the start, the
-    MJCF's joint ranges and contacts, the scenario's own damping, friction and torque limits."""
+    """What the scenario has that the proof assumes away and ``check`` does not evaluate: in
+    the plant but not in the controller's model, the plant's warnings at the start, the MJCF's
+    joint ranges and contacts, the scenario's own damping, friction and torque limits; the
+    sensor's imperfections but its delay (a check of its own); payload changes."""
     from .plant import MujocoPlant
 
-    plant, spec = MujocoPlant(scenario), scenario.plant
+    plant, spec, sensor = MujocoPlant(scenario), scenario.plant, scenario.sensor
     out = [text for text, level in plant.notes if level == "WARN"]
     if plant.limits is not None:
         out.append("the MJCF's joint ranges act in the plant (a run says when a joint reaches "
@@ -788,6 +791,16 @@ def _unmodelled(scenario) -> list[str]:
     out += [f"plant.{name} = {list(value)}" for name, value in (
         ("joint_damping", spec.joint_damping), ("joint_friction", spec.joint_friction),
         ("torque_limit", spec.torque_limit or ())) if any(value)]
+    imperfect = [name for name, on in (
+        ("bias", any(sensor.bias)), ("noise", any(sensor.noise_std)),
+        ("outliers", sensor.outlier_probability > 0), ("quantization", sensor.quantum is not None),
+        ("dropouts", sensor.dropout_probability > 0)) if on]
+    if imperfect:
+        out.append(f"the sensor's {', '.join(imperfect)} (sensor)")
+    if scenario.events:
+        out.append(f"{len(scenario.events)} payload change{'s' * (len(scenario.events) > 1)} "
+                   f"(events): the proof takes the unknown mass constant (the bounds above are the "
+                   f"heaviest's)")
     return out
 
 

@@ -226,8 +226,7 @@ def evaluate(scenario: Scenario, omega_max: float | None = None,
         Check("Delta (C2 + D2) < 1", f"{_fmt(dt * (gains.C2 + gains.D2))}",
               bool(np.all(dt * (gains.C2 + gains.D2) < 1)), "step gain of the z2 dynamics (22)"),
         Check("measurement delay", f"{delay} steps ({delay * dt:g} s)", delay == 0,
-              "the proof assumes none (nor noise, quantization or unmodelled dynamics: not "
-              "checked)"),
+              "the proof assumes none (and none of what 'not checked' names)"),
         Check("actuation delay", f"{latency} steps ({latency * dt:g} s)", latency == 0,
               "the proof assumes the torque acts when it is computed"),
     ]

@@ -569,6 +569,18 @@ def test_check_names_what_acts_in_the_plant_that_it_does_not_evaluate(capsys):
         "  not checked: the MJCF's joint ranges act in the plant (a run says when a joint "
         "reaches one)",
         "  not checked: plant.torque_limit = [80.0, 40.0]"]
+    for name, line in (("payload_step", "2 payload changes (events): the proof takes the "
+                                        "unknown mass constant (the bounds above are the "
+                                        "heaviest's)"),
+                       ("quantization", "the sensor's quantization (sensor)"),
+                       ("noise_high", "the sensor's noise (sensor)")):
+        main(["check", str(ROOT / "scenarios" / f"{name}.yaml")])
+        assert [x for x in capsys.readouterr().out.splitlines() if "not checked:" in x] == [
+            f"  not checked: {line}"], name
+    main(["check", str(ROOT / "scenarios" / "planar_3link.yaml"), "--set", "controller.K=60",
+          "--set", "sensor.bias=0.001", "--set", "sensor.dropout_probability=0.1"])
+    out = capsys.readouterr().out
+    assert "  not checked: the sensor's bias, dropouts (sensor)\n" in out
     main(["check", str(ROOT / "scenarios" / "friction.yaml")])
     assert [x for x in capsys.readouterr().out.splitlines() if "not checked:" in x] == [
         "  not checked: plant.joint_damping = [0.2, 0.2]",

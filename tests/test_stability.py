@@ -72,7 +72,14 @@ def test_check_passes_where_the_conditions_hold():
         cmd += ["--set", a]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stdout
-    assert "FAILS" not in p.stdout and "verdict: every condition holds" in p.stdout
+    assert "FAILS" not in p.stdout and "verdict: every condition holds\n" in p.stdout
+    # the same with a quantizing sensor: every condition holds, for a scenario without it
+    p = subprocess.run(cmd + ["--set", "sensor.resolution=1e-9"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stdout
+    assert "  not checked: the sensor's quantization (sensor)\n" in p.stdout
+    assert p.stdout.endswith("verdict: every condition holds (for the scenario without what is "
+                             "not checked)\n")
 
 
 def test_check_takes_payload_events_into_account():
