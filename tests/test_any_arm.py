@@ -337,7 +337,8 @@ def test_the_plot_has_a_row_per_joint(tmp_path, monkeypatch):
     plot_run(robobs.read_recording(out), tmp_path / "r.png")
     axes = figures[0].axes
     names = [t.get_text() for ax in axes for t in ax.texts]
-    assert names == ["link 1", "link 2", "link 3"] and len(axes) == 3 * 4 + 1
+    assert names == ["link 1 (shoulder_joint)", "link 2 (elbow_joint)",
+                     "link 3 (wrist_joint)"] and len(axes) == 3 * 4 + 1
     assert {ax.get_subplotspec().rowspan.start for ax in axes} == {0, 1, 2, 3}
 
 
