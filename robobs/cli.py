@@ -40,7 +40,7 @@ import yaml
 from . import metrics
 from .export import write_csv
 from .outputs import check_output, default_output, partial_path
-from .plant import torque_motors_note
+from .plant import MujocoPlant, torque_motors_note
 from .readback import RecordingData, RecordingError, read_recording
 from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
 from .runner import ORACLES, Outcome, RunInterrupted, episode_end, run
@@ -250,7 +250,8 @@ def cmd_run(args) -> int:
     if len(t):
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)
-        print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad')}")
+        units = MujocoPlant(scenario).joint_units           # rad or m, per joint
+        print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad', units=units)}")
         theta_hat = s["observer/theta_hat"][-1]     # all NaN: no estimate (a plug-in, a PD)
         if len(theta_hat) == 1 and np.isfinite(theta_hat[0]):
             print(f"  final theta_hat: {theta_hat[0]:.6f} kg "
@@ -258,7 +259,8 @@ def cmd_run(args) -> int:
         elif np.isfinite(theta_hat).any():           # one per unknown body
             print(f"  final theta_hat: {_vec(theta_hat, 'kg', '.6f')} "
                   f"(true {_vec(s['truth/theta'][-1], 'kg', 'g')})")
-        print(f"  peak |tau|: {_vec(peak, 'Nm')} at t = {_vec(when, 's', '.2f')}")
+        print(f"  peak |tau|: {_vec(peak, 'Nm', units=units)} at t = "
+              f"{_vec(when, 's', '.2f')}")
     for line in warning_lines(result.events):
         print("  " + line)
     print(f"  recording: {out}")
@@ -365,7 +367,7 @@ def cmd_inspect(args) -> int:
     print("  versions: " + ", ".join(f"{k} {v}" for k, v in d["versions"].items()))
     print("  channels: " + ", ".join(f"{p} ({c['samples']} x {c['width']})"
                                      for p, c in d["channels"].items()))
-    for line in _metric_lines(m):
+    for line in _metric_lines(m, data.joint_units):
         print("  " + line)
     cut = not d["complete"] or d["outcome"] == "interrupted"
     for line in warning_lines(data.events, last="the recording" if cut else "the run"):
@@ -373,11 +375,14 @@ def cmd_inspect(args) -> int:
     return EXIT_OK
 
 
-def _metric_lines(m: dict) -> list[str]:
+def _metric_lines(m: dict, units=None) -> list[str]:
+    """``inspect``'s metric lines; ``units``: each joint's, rad or m (``_vec``)."""
     settle = m["theta_hat_settle_s"]
     return [
-        f"RMS tracking error (t >= {m['after_s']:g} s): {_vec(m['tracking_rms_rad'], 'rad')}",
-        f"max tracking error (t >= {m['after_s']:g} s): {_vec(m['tracking_max_rad'], 'rad')}",
+        f"RMS tracking error (t >= {m['after_s']:g} s): "
+        f"{_vec(m['tracking_rms_rad'], 'rad', units=units)}",
+        f"max tracking error (t >= {m['after_s']:g} s): "
+        f"{_vec(m['tracking_max_rad'], 'rad', units=units)}",
         f"final theta_hat: {_num(m['theta_hat_final_kg'], '.6f')} kg (true "
         f"{_num(m['payload_true_kg'], 'g')} kg, error {_num(m['theta_hat_error_kg'], '+.3g')} kg)",
         f"theta_hat within {metrics.SETTLE_BAND:.0%} of the true payload from: "
@@ -389,10 +394,11 @@ def _metric_lines(m: dict) -> list[str]:
            f"{metrics.SETTLE_BAND:.0%} from {_vec(m['theta_hat_settle_per_body_s'], 's', '.2f')}"]
           if len(m.get("theta_true_per_body_kg", ())) > 1 else []),
         f"RMS velocity-estimate error (t >= {m['after_s']:g} s): "
-        f"{_vec(m['qdot_hat_rms_error_rad_s'], 'rad/s')}",
-        f"peak |tau|: {_vec(m['tau_peak_nm'], 'Nm')} at t = {_vec(m['tau_peak_time_s'], 's', '.2f')}",
-        f"RMS tau: {_vec(m['tau_rms_nm'], 'Nm')}, total variation "
-        f"{_vec(m['tau_total_variation_nm'], 'Nm')}",
+        f"{_vec(m['qdot_hat_rms_error_rad_s'], 'rad/s', units=units)}",
+        f"peak |tau|: {_vec(m['tau_peak_nm'], 'Nm', units=units)} at t = "
+        f"{_vec(m['tau_peak_time_s'], 's', '.2f')}",
+        f"RMS tau: {_vec(m['tau_rms_nm'], 'Nm', units=units)}, total variation "
+        f"{_vec(m['tau_total_variation_nm'], 'Nm', units=units)}",
         *_step_lines(m),
     ]
 
@@ -779,8 +785,6 @@ def _unmodelled(scenario) -> list[str]:
     the plant but not in the controller's model, the plant's warnings at the start, the MJCF's
     joint ranges and contacts, the scenario's own damping, friction and torque limits; the
     sensor's imperfections but its delay (a check of its own); payload changes."""
-    from .plant import MujocoPlant
-
     plant, spec, sensor = MujocoPlant(scenario), scenario.plant, scenario.sensor
     out = [text for text, level in plant.notes if level == "WARN"]
     if plant.limits is not None:
@@ -804,7 +808,13 @@ def _unmodelled(scenario) -> list[str]:
     return out
 
 
-def _vec(x, unit: str, fmt: str = ".4g") -> str:
+def _vec(x, unit: str, fmt: str = ".4g", units=None) -> str:
+    """Per-joint values and their unit; ``units``: each joint's ("rad" for a hinge, "m" for
+    a slide): where some joint slides, each value with its own (rad -> m, Nm -> N)."""
+    if units and any(u == "m" for u in units):
+        linear = {"rad": "m", "rad/s": "m/s", "Nm": "N"}
+        return "[" + ", ".join(f"{_num(v, fmt)} {linear[unit] if u == 'm' else unit}"
+                               for v, u in zip(x, units)) + "]"
     return "[" + ", ".join(_num(v, fmt) for v in x) + f"] {unit}"
 
 

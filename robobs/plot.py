@@ -82,6 +82,7 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
     grid = fig.add_gridspec(joints + 1, len(PANELS))
     axes = [[fig.add_subplot(grid[j, c]) for c in range(len(PANELS))] for j in range(joints)]
     theta_ax = fig.add_subplot(grid[joints, :])
+    names, units = runs[0].joint_names, runs[0].joint_units       # the rows' joints
     for j, row in enumerate(axes):
         for c, (ylabel, curves) in enumerate(PANELS):
             ax = row[c]
@@ -97,11 +98,10 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
                     ax.plot(data.time, data.signals["reference/q"][:, j], "--", lw=0.9,
                             color="k" if len(commands) == 1 else f"C{k}", zorder=3,
                             label="q_d" if len(commands) == 1 else f"q_d ({labels[k]})")
-            ax.set_ylabel(ylabel)
+            ax.set_ylabel(_linear(ylabel) if units and units[j] == "m" else ylabel)
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_title(ylabel.split(" (")[0])
-        names = joint_names(runs[0])
         row[0].annotate(f"link {j + 1}" + (f" ({names[j]})" if names else ""), (-0.32, 0.5),
                         xycoords="axes fraction",
                         rotation=90, va="center", fontsize=11)
@@ -163,6 +163,11 @@ def references(runs: list[RecordingData]) -> list[int]:
     return kept
 
 
+def _linear(label: str) -> str:
+    """A panel's y label for a slide joint: m, m/s and N for rad, rad/s and Nm."""
+    return label.replace("(rad", "(m").replace("(Nm)", "(N)")
+
+
 def _signal(data: RecordingData, path: str) -> np.ndarray:
     if path == "error":
         return data.signals["truth/q"] - data.signals["reference/q"]
@@ -174,7 +179,7 @@ def _events(row, data: RecordingData, j: int) -> None:
     (shaded; stretches less than ``SATURATION_GAP`` steps apart drawn as one), where it is at
     its range limit and where contacts act on the arm (shaded, from the run's events)."""
     changes = payload_changes(data)
-    names = joint_names(data)
+    names = data.joint_names
     limits = episode_spans(data, "limit", names[j]) if names else []
     contacts = episode_spans(data, "contact")
     for ax in row:
@@ -186,13 +191,6 @@ def _events(row, data: RecordingData, j: int) -> None:
             ax.axvspan(lo, hi, color="C1", alpha=0.2, lw=0, label="joint at its range limit")
         for lo, hi in contacts:
             ax.axvspan(lo, hi, color="C5", alpha=0.2, lw=0, label="contacts on the arm")
-
-
-def joint_names(data: RecordingData) -> list[str] | None:
-    """The plant's joints in column order, as the run's events name them (None in a recording
-    made before robobs recorded them)."""
-    names = data.run_info.get("joint_names")
-    return json.loads(names) if names else None
 
 
 def episode_spans(data: RecordingData, kind: str, joint: str | None = None

@@ -11,6 +11,7 @@ Times are the recorded whole nanoseconds / 1e9: the float nearest each decimal t
 
 from __future__ import annotations
 
+import json
 import re
 import tempfile
 import warnings
@@ -55,6 +56,19 @@ class RecordingData:
     @property
     def run_info(self) -> dict:
         return self.properties.get("run", {})
+
+    @property
+    def joint_names(self) -> list[str] | None:
+        """The plant's joints in column order, as the run's events name them (run property
+        ``joint_names``; None in a recording made before robobs recorded them)."""
+        names = self.run_info.get("joint_names")
+        return json.loads(names) if names else None
+
+    @property
+    def joint_units(self) -> list[str] | None:
+        """Each joint's unit, "rad" (a hinge) or "m" (a slide), or None (as ``joint_names``)."""
+        units = self.run_info.get("joint_units")
+        return json.loads(units) if units else None
 
     @property
     def unfinished(self) -> str:

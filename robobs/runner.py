@@ -684,7 +684,10 @@ def _run_info(scenario: Scenario, plant, overrides: dict | None = None,
             "controller_object": controller_object,
             "overrides": json.dumps(overrides or {}, default=str),
             # the plant's joints in its order (the columns of truth/q), as the events name them
-            "joint_names": json.dumps(list(plant.joint_names))}
+            "joint_names": json.dumps(list(plant.joint_names)),
+            # each joint's unit: rad for a hinge, m for a slide (torques Nm, forces N)
+            "joint_units": json.dumps(list(getattr(plant, "joint_units",
+                                                   ("rad",) * len(plant.joint_names))))}
 
 
 def _fmt(x: np.ndarray) -> str:

@@ -586,3 +586,40 @@ def test_check_names_what_acts_in_the_plant_that_it_does_not_evaluate(capsys):
     assert [x for x in capsys.readouterr().out.splitlines() if "not checked:" in x] == [
         "  not checked: plant.joint_damping = [0.2, 0.2]",
         "  not checked: plant.joint_friction = [0.5, 0.5]"]
+
+
+def test_a_slide_joint_is_given_in_metres_and_newtons(tmp_path, capsys):
+    """The planar arm with its wrist a slide: robobs run's summary, inspect and the plot give
+    the wrist's tracking error in m and its force in N, the hinges' in rad and Nm; an arm of
+    hinges prints as before (one unit after the list)."""
+    from robobs.cli import main
+
+    xml = (ROOT / "mjcf" / "planar_3link" / "planar_3link.xml").read_text().replace(
+        '<joint name="wrist_joint"/>', '<joint name="wrist_joint" type="slide" axis="1 0 0" '
+        'range="-0.5 0.5"/>')
+    assert 'type="slide"' in xml
+    (tmp_path / "slide.xml").write_text(xml)
+    out = tmp_path / "s.rrd"
+    assert main(["run", str(PLANAR), "--set", f"plant.model={tmp_path / 'slide.xml'}",
+                 "--set", "duration=1.0", "--set", "reference.amplitude=[0.2,0.2,0.05]",
+                 "-o", str(out)]) in (0, 1)
+    printed = capsys.readouterr().out
+    assert re.search(r"RMS tracking error after 2 s: \[\S+ rad, \S+ rad, \S+ m\]", printed), \
+        printed
+    assert re.search(r"peak \|tau\|: \[\S+ Nm, \S+ Nm, \S+ N\] at t", printed), printed
+    data = robobs.read_recording(out)
+    assert data.joint_units == ["rad", "rad", "m"]
+    assert data.joint_names == ["shoulder_joint", "elbow_joint", "wrist_joint"]
+    assert main(["inspect", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(r"peak \|tau\|: \[\S+ Nm, \S+ Nm, \S+ N\] at t", printed), printed
+    assert re.search(r"RMS velocity-estimate error \(t >= 2 s\): \[\S+ rad/s, \S+ rad/s, "
+                     r"\S+ m/s\]", printed), printed
+    pytest.importorskip("matplotlib")
+    from robobs import plot
+    fig = plot.figure([data])
+    assert [ax.get_ylabel() for ax in fig.axes[8:12]] == ["q (m)", "q - q_d (m)",
+                                                          "qdot (m/s)", "tau (N)"]
+    assert fig.axes[0].get_ylabel() == "q (rad)" and fig.axes[3].get_ylabel() == "tau (Nm)"
+    main(["run", str(PLANAR), "--set", "duration=0.5", "-o", str(tmp_path / "h.rrd")])
+    assert re.search(r"peak \|tau\|: \[\S+, \S+, \S+\] Nm at t", capsys.readouterr().out)

@@ -523,7 +523,7 @@ def test_plot_shades_a_joints_limit_episodes_in_its_row_and_contacts_in_every_ro
 
     robobs.run(_limited(tmp_path), recording=tmp_path / "l.rrd")
     data = read_recording(tmp_path / "l.rrd")
-    assert plot.joint_names(data) == ["shoulder_joint", "elbow_joint"]
+    assert data.joint_names == ["shoulder_joint", "elbow_joint"]
     expected = [(first * 0.01, (last + 1) * 0.01 if end is not None else data.time[-1])
                 for first, end, last in _episodes(_at_limit(data["truth/q"][:, 1]), 10)]
     spans = plot.episode_spans(data, "limit", "elbow_joint")
