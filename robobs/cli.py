@@ -41,7 +41,7 @@ from . import metrics
 from .export import write_csv
 from .outputs import check_output, default_output, partial_path
 from .plant import MujocoPlant, torque_motors_note
-from .readback import RecordingData, RecordingError, read_recording
+from .readback import RecordingData, RecordingError, read_recording, unit_for
 from .recording import DEFAULT_VIEWER_URL, Live, check_viewer_url, live
 from .runner import ORACLES, Outcome, RunInterrupted, episode_end, run
 from .scenario import ScenarioError, excerpt, load_scenario, parse_yaml
@@ -296,6 +296,9 @@ def describe(data: RecordingData, after: float) -> dict:
         "reason": info.get("reason") or None,
         # diverged because the controller failed (a plug-in's step raised or broke its contract)
         "controller_failed": bool(info.get("controller_failed", False)),
+        # the plant's joints in column order and their units (rad, m); null in older recordings
+        "joint_names": data.joint_names,
+        "joint_units": data.joint_units,
         "steps": int(len(data.step)),
         "last_time_s": float(data.time[-1]) if len(data.time) else None,
         "duration_s": scenario.get("duration"),
@@ -445,7 +448,8 @@ def cmd_compare(args) -> int:
         return EXIT_OK
     print(f"A: {da['file']} ({da['name']}, {da['outcome']}, {da['steps']} steps)")
     print(f"B: {db['file']} ({db['name']}, {db['outcome']}, {db['steps']} steps)")
-    lines_a, lines_b = _metric_lines(da["metrics"]), _metric_lines(db["metrics"])
+    lines_a = _metric_lines(da["metrics"], a.joint_units)
+    lines_b = _metric_lines(db["metrics"], b.joint_units)
     for la, lb in zip(lines_a, lines_b):
         key, _, va = la.partition(": ")
         print(f"  {key}:\n    A {va}\n    B {lb.partition(': ')[2]}")
@@ -625,15 +629,14 @@ def _boundary(args, spec) -> int:
         return 130
     if not b.found:
         print(f"{name}: {b.message}")
-        return EXIT_DIVERGED
-    print(f"{name}: passes at {b.passing:.6g}, fails at {b.failing:.6g} "
-          f"({len(b.probes)} runs)")
+    else:
+        print(f"{name}: passes at {b.passing:.6g}, fails at {b.failing:.6g} "
+              f"({len(b.probes)} runs)")
     errors = [p for p in b.probes if p["outcome"] == "error"]
     if errors:                  # the boundary may be where the controller broke, not the loop
         print(f"robobs: {len(errors)} of {len(b.probes)} runs gave no result (outcome error: "
               f"{errors[0]['reason']})", file=sys.stderr)
-        return EXIT_DIVERGED
-    return EXIT_OK
+    return EXIT_OK if b.found and not errors else EXIT_DIVERGED
 
 
 def cmd_compare_controllers(args) -> int:
@@ -771,12 +774,12 @@ def cmd_check(args) -> int:
               f"proof does not cover this scenario (it may still work: see a run)")
         return EXIT_DIVERGED
     unknown = [c.name for c in checks if not c.evaluated]
+    without = " (for the scenario without what is not checked)" if unchecked else ""
     if unknown:
-        print(f"verdict: the conditions evaluated hold, but not every one could be "
+        print(f"verdict: the conditions evaluated hold{without}, but not every one could be "
               f"evaluated ({'; '.join(unknown)})")
         return EXIT_DIVERGED
-    print("verdict: every condition holds" + (" (for the scenario without what is not checked)"
-                                             if unchecked else ""))
+    print(f"verdict: every condition holds{without}")
     return EXIT_OK
 
 
@@ -811,9 +814,8 @@ def _unmodelled(scenario) -> list[str]:
 def _vec(x, unit: str, fmt: str = ".4g", units=None) -> str:
     """Per-joint values and their unit; ``units``: each joint's ("rad" for a hinge, "m" for
     a slide): where some joint slides, each value with its own (rad -> m, Nm -> N)."""
-    if units and any(u == "m" for u in units):
-        linear = {"rad": "m", "rad/s": "m/s", "Nm": "N"}
-        return "[" + ", ".join(f"{_num(v, fmt)} {linear[unit] if u == 'm' else unit}"
+    if units and "m" in units and len(units) == len(x):
+        return "[" + ", ".join(f"{_num(v, fmt)} {unit_for(unit, u)}"
                                for v, u in zip(x, units)) + "]"
     return "[" + ", ".join(_num(v, fmt) for v in x) + f"] {unit}"
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from .outputs import RecordingError, write_replacing
-from .readback import RecordingData
+from .readback import RecordingData, unit_for
 
 #: the panels of a joint's row: (y label, (path, label, colour, style) of a single run's
 #: curves); the first curve of each is the one an overlay draws per run
@@ -82,7 +82,11 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
     grid = fig.add_gridspec(joints + 1, len(PANELS))
     axes = [[fig.add_subplot(grid[j, c]) for c in range(len(PANELS))] for j in range(joints)]
     theta_ax = fig.add_subplot(grid[joints, :])
-    names, units = runs[0].joint_names, runs[0].joint_units       # the rows' joints
+    # the rows' joints, where every run names the same, and each row's unit where they agree
+    names = runs[0].joint_names if all(d.joint_names == runs[0].joint_names for d in runs) \
+        else None
+    per_run = [d.joint_units or ["rad"] * joints for d in runs]   # (older recordings: hinges)
+    units = [u.pop() if len(u := {r[j] for r in per_run}) == 1 else None for j in range(joints)]
     for j, row in enumerate(axes):
         for c, (ylabel, curves) in enumerate(PANELS):
             ax = row[c]
@@ -98,7 +102,7 @@ def figure(runs: list[RecordingData], labels: list[str] | None = None, title: st
                     ax.plot(data.time, data.signals["reference/q"][:, j], "--", lw=0.9,
                             color="k" if len(commands) == 1 else f"C{k}", zorder=3,
                             label="q_d" if len(commands) == 1 else f"q_d ({labels[k]})")
-            ax.set_ylabel(_linear(ylabel) if units and units[j] == "m" else ylabel)
+            ax.set_ylabel(_label(ylabel, units[j]))
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_title(ylabel.split(" (")[0])
@@ -163,9 +167,13 @@ def references(runs: list[RecordingData]) -> list[int]:
     return kept
 
 
-def _linear(label: str) -> str:
-    """A panel's y label for a slide joint: m, m/s and N for rad, rad/s and Nm."""
-    return label.replace("(rad", "(m").replace("(Nm)", "(N)")
+def _label(label: str, joint_unit: str | None) -> str:
+    """A panel's y label, "q (rad)", for a joint of ``joint_unit`` ("q (m)" for a slide; "q
+    (rad or m)" for None: overlaid runs whose joints differ)."""
+    name, _, unit = label.rpartition(" (")
+    unit = unit[:-1]
+    both = f"{unit} or {unit_for(unit, 'm')}"
+    return f"{name} ({unit_for(unit, joint_unit) if joint_unit else both})"
 
 
 def _signal(data: RecordingData, path: str) -> np.ndarray:

@@ -32,6 +32,15 @@ _MESSAGE_HEADER_BYTES = 16
 _CUT_PAYLOAD = re.compile(r"Message payload \(start (\d+), length \d+\) exceeds file size")
 
 
+#: a hinge's units and a slide joint's (``RecordingData.joint_units``: "rad" or "m")
+LINEAR = {"rad": "m", "rad/s": "m/s", "Nm": "N"}
+
+
+def unit_for(unit: str, joint_unit: str | None) -> str:
+    """``unit`` (rad, rad/s, Nm) as it is for a joint of ``joint_unit``: m, m/s, N for a slide."""
+    return LINEAR.get(unit, unit) if joint_unit == "m" else unit
+
+
 @dataclass(frozen=True)
 class RecordingData:
     """A recording read back: per-step signals keyed by path, sorted by step."""

@@ -39,6 +39,7 @@ from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
 from .plant import UNKNOWN, ActuationDelay, MujocoPlant, Plants, captured_warnings
 from .recording import CHUNK_STEPS, PER_BODY, SIGNALS, Event, Recorder, step_time, step_times
+from .readback import unit_for
 from .scenario import MIN_AUTO_SUBSTEPS, Controller, Scenario, check_made_with
 from .sensor import PositionSensor
 
@@ -286,9 +287,10 @@ class Loop:
         return getattr(self.failure[k], "controller", False)
 
     def ending(self, k: int):
-        missed = getattr(getattr(self.physics.plants[k], "error_control", None), "missed", None)
-        if self.failure[k] is None and missed is not None and missed():  # a completed run's,
-            self.event(k, max(self.done[k] - 1, 0), missed(), "WARN")   # at its last row
+        control = getattr(self.physics.plants[k], "error_control", None)
+        missed = control.missed() if control is not None and self.failure[k] is None else None
+        if missed:                                      # a completed run's, at its last row
+            self.event(k, max(self.done[k] - 1, 0), missed, "WARN")
         return ending(self.failure[k], self.dts[k], lambda *a: self.event(k, *a))
 
     def advance(self, interrupts) -> None:
@@ -383,7 +385,8 @@ class Loop:
                 for k, j in zip(*np.nonzero((changed & active).T)):
                     saturated[j, k] = not saturated[j, k]
                     event(k, i, saturation_text(joint_names[k][j], saturated[j, k],
-                                                float(applied[j, k]), float(command[j, k])),
+                                                float(applied[j, k]), float(command[j, k]),
+                                                unit_for("Nm", joint_units(physics, k)[j])),
                           "WARN")
                 any_saturated = bool(saturated.any())
             now_definite = controller.definite()
@@ -511,9 +514,18 @@ def payload_text(old: float, new: float) -> str:
     return f"payload {old:g} -> {new:g} kg"
 
 
-def saturation_text(joint: str, saturated: bool, applied: float, tau: float) -> str:
-    return (f"{joint} torque saturated at {applied:.4g} Nm (commanded {tau:.4g})" if saturated
-            else f"{joint} torque back within its limit")
+def joint_units(physics, k: int | None = None) -> tuple[str, ...]:
+    """Each joint's unit, rad (a hinge) or m (a slide), of ``physics`` (a plant, or run k of a
+    batch's ``Plants``): ``MujocoPlant.joint_units``; rad for a plant without them."""
+    plant = physics if k is None else physics.plants[k]
+    return getattr(plant, "joint_units", ("rad",) * len(plant.joint_names))
+
+
+def saturation_text(joint: str, saturated: bool, applied: float, tau: float,
+                    unit: str = "Nm") -> str:
+    """``unit``: Nm, or N for a slide joint's force."""
+    return (f"{joint} torque saturated at {applied:.4g} {unit} (commanded {tau:.4g})"
+            if saturated else f"{joint} torque back within its limit")
 
 
 #: seconds a joint limit or contacts must stay off before the event that says they are: a
@@ -573,7 +585,7 @@ class Unmodelled:
                     else (f"{CONTACTS_OFF}{since}", "INFO"))
         if not on:
             return f"{joints[j]}{OFF_LIMIT}{since}", "INFO"
-        unit = getattr(physics.plants[k], "joint_units", ("",) * len(joints))[j]
+        unit = joint_units(physics, k)[j]
         return (f"{joints[j]}{AT_LIMIT}{physics.limit(k, j):.6g} {unit} (q = "
                 f"{float(physics.measure()[k, j]):.6g} {unit}), {UNKNOWN}", "WARN")
 
@@ -686,8 +698,7 @@ def _run_info(scenario: Scenario, plant, overrides: dict | None = None,
             # the plant's joints in its order (the columns of truth/q), as the events name them
             "joint_names": json.dumps(list(plant.joint_names)),
             # each joint's unit: rad for a hinge, m for a slide (torques Nm, forces N)
-            "joint_units": json.dumps(list(getattr(plant, "joint_units",
-                                                   ("rad",) * len(plant.joint_names))))}
+            "joint_units": json.dumps(list(joint_units(plant)))}
 
 
 def _fmt(x: np.ndarray) -> str:

@@ -623,3 +623,21 @@ def test_a_slide_joint_is_given_in_metres_and_newtons(tmp_path, capsys):
     assert fig.axes[0].get_ylabel() == "q (rad)" and fig.axes[3].get_ylabel() == "tau (Nm)"
     main(["run", str(PLANAR), "--set", "duration=0.5", "-o", str(tmp_path / "h.rrd")])
     assert re.search(r"peak \|tau\|: \[\S+, \S+, \S+\] Nm at t", capsys.readouterr().out)
+    # compare gives each recording its own units; an overlay of the two arms (their joints
+    # named alike) gives the wrist's row both units, the hinges' rad
+    assert main(["compare", str(out), str(tmp_path / "h.rrd")]) in (0, 1)
+    lines = capsys.readouterr().out.splitlines()
+    at = lines.index("  peak |tau|:")
+    assert re.fullmatch(r"    A \[\S+ Nm, \S+ Nm, \S+ N\] at t = .*", lines[at + 1])
+    assert re.fullmatch(r"    B \[\S+, \S+, \S+\] Nm at t = .*", lines[at + 2])
+    both = plot.figure([data, robobs.read_recording(tmp_path / "h.rrd")])
+    assert [ax.get_ylabel() for ax in both.axes[8:12]] == [
+        "q (rad or m)", "q - q_d (rad or m)", "qdot (rad/s or m/s)", "tau (Nm or N)"]
+    assert both.axes[0].get_ylabel() == "q (rad)"
+    assert [t.get_text() for t in both.axes[0].texts] == ["link 1 (shoulder_joint)"]
+    # a slide's force limit: its saturation is said in N
+    limited = robobs.run(robobs.load_scenario(PLANAR, {
+        "plant.model": str(tmp_path / "slide.xml"), "duration": 0.3,
+        "plant.torque_limit": [500.0, 500.0, 1.0]}))
+    assert any(re.fullmatch(r"wrist_joint torque saturated at -?1 N \(commanded .*\)", e.text)
+               for e in limited.events), limited.events

@@ -511,3 +511,8 @@ def test_compare_controllers_and_a_boundary_search_exit_1_where_the_plugin_faile
     assert printed.out.strip().splitlines()[-1].startswith("duration: passes at 0.4")
     assert "runs gave no result (outcome error: " in printed.err
     assert "lost the bus at t = 0.5 s" in printed.err
+    # no boundary within the range (every probe's controller failed): it says why as well
+    assert cli.main(["sweep", str(base), "--find-boundary", "duration", "--range", "0.6",
+                     "1.0", "--workers", "1"]) == 1
+    printed = capsys.readouterr()
+    assert "runs gave no result (outcome error: " in printed.err
