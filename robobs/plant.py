@@ -269,13 +269,18 @@ def actuator_name(m: mujoco.MjModel, a) -> str:
     return m.actuator(int(a)).name or f"actuator{a}"
 
 
+def tendon_name(m: mujoco.MjModel, i) -> str:
+    """Tendon ``i``'s MJCF name, or ``tendon<i>`` for one without."""
+    return m.tendon(int(i)).name or f"tendon{i}"
+
+
 def _joint_kinds(m: mujoco.MjModel) -> str | None:
     """The first joint of ``m`` the plant cannot take (free, ball), in a few words, or None."""
     for j in range(m.njnt):
         kind = mujoco.mjtJoint(int(m.jnt_type[j])).name[6:].lower()
         if kind not in ("hinge", "slide"):
-            return (f"joint '{joint_name(m, j)}' is a "
-                    f"{kind} joint; the plant takes hinge and slide joints")
+            return (f"joint '{joint_name(m, j)}' is a {kind} joint; the plant takes hinge and "
+                    f"slide joints")
     return None
 
 
@@ -295,7 +300,8 @@ def arm_misfit(m: mujoco.MjModel, payload_body: str) -> str | None:
                    if m.sensor_type[k] == mujoco.mjtSensor.mjSENS_JOINTPOS
                    and m.sensor_objid[k] == j]
         if len(motors) != 1:
-            return f"joint '{joint_name(m, j)}' has {len(motors) or 'no'} motor{'s' * (len(motors) > 1)}"
+            return (f"joint '{joint_name(m, j)}' has {len(motors) or 'no'} "
+                    f"motor{'s' * (len(motors) > 1)}")
         if len(sensors) != 1:
             return (f"joint '{joint_name(m, j)}' has {len(sensors) or 'no'} jointpos "
                     f"sensor{'s' * (len(sensors) > 1)}")
@@ -385,7 +391,7 @@ def tendon_limit_note(m: mujoco.MjModel) -> str | None:
     on = np.flatnonzero(m.tendon_limited)
     if m.opt.disableflags & (off.mjDSBL_LIMIT | off.mjDSBL_CONSTRAINT) or not len(on):
         return None
-    names = ", ".join(f"{m.tendon(int(i)).name or f'tendon{i}'} [{m.tendon_range[i, 0]:g}, "
+    names = ", ".join(f"{tendon_name(m, i)} [{m.tendon_range[i, 0]:g}, "
                       f"{m.tendon_range[i, 1]:g}]" for i in on)
     return (f"the MJCF's tendon range limit{'s' * (len(on) > 1)} ({names}) act"
             f"{'' if len(on) > 1 else 's'} in the plant, {UNKNOWN} (the run does not say when)")
@@ -406,15 +412,8 @@ def passive_note(m: mujoco.MjModel) -> str | None:
         return ", ".join(f"{name(i)} {' '.join(f'{v:g}' for v in np.trim_zeros(row, 'b'))}"
                          for i, row in enumerate(rows) if row.any())
 
-    def tendon(i) -> str:
-        return m.tendon(i).name or f"tendon{i}"
-
-    def joint(j) -> str:
-        return joint_name(m, j)
-
-    def motor(a) -> str:
-        return actuator_name(m, a)
-
+    joint, tendon, motor = (functools.partial(name, m)
+                            for name in (joint_name, tendon_name, actuator_name))
     dof, friction = m.jnt_dofadr, off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT
     damper, spring = off.mjDSBL_DAMPER, off.mjDSBL_SPRING
     parts = [f"{label} ({each(linear, poly, name)})" for label, linear, poly, name, bit in (
