@@ -1,6 +1,7 @@
 """Modules imported on first use: the Rerun SDK (about 0.5 s to import, with pyarrow) is
 loaded by what records or reads a recording, not by ``robobs check``, ``robobs sweep`` or a
-scenario error.
+scenario error; the compiled kernels (numba, about 0.5 s to import) by the first controller
+model from MuJoCo (``nominal.NominalModel``), not by a run of the closed form of (38).
 """
 
 from __future__ import annotations
@@ -32,3 +33,5 @@ class Module:
 
 #: the Rerun SDK
 rerun = Module("rerun")
+#: the MuJoCo-model controller's compiled arithmetic (``robobs.kernels``, numba)
+kernels = Module("robobs.kernels")

@@ -21,8 +21,9 @@ masses of ``controller.unknown_bodies`` as theta (p unknown parameters; by defau
 with D1 of (18) and D2 of (24) (``backstepping.BacksteppingGains``), psi(i) = M_hat^-1 (tau -
 C_hat v_hat - G_hat) and phi(i), n x p, column k = M_k psi + b_k (the regressor of Property
 5), both at step i; Gamma is diagonal, p x p. The gains are diagonal, so every product with
-K, C1, C2, D1, D2 is element-wise: the arithmetic is written on arrays whose last axis is the
-joint (shape (..., n)), so the same code serves a batch of runs, (runs, n). The robust options of (65) are ``observer``'s (projection,
+K, C1, C2, D1, D2 is element-wise. The arithmetic is ``kernels``' (compiled), on arrays whose
+first axis is the run and last the joint, (runs, n): the same code serves one run and a
+batch, run by run in a fixed order. The robust options of (65) are ``observer``'s (projection,
 sigma-modification, dead zone), with the same semantics, per unknown body: each theta_hat_k is
 projected onto its own [lo_k, hi_k] and leaks towards its own theta_hat0_k; the dead zone is
 on the innovation, shared.
@@ -41,42 +42,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .arm import SingularMatrixError, clip
+from .arm import SINGULAR_RCOND, SingularMatrixError
 from .backstepping import BacksteppingGains
-from .nominal import NominalModel, determinant, matvec, per_matrix, solve_many
-
-
-def errors(a, y, v_hat, qd, qdot_d):
-    """(z1, z2): z1 = y - q_d (14), z2 = v_hat - alpha1 (15), alpha1 = -a z1 + qdot_d (17);
-    ``a`` = diag(C1 + D1)."""
-    z1 = y - qd
-    return z1, v_hat - (-a * z1 + qdot_d)
-
-
-def desired_acceleration(a, b, z1, z2, qddot_d):
-    """w, minus the bracket of (21): what M_hat^-1 (tau - C_hat v_hat - G_hat) must equal;
-    ``a`` = diag(C1 + D1), ``b`` = diag(C2 + D2)."""
-    return -(-a * a * z1 + a * z2 - qddot_d + b * z2 + z1)
+from .lazy import kernels
+from .nominal import BASE_MASS, NominalModel, determinant, rows
 
 
 def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
-    """theta_hat(i) by (65) with its robust options, ``observer.AdaptiveObserver._adapted`` in
-    vector form: ``phi`` (..., n, p), the innovation ``e`` (..., n), theta (..., p);
-    ``Gamma`` (..., p), the diagonal of Gamma; ``dt``, ``sigma`` and ``dead_zone`` numbers or
-    (..., 1) (one per run), ``sigma`` and ``dead_zone`` None where every run has it off (the
-    same numbers as zeros, without their arithmetic); ``bounds`` None or (lo, hi), each
-    (..., p) (+-inf: unbounded)."""
-    step = Gamma * matvec(np.swapaxes(phi, -1, -2), e)                           # (65)
-    if dead_zone is None:
-        out = theta + step
-    else:                                                                        # dead zone
-        moving = ~np.all(np.abs(e) < dead_zone, axis=-1, keepdims=True)
-        out = theta + np.where(moving, step, 0.0)
-    if sigma is not None and np.any(sigma):                                      # sigma-mod.
-        out = np.where(np.asarray(sigma) != 0, out - dt * sigma * (theta - theta0), out)
-    if bounds is not None:                                                       # projection
-        out = clip(out, bounds[0], bounds[1])
-    return out
+    """theta_hat(i) by (65) with its robust options (``kernels.adapt``, what the observer
+    runs), ``observer.AdaptiveObserver._adapted`` in vector form, for one run: ``phi`` (n,
+    p), the innovation ``e`` (n,), theta and theta0 (p,); ``Gamma`` a number or (p,), the
+    diagonal of Gamma; ``dt``, ``sigma`` and ``dead_zone`` numbers; ``bounds`` None or (lo,
+    hi), numbers or (p,) each."""
+    theta = np.asarray(theta, dtype=float)
+    p = theta.shape[-1]
+    row = (lambda x: rows(x, (1, p)))
+    lo, hi = (-np.inf, np.inf) if bounds is None else bounds
+    out = np.empty((1, p))
+    kernels.adapt(row(theta), row(theta0), np.asarray(phi, dtype=float).reshape(1, -1, p),
+                  np.asarray(e, dtype=float).reshape(1, -1), row(Gamma), np.array([dt], float),
+                  np.array([sigma], float), np.array([dead_zone], float), row(lo), row(hi),
+                  np.array([dead_zone != 0, sigma != 0, bounds is not None]), out)
+    return out[0]
 
 
 def _per_run(values, shape) -> np.ndarray:
@@ -92,8 +79,8 @@ class ModelObserver:
 
     One run (every argument as the scenario gives it: v_hat (n,), theta_hat (p,)), or a batch
     of runs: ``adaptation`` a sequence of one spec per run and every other argument a sequence
-    of one value per run (v_hat (R, n), theta_hat (R, p)); the arithmetic is the same,
-    element-wise per run.
+    of one value per run (v_hat (R, n), theta_hat (R, p)); the arithmetic is the same, run by
+    run (``kernels.observe``, ``kernels.solve``, ``kernels.regressor``).
 
     Shared by ``ModelObserverBackstepping`` and ``controllers.erlic_lu_pd.ModelErlicLuPD``: per step,
     ``update(y)`` applies (64)-(65) with psi(i-1) and phi(i-1), then the law computes tau from
@@ -111,73 +98,105 @@ class ModelObserver:
         if not batched:
             K, Gamma, dt, qdot_hat0, theta_hat0 = ([x] for x in (K, Gamma, dt, qdot_hat0,
                                                                  theta_hat0))
-        one = (lambda x: x) if batched else (lambda x: x[0])    # one run: no run axis
-        self.K, self.dt = one(_per_run(K, (n,))), one(_per_run(dt, (1,)))
-        self.Gamma = one(_per_run(Gamma, (p,)))                             # diag, (65)
-        # None: off in every run (``adapted`` skips it)
-        self.sigma, self.dead_zone = (
-            one(_per_run(x, (1,))) if any(x) else None
-            for x in ([a.sigma for a in specs], [a.dead_zone for a in specs]))
-        if all(a.theta_bounds is None for a in specs):
-            self.bounds = None
-        else:                                   # lo, hi; a run without bounds: +-inf
-            b = [np.reshape(a.theta_bounds, (p, 2)) if a.theta_bounds is not None else
-                 np.tile([-np.inf, np.inf], (p, 1)) for a in specs]
-            self.bounds = (one(_per_run([x[:, 0] for x in b], (p,))),
-                           one(_per_run([x[:, 1] for x in b], (p,))))
-        self.v = one(_per_run(qdot_hat0, (n,)))                            # v_hat = x1_hat
-        self.theta = self.theta0 = one(_per_run(theta_hat0, (p,)))
+        self._one = not batched                         # one run: v and theta without run axis
+        R = len(specs)
+        self._K, self._dt = _per_run(K, (n,)), _per_run(dt, ())
+        self._Gamma = _per_run(Gamma, (p,))                                 # diag, (65)
+        self._sigma = _per_run([a.sigma for a in specs], ())
+        self._dead_zone = _per_run([a.dead_zone for a in specs], ())
+        bounds = [a.theta_bounds for a in specs]
+        # lo, hi; a run without bounds: +-inf
+        b = [np.reshape(x, (p, 2)) if x is not None else np.tile([-np.inf, np.inf], (p, 1))
+             for x in bounds]
+        self._lo, self._hi = (_per_run([x[:, c] for x in b], (p,)) for c in (0, 1))
+        # which robust options any run has on (``kernels.adapt`` skips the others)
+        self._options = np.array([self._dead_zone.any(), self._sigma.any(),
+                                  any(x is not None for x in bounds)])
+        self._v = _per_run(qdot_hat0, (n,))                                # v_hat = x1_hat
+        self._theta = self._theta0 = _per_run(theta_hat0, (p,))
         self._y = None                                                     # y(i-1)
-        self._psi, self._phi = np.zeros(self.v.shape), np.zeros(self.v.shape + (p,))
-        self.singular = np.zeros(self.v.shape[:-1], dtype=bool)
-        self.det = self.scale = np.zeros(self.v.shape[:-1])
+        self._psi, self._phi = np.zeros((R, n)), np.zeros((R, n, p))
+        self._singular, self._scale = np.zeros(R, dtype=bool), np.zeros(R)
+        self.det = np.zeros(R) if batched else 0.0
+
+    def _shape(self, x: np.ndarray) -> np.ndarray:
+        return x[0] if self._one else x
 
     @property
-    def qdot_hat(self) -> np.ndarray:
+    def v(self) -> np.ndarray:
         """v_hat, rad/s: (n,), or (R, n) for a batch."""
-        return self.v
+        return self._shape(self._v)
 
     @property
-    def theta_hat(self) -> np.ndarray:
+    def theta(self) -> np.ndarray:
         """theta_hat, kg: (p,), or (R, p) for a batch."""
-        return self.theta
+        return self._shape(self._theta)
+
+    qdot_hat, theta_hat = v, theta
+
+    @property
+    def singular(self) -> np.ndarray:
+        """Where M_hat(y) was numerically singular at the last step: (R,) bool (a batch)."""
+        return self._shape(self._singular)
+
+    @property
+    def scale(self) -> np.ndarray:
+        return self._shape(self._scale)
 
     def update(self, y: np.ndarray) -> None:
         """v_hat(i) by (64) and theta_hat(i) by (65), from y(i) and step i-1's terms."""
+        y = np.ascontiguousarray(y, dtype=float).reshape(self._v.shape)
         if self._y is not None:
-            dy = y - self._y
-            e = self.dt * self.v - dy                                      # innovation of (65)
-            self.theta = adapted(self.theta, self.theta0, self._phi, e, self.Gamma, self.dt,
-                                 self.sigma, self.dead_zone, self.bounds)              # (65)
-            self.v = (1.0 - self.dt * self.K) * self.v + self.dt * self._psi + self.K * dy  # (64)
+            v, theta = np.empty_like(self._v), np.empty_like(self._theta)
+            kernels.observe(y, self._y, self._v, self._theta, self._theta0, self._psi,
+                            self._phi, self._K, self._dt, self._Gamma, self._sigma,
+                            self._dead_zone, self._lo, self._hi, self._options, v, theta)
+            self._v, self._theta = v, theta
         self._y = y
 
     def terms(self, y: np.ndarray):
         """(dynamics at (y, v_hat), M_hat(y), C_hat v_hat + G_hat) at theta_hat; (40)-(42)."""
-        dyn = self.model.dynamics(y, self.v)
+        dyn = self.model.dynamics(y, self._v)
         return (dyn, *dyn.at(self.theta))
 
     def remember(self, dyn, mass: np.ndarray, bias: np.ndarray, tau: np.ndarray) -> None:
         """psi(i) = M_hat^-1 (tau - C_hat v_hat - G_hat) of (64), phi(i) of (65)."""
-        self._psi, self.singular, self.scale = solve_many(mass, tau - bias)
-        if self.singular.any():
-            self.det = np.where(self.singular, determinant(mass), np.nan)
-            if not self.singular.shape:                                    # one run
-                raise SingularMatrixError(float(self.det), float(self.scale))
-        self._phi = dyn.regressor(self._psi)
+        n = self._v.shape[-1]
+        psi, phi, singular, scale = self.buffers()
+        kernels.remember(dyn._flat, np.ascontiguousarray(mass).reshape(-1, n, n),
+                         np.subtract(tau, bias).reshape(-1, n), SINGULAR_RCOND, psi, phi,
+                         singular, scale)
+        self.remembered(psi, phi, mass)
+
+    def buffers(self) -> tuple[np.ndarray, ...]:
+        """Fresh arrays for psi(i) and phi(i), (R, n) and (R, n, p), and the arrays for
+        whether M_hat is singular and its ||M_hat||_F^2, (R,) each: what ``kernels.remember``
+        fills, then ``remembered``."""
+        return np.empty_like(self._v), np.empty_like(self._phi), self._singular, self._scale
+
+    def remembered(self, psi: np.ndarray, phi: np.ndarray, mass: np.ndarray) -> None:
+        """Keep psi(i) and phi(i) that ``kernels.remember`` wrote for the next step, its
+        verdict in ``singular``; one run raises ``arm.SingularMatrixError`` where M_hat(y)
+        (``mass``) is numerically singular."""
+        self._psi, self._phi = psi, phi
+        if self._singular.any():
+            n = psi.shape[-1]
+            det = np.where(self._singular, determinant(np.reshape(mass, (-1, n, n))), np.nan)
+            if self._one:                                                  # one run
+                self.det = float(det[0])
+                raise SingularMatrixError(self.det, float(self._scale[0]))
+            self.det = det
 
 
 def definite(mass: np.ndarray):
-    """Whether the symmetric matrix ``mass`` is positive definite: LAPACK's Cholesky of it
-    succeeds with a finite diagonal (a matrix with NaN on it is not); a bool, or (...) bools
-    for a stack (..., n, n), each matrix factorised alone.
-
-    The last diagonal entry of the factor tells: where LAPACK fails, numpy fills the whole
-    factor with NaN, and a NaN on the diagonal at column j reaches every later column of the
-    factor (divided by L[j, j]) and with it every later diagonal entry."""
-    L = per_matrix("cholesky", np.asarray(mass, dtype=float))
-    ok = ~np.isnan(L[..., -1, -1])
-    return bool(ok) if ok.ndim == 0 else ok
+    """Whether the symmetric matrix ``mass`` is positive definite (``kernels.definite``: its
+    Cholesky factorisation finds every pivot positive; a NaN one is not); a bool, or (...)
+    bools for a stack (..., n, n), each matrix factorised alone."""
+    mass = np.asarray(mass, dtype=float)
+    n = mass.shape[-1]
+    out = np.empty(mass.shape[:-2], dtype=bool)
+    kernels.definite(np.ascontiguousarray(mass).reshape(-1, n, n), out.reshape(-1))
+    return bool(out) if out.ndim == 0 else out
 
 
 class BatchModelObserverBackstepping:
@@ -211,9 +230,8 @@ class BatchModelObserverBackstepping:
 
     For ``lockstep._run_batch``'s convention (a tuple of per-joint (R,) arrays), pass
     ``np.stack(y, axis=-1)`` and ``np.stack(ref.q, axis=-1)``..., and read tau.T.
-    Per step: one ``Batch.forward`` of R (p + 1) simulations, then numpy on (R, n) and
-    (R, n, n) stacks whose sums run in a fixed order (``nominal.matvec``) and whose inverses
-    are LAPACK's per matrix.
+    Per step: one ``Batch.forward`` of R (p + 1) simulations between two compiled calls,
+    ``kernels.observe`` and ``kernels.law``, each a loop over the runs in a fixed order.
     """
 
     oracle = False
@@ -240,17 +258,23 @@ class BatchModelObserverBackstepping:
                                       [s.adaptation for s in specs])
         self.z1 = self.z2 = np.zeros((len(specs), n))
         self._mass = np.broadcast_to(np.eye(n), (len(specs), n, n))
+        self._T = np.empty((len(specs), self.model.p + 1, n + 1, n))    # kernels.terms'
+        self._definite = np.ones(len(specs), dtype=bool)                # M_hat(y) > 0
 
     def step(self, t, y, ref) -> np.ndarray:
-        y = np.asarray(y, dtype=float)
-        obs = self.observer
+        y = np.ascontiguousarray(y, dtype=float)
+        obs, model = self.observer, self.model
         obs.update(y)                                                      # (64)-(65)
-        qd, qdot_d, qddot_d = (np.asarray(x, dtype=float) for x in ref)
-        self.z1, self.z2 = errors(self._a, y, obs.v, qd, qdot_d)
-        w = desired_acceleration(self._a, self._b, self.z1, self.z2, qddot_d)
-        dyn, self._mass, bias = obs.terms(y)                               # (40)-(42)
-        tau = matvec(self._mass, w) + bias                                 # (21)
-        obs.remember(dyn, self._mass, bias, tau)                           # psi, phi (i)
+        R, n = y.shape
+        qd, qdot_d, qddot_d = (rows(x, (R, n)) for x in ref)
+        model.load(y, obs.v)                                # p + 1 evaluations per run
+        psi, phi, singular, scale = obs.buffers()
+        self._mass, bias = np.empty((R, n, n)), np.empty((R, n))
+        self.z1, self.z2, tau = np.empty((R, n)), np.empty((R, n)), np.empty((R, n))
+        kernels.law(*model.evaluated, model.p + 1, obs.theta, BASE_MASS, self._a, self._b, y,
+                    obs.v, qd, qdot_d, qddot_d, SINGULAR_RCOND, self._T, self._mass, bias,
+                    self.z1, self.z2, tau, psi, phi, singular, scale, self._definite)                 # (40)-(42), (21), psi and phi of (64)-(65)
+        obs.remembered(psi, phi, self._mass)
         return tau
 
     @property
@@ -258,8 +282,9 @@ class BatchModelObserverBackstepping:
         return self.observer.singular
 
     def inertia_definite(self) -> np.ndarray:
-        """Whether M_hat(y) at this step's y and theta_hat is positive definite, per run."""
-        return definite(self._mass)
+        """Whether M_hat(y) at this step's y and theta_hat is positive definite, per run
+        (``kernels.definite``, in the step)."""
+        return self._definite.copy()
 
 
 class ModelObserverBackstepping(BatchModelObserverBackstepping):
@@ -292,4 +317,4 @@ class ModelObserverBackstepping(BatchModelObserverBackstepping):
 
     def inertia_definite(self) -> bool:
         """Whether M_hat(y) at this step's y and theta_hat is positive definite."""
-        return bool(super().inertia_definite()[0])
+        return bool(self._definite[0])

@@ -23,7 +23,8 @@ positive masses (1 kg, and 2 kg for body k) give every term exactly, up to round
 
 the hat-quantities of (40)-(42) and what the law (21) needs. MuJoCo is never evaluated at
 theta_hat itself: theta_hat passes through zero in the paper scenario, where M is singular and
-MuJoCo's forward dynamics warns and returns accelerations near 1e41; psi is solved in numpy.
+MuJoCo's forward dynamics warns and returns accelerations near 1e41; psi is solved here
+(``kernels.solve``).
 
 The model compiles its own MjModel (p + 1 copies, one per parameter point) from the file and
 evaluates them in its own ``mujoco.batch.Batch`` (p + 1 simulations per state, several states at
@@ -41,9 +42,8 @@ import mujoco
 import numpy as np
 from mujoco import batch
 
-from numpy.linalg import _umath_linalg     # numpy.linalg's own gufuncs (``per_matrix``)
-
 from .arm import SINGULAR_RCOND, SingularMatrixError
+from .lazy import kernels
 from .schema import ScenarioError
 
 #: The masses (kg) the model is evaluated at: every unknown body at BASE_MASS, and body k at
@@ -55,41 +55,28 @@ BASE_MASS = 1.0
 IDENTIFIABLE_TOL = 1e-9
 
 
-def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x for stacks: A (..., n, m), x (..., m) -> (..., n), summed in the order j = 0..m-1,
-    element-wise (the last of numpy's running sums, which adds left to right at any m), so
-    that each run's sum is the same whatever the number of runs beside it (numpy's matmul and
-    einsum pick BLAS or their own loops, and its add reduction pairwise sums from 8 terms on,
-    so their order depends on the stack's size, layout or width)."""
-    return np.add.accumulate(A * x[..., None, :], axis=-1)[..., -1]
-
-
-def per_matrix(routine: str, M: np.ndarray) -> np.ndarray:
-    """numpy.linalg's ``inv`` or ``cholesky`` (lower) of each matrix of a stack (..., n, n),
-    LAPACK on each matrix alone, with NaN for a matrix it fails on (singular, not positive
-    definite) instead of raising for the whole stack: numpy's own gufunc, called as
-    numpy.linalg calls it but with the error left as NaN."""
-    gufunc = _umath_linalg.inv if routine == "inv" else _umath_linalg.cholesky_lo
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
-        return gufunc(M, signature="d->d")
+def rows(x, shape: tuple) -> np.ndarray:
+    """``x`` as a C-contiguous float array of ``shape`` (broadcast if it is not), for
+    ``kernels``."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != shape:
+        x = np.broadcast_to(x, shape)
+    return np.ascontiguousarray(x)
 
 
 def solve_many(M: np.ndarray, r: np.ndarray):
     """x = M^-1 r for a stack, M (..., n, n) and r (..., n): (x, singular, scale), ``singular``
     (...) marking where M is numerically singular (``solve``'s test; x is meaningless there)
-    and ``scale`` = ||M||_F^2. LAPACK inverts each matrix on its own, so each run's numbers do
-    not depend on the others."""
-    n = M.shape[-1]
-    lead = M.shape[:-2]
-    flat = M.reshape(-1, n, n)
-    inv = per_matrix("inv", flat)                  # NaN where M is exactly singular
-    # sums over each run's own contiguous row of n^2 squares: the same order at any count
-    scale = np.add.reduce((flat * flat).reshape(len(flat), n * n), axis=-1)
-    with np.errstate(over="ignore", invalid="ignore"):
-        inv_sq = np.add.reduce((inv * inv).reshape(len(flat), n * n), axis=-1)
-        singular = ~(scale * inv_sq * SINGULAR_RCOND ** 2 < 1.0)     # NaN: singular
-        x = matvec(inv, r.reshape(-1, n))
-    return x.reshape(r.shape), singular.reshape(lead), scale.reshape(lead)
+    and ``scale`` = ||M||_F^2 (``kernels.solve``: each matrix alone, so each run's numbers do
+    not depend on the others)."""
+    M, r = np.asarray(M, dtype=float), np.asarray(r, dtype=float)
+    n, lead = M.shape[-1], M.shape[:-2]
+    flat = np.ascontiguousarray(M.reshape(-1, n, n))
+    x = np.empty((len(flat), n))
+    singular, scale = np.empty(len(flat), dtype=bool), np.empty(len(flat))
+    kernels.solve(flat, rows(r, lead + (n,)).reshape(-1, n), SINGULAR_RCOND, x, singular,
+                  scale)
+    return x.reshape(lead + (n,)), singular.reshape(lead), scale.reshape(lead)
 
 
 def determinant(M: np.ndarray) -> np.ndarray:
@@ -123,8 +110,8 @@ class AffineDynamics(NamedTuple):
     1..p): each an (n + 1) x n array, the n x n matrix with the bias vector as its last row.
     The part that does not scale with theta, M_0 and b_0, is terms[0] - BASE_MASS sum_k
     terms[k]. Leading axes (``...``) are runs; every method takes and returns them, and its
-    arithmetic is element-wise per run (sums in a fixed order), so each run's numbers are the
-    same whatever the number of runs.
+    arithmetic (``kernels``) is run by run, its sums in a fixed order, so each run's numbers
+    are the same whatever the number of runs.
     """
 
     terms: np.ndarray       # (..., p + 1, n + 1, n): kg m^2 and N m (kg and N for slide joints)
@@ -132,13 +119,19 @@ class AffineDynamics(NamedTuple):
     def at(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """(M_hat(q), C_hat(q, v) v + G_hat(q)): M(q) and the bias at theta (..., p), [M_0; b_0]
         + sum_k theta_k [M_k; b_k]; (40) and (41) + (42) at theta_hat."""
+        T = self._flat
+        r, n, p = T.shape[0], T.shape[-1], T.shape[1] - 1
+        lead = self.terms.shape[:-3]
+        theta = rows(theta, lead + (p,)).reshape(r, p)
+        M, b = np.empty((r, n, n)), np.empty((r, n))
+        kernels.at(T, theta, BASE_MASS, M, b)
+        return M.reshape(lead + (n, n)), b.reshape(lead + (n,))
+
+    @property
+    def _flat(self) -> np.ndarray:
+        """terms with one run axis, C-contiguous: (r, p + 1, n + 1, n)."""
         T = self.terms
-        n = T.shape[-1]
-        dtheta = np.asarray(theta, dtype=float) - BASE_MASS
-        H = T[..., 0, :, :]
-        for k in range(T.shape[-3] - 1):                      # k = 0..p-1, in order
-            H = H + dtheta[..., k, None, None] * T[..., k + 1, :, :]
-        return H[..., :n, :], H[..., n, :]
+        return np.ascontiguousarray(T.reshape((-1,) + T.shape[-3:]))
 
     def inertia(self, theta) -> np.ndarray:
         """M_hat(q) at theta."""
@@ -159,14 +152,13 @@ class AffineDynamics(NamedTuple):
     def regressor(self, a) -> np.ndarray:
         """phi(q, v, a) of Property 5, (..., n, p): column k is M_k a + b_k, what body k adds
         per kg to M(q) a + C(q, v) v + G(q); phi of (65) at a = psi."""
-        T = self.terms[..., 1:, :, :]                          # (..., p, n + 1, n)
-        n = T.shape[-1]
-        # sum_j a_j M_k[j, :] + b_k = (M_k a + b_k)^T: M_k is symmetric
-        terms = np.asarray(a, dtype=float)[..., None, :, None] * T[..., :n, :]   # a_j M_k[j]
-        rows = terms[..., 0, :]
-        for j in range(1, n):
-            rows = rows + terms[..., j, :]
-        return np.swapaxes(rows + T[..., n, :], -1, -2)
+        T = self._flat
+        r, n, p = T.shape[0], T.shape[-1], T.shape[1] - 1
+        lead = self.terms.shape[:-3]
+        a = rows(a, lead + (n,)).reshape(r, n)
+        phi = np.empty((r, n, p))
+        kernels.regressor(T, a, phi)
+        return phi.reshape(lead + (n, p))
 
 
 class NominalModel:
@@ -244,20 +236,20 @@ class NominalModel:
         self._batch = batch.Batch(models[0], nsim=self.runs * (self.p + 1), nthread=nthread)
         self._batch.set_models(models * self.runs)
         P = self.p + 1
-        qpos, qvel, self._M, bias = (self._batch.bind(f)
-                                     for f in ("qpos", "qvel", "M", "qfrc_bias"))
+        qpos, qvel, self._M, self._bias_rows = (self._batch.bind(f)
+                                                for f in ("qpos", "qvel", "M", "qfrc_bias"))
         # (runs, p + 1, n) views: run r's state written once to its p + 1 simulations
-        self._qpos, self._qvel, self._bias = (x.reshape(self.runs, P, self.n)
-                                              for x in (qpos, qvel, bias))
+        self._qpos, self._qvel = (x.reshape(self.runs, P, self.n) for x in (qpos, qvel))
         #: the MuJoCo objects this model holds: each point's MjModel and the batch's data
         self._sims = [(m, self._batch._data) for m in models]
-        # dense M from the batch's sparse M (CSR, nC entries: d.M), as mj_fullM: an index
-        # per element into [0, M...] (0 where M has a structural zero)
+        # dense M from the batch's sparse M (CSR, nC entries: d.M), as mj_fullM: each dense
+        # element's index + 1 in M's values (0 where M has a structural zero)
         where_in = np.zeros((self.n, self.n))
         mujoco.mju_sym2dense(where_in, np.arange(1.0, model.nC + 1.0), model.M_rownnz,
                              model.M_rowadr, model.M_colind)
-        self._dense = where_in.astype(int)
-        self._padded = np.zeros((self.runs * P, model.nC + 1))
+        self._dense = where_in.astype(np.int64)
+        #: the Batch's M (sparse values), qfrc_bias and the dense index, as ``load`` left them
+        self.evaluated = (self._M, self._bias_rows, self._dense)
         self._ids = [None] * self.runs                 # the simulations of r states, per r
         _check_identifiable(self, where)
 
@@ -275,21 +267,25 @@ class NominalModel:
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
         states = q.reshape(-1, n)
         r = len(states)
+        self.load(states, v, stage)
+        T = np.empty((r, P, n + 1, n))
+        kernels.terms(*self.evaluated, P, T)                    # per kg: T[k] - T[0]
+        return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
+
+    def load(self, q: np.ndarray, v, stage=mujoco.mjtStage.mjSTAGE_VEL) -> None:
+        """Evaluate the model at r states (q (r, n), v (r, n) or (n,)), MuJoCo's stages up to
+        ``stage``, into ``evaluated``: (M, qfrc_bias, index) of the Batch's simulations, what
+        ``kernels.terms`` reads (simulation s (p + 1) + k: state s at parameter point k)."""
+        n, P = self.n, self.p + 1
+        r = len(q)
         if r > self.runs:
             raise ValueError(f"{r} states at once; this model evaluates at most {self.runs}")
-        self._qpos[:r] = states[:, None]
-        self._qvel[:r] = v.reshape(-1, 1, n)
+        kernels.spread(np.ascontiguousarray(q, dtype=float),
+                       np.ascontiguousarray(v, dtype=float).reshape(-1, n), self._qpos, self._qvel)
         if r < self.runs and self._ids[r] is None:
             self._ids[r] = np.arange(r * P)
         self._batch.forward(None if r == self.runs else self._ids[r],
                             stage=stage)                 # M(q), armature in; C v + G (VEL)
-        T = np.empty((r, P, n + 1, n))
-        padded = self._padded[:r * P]
-        padded[:, 1:] = self._M[:r * P]
-        T[:, :, :n] = padded[:, self._dense].reshape(r, P, n, n)
-        T[:, :, n] = self._bias[:r]
-        T[:, 1:] -= T[:, :1]                        # per kg: point k is body k 1 kg heavier
-        return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
 
     def inertias(self, q, theta) -> np.ndarray:
         """M(q_i) at theta_i for any number r of states, ``runs`` of them per ``Batch``

@@ -132,22 +132,25 @@ def _reachable(obj, own=()):
 
 
 def _run_capturing(scenario, overrides):
+    """The controller object a run's loop stepped: its driver's (``controllers.drive``) own
+    controller, each run's (``OneByOne``) or the batch form that drives the single run
+    (``runner.alone``)."""
     import robobs
     import robobs.runner as runner_mod
 
-    captured, original = [], controller_mod.make_controller
+    captured, original = [], runner_mod.Loop.__init__
 
-    def spy(spec, dt):
-        c = original(spec, dt)
-        captured.append(c)
-        return c
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        captured.append(self.controller)
 
-    runner_mod.make_controller = spy
+    runner_mod.Loop.__init__ = spy
     try:
         robobs.run(robobs.load_scenario(scenario.source, {"duration": 0.05, **overrides}))
     finally:
-        runner_mod.make_controller = original
-    return captured[0]
+        runner_mod.Loop.__init__ = original
+    driver = captured[0]
+    return driver.controllers[0] if hasattr(driver, "controllers") else driver.controller
 
 
 def test_the_walk_finds_what_an_object_holds_by_attribute_or_closure(paper_scenario):

@@ -137,3 +137,19 @@ def test_the_cli_loads_rerun_only_when_it_records_or_reads():
                  "print('rerun' in sys.modules)") == "False"
     assert probe("import sys, robobs.recording, robobs.blueprint as b, rerun.blueprint; "
                  "b.default_blueprint(('a', 'b')); print('rerun' in sys.modules)") == "True"
+
+
+def test_numba_is_loaded_by_a_model_from_mujoco_only():
+    """``robobs.lazy.kernels``: numba (about half a second to import) is not loaded by a run
+    of the closed form of (38), and is by the first controller model from MuJoCo."""
+    import subprocess
+    import sys
+
+    def probe(code: str) -> str:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              check=True, cwd=ROOT).stdout.strip()
+
+    run = ("import sys, robobs; robobs.run(robobs.load_scenario('scenarios/{}.yaml', "
+           "{{'duration': 0.05}})); print('numba' in sys.modules)")
+    assert probe(run.format("paper")) == "False"
+    assert probe(run.format("planar_3link")) == "True"

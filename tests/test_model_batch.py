@@ -11,7 +11,7 @@ import robobs
 from robobs.arm import SingularMatrixError
 from robobs.controllers import ReferenceSample
 from robobs.model_controller import BatchModelObserverBackstepping, ModelObserverBackstepping
-from robobs.nominal import matvec, solve, solve_many
+from robobs.nominal import solve, solve_many
 from robobs.plant import captured_warnings
 
 from conftest import ROOT
@@ -212,26 +212,22 @@ def test_one_batch_takes_one_controller_model():
         BatchModelObserverBackstepping([a.controller, b.controller], [0.01, 0.01])
 
 
-def test_matvec_and_solve_many_do_not_depend_on_the_stack():
-    """The two numerical kernels against numpy on each matrix alone: matvec equals the
-    ordered sum written out, bit for bit (n = 9 and 12 too, where numpy's add reduction would
-    sum pairwise), also on a transposed stack; solve_many's x equals M^-1 r (1e-12), its
-    scale the squared Frobenius norm, and each run's bits of both are the same in a stack of
-    1, 3 or 40."""
+def test_solve_many_does_not_depend_on_the_stack():
+    """``solve_many`` (``kernels.solve``) against numpy on each matrix alone: x equals
+    M^-1 r (1e-12), its scale the squared Frobenius norm, and each run's bits of both are the
+    same in a stack of 1, 3 or 40, and for the transposed stack's matrices given contiguous."""
     rng = np.random.default_rng(5)
     for n in (2, 3, 7, 9, 12):
         A = rng.normal(size=(40, n, n)) + 3 * n * np.eye(n)
         x = rng.normal(size=(40, n))
-        for B in (A, np.swapaxes(A, -1, -2)):
-            ordered = B[..., 0] * x[:, None, 0]
-            for j in range(1, n):
-                ordered = ordered + B[..., j] * x[:, None, j]
-            assert matvec(B, x).tobytes() == ordered.tobytes()
-        full = (*solve_many(A, x), matvec(A, x))
+        full = solve_many(A, x)
+        At = np.swapaxes(A, -1, -2)
+        for a, b in zip(solve_many(At, x), solve_many(np.ascontiguousarray(At), x)):
+            assert a.tobytes() == b.tobytes()
         for k in (0, 17, 39):
-            one = (*solve_many(A[k:k + 1], x[k:k + 1]), matvec(A[k:k + 1], x[k:k + 1]))
+            one = solve_many(A[k:k + 1], x[k:k + 1])
             pick = slice(k - 1, k + 2) if 0 < k < 39 else [k, 1, 2]
-            three = (*solve_many(A[pick], x[pick]), matvec(A[pick], x[pick]))
+            three = solve_many(A[pick], x[pick])
             lane = 1 if 0 < k < 39 else 0
             for a, b, c in zip(full, one, three):
                 assert a[k].tobytes() == b[0].tobytes() == c[lane].tobytes()
