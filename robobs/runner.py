@@ -33,7 +33,8 @@ import numpy as np
 from . import __version__, lazy, nominal, reference
 from .analysis import lyapunov
 from .arm import SingularMatrixError, finite, within
-from .controllers import built_in, is_oracle, make_controller
+from .controllers import BUILT_IN, built_in, is_oracle, make_controller
+from .controllers import kind as controller_kind
 from .controllers.drive import OneByOne
 from .controllers.interface import closed_form
 from .controllers.plugin import ControllerFailure, from_object
@@ -173,7 +174,7 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
         scenario = dataclasses.replace(scenario, controller=from_object(
             controller, len(scenario.plant.q0), tuple(plant.joint_names),
             scenario.control_period, scenario.plant.model))
-    loop = Loop([scenario], Plants([plant]))         # before the recording: bad input first
+    loop = Loop([scenario], Plants([plant]), alone)  # before the recording: bad input first
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -207,6 +208,15 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
                   tuple(loop.events[0]), wall, Path(recording) if recording is not None else None,
                   loop.controller_failed(0))
+
+
+def alone(scenarios, dts, trajectories, steps):
+    """The batch controller that drives a single run where its type has one that is faster
+    than the run's own (``controllers.Kind.alone``), else None (``OneByOne``)."""
+    spec = scenarios[0].controller
+    if spec.type not in BUILT_IN or controller_kind(spec.type).alone is None:
+        return None
+    return controller_kind(spec.type).alone(scenarios, dts, trajectories, steps)
 
 
 #: the loop keeps the rows of this many steps of every run, then moves them into the logs

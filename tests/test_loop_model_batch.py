@@ -48,3 +48,29 @@ def test_the_model_controller_batch_equals_the_runs_one_by_one(substeps):
     assert [r.outcome.value for r in single].count("diverged") == 1
     for a, b in zip(batch, single):
         assert_same_run(a, b)
+
+
+def test_a_single_run_driven_by_the_batch_form_equals_its_own_controller(monkeypatch):
+    """``runner.run`` drives a single MuJoCo-model run by the batch form (``runner.alone``,
+    ``drive.ModelInLockstep`` over a batch of one); the run made by its own one-run
+    controller (``ModelObserverBackstepping`` through ``drive.OneByOne``) is the same run,
+    bit for bit, divergence included."""
+    from robobs import runner
+    from robobs.controllers import drive
+
+    scenarios = [robobs.load_scenario(SCENARIOS / name, {"physics_substeps": 2, **o})
+                 for name, o in MODEL_RUNS]
+    driven = []
+    real = runner.alone
+
+    def spy(*args):
+        driver = real(*args)
+        driven.append(type(driver))
+        return driver
+
+    monkeypatch.setattr(runner, "alone", spy)
+    batch_form = [robobs.run(s) for s in scenarios]
+    assert driven == [drive.ModelInLockstep] * len(scenarios)
+    monkeypatch.setattr(runner, "alone", lambda *args: None)        # each run's own
+    for s, a in zip(scenarios, batch_form):
+        assert_same_run(a, robobs.run(s))

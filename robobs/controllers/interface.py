@@ -70,7 +70,9 @@ class Kind:
     joints)``: its block in ``robobs compare-controllers`` when the scenario does not configure
     it (None: it needs the scenario's own block), ``lockstep(scenarios, dts, trajectories,
     steps)``: a batch controller serving all of ``scenarios`` or None (then each run steps its
-    own), and ``batchable(spec, joints)``: whether that batch controller takes ``spec``."""
+    own), ``batchable(spec, joints)``: whether that batch controller takes ``spec``, and
+    ``alone(scenarios, dts, trajectories, steps)``: the batch controller that drives a single
+    run where it is faster than the run's own, or None."""
 
     name: str
     settings: type
@@ -79,6 +81,7 @@ class Kind:
     compare: Optional[Callable[[dict, int], dict]] = None
     lockstep: Optional[Callable[..., Any]] = None
     batchable: Callable[[Any, int], bool] = field(default=lambda spec, joints: False)
+    alone: Optional[Callable[..., Any]] = None
 
 
 def known_setting(what: str = "the parameters of eq. (38) the controller knows"):

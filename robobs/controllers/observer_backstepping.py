@@ -243,4 +243,17 @@ def lockstep(scenarios, dts, trajectories, steps):
     return None
 
 
-KIND = Kind("observer_backstepping", Controller, build, lockstep=lockstep, batchable=batchable)
+def alone(scenarios, dts, trajectories, steps):
+    """The batch controller that drives a single run (``runner.run``), or None (its own
+    ``build``): the MuJoCo-model controller's, whose arithmetic is on arrays either way
+    (``kernels``), so that the run skips the one-run wrapper's conversions to tuples and
+    back (the same numbers: a run in a batch equals the run alone); not the closed form's,
+    whose Python floats are faster for one run than numpy on arrays of one."""
+    specs = [s.controller for s in scenarios]
+    if all(isinstance(c, Controller) and c.model is not None for c in specs):
+        return lockstep(scenarios, dts, trajectories, steps)
+    return None
+
+
+KIND = Kind("observer_backstepping", Controller, build, lockstep=lockstep, batchable=batchable,
+            alone=alone)
