@@ -143,7 +143,8 @@ def main() -> int:
         for nthread in (1, 2):
             m = r[f"controller_nthread_{nthread}"]
             print(f"  controller Batch nthread={nthread}: controller {m['controller']:.2f} "
-                  f"(MuJoCo forward {m['forward']:.2f}, numpy {m['controller'] - m['forward']:.2f})"
+                  f"(MuJoCo forward {m['forward']:.2f}, "
+                  f"arithmetic {m['controller'] - m['forward']:.2f})"
                   f"  plants (2 threads) {m['plant']:.2f}  plant share {m['plant_share']:.2f}")
     print(f"load average after: {result['load_after']}")
     return 0

@@ -267,13 +267,14 @@ class BatchModelObserverBackstepping:
         obs.update(y)                                                      # (64)-(65)
         R, n = y.shape
         qd, qdot_d, qddot_d = (rows(x, (R, n)) for x in ref)
-        model.load(y, obs.v)                                # p + 1 evaluations per run
+        model.load(y, obs.v)                                   # p + 1 evaluations per run
         psi, phi, singular, scale = obs.buffers()
         self._mass, bias = np.empty((R, n, n)), np.empty((R, n))
         self.z1, self.z2, tau = np.empty((R, n)), np.empty((R, n)), np.empty((R, n))
+        # (40)-(42) at theta_hat, the law (14)-(21), psi of (64) and phi of (65) at step i
         kernels.law(*model.evaluated, model.p + 1, obs.theta, BASE_MASS, self._a, self._b, y,
                     obs.v, qd, qdot_d, qddot_d, SINGULAR_RCOND, self._T, self._mass, bias,
-                    self.z1, self.z2, tau, psi, phi, singular, scale, self._definite)                 # (40)-(42), (21), psi and phi of (64)-(65)
+                    self.z1, self.z2, tau, psi, phi, singular, scale, self._definite)
         obs.remembered(psi, phi, self._mass)
         return tau
 
