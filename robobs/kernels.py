@@ -11,22 +11,69 @@ about a hundred calls on 7 x 7 arrays; here a step is a handful of calls.
 Sums run left to right from the first term, whatever n; no fast-math, so no
 reassociation or fused multiply-add: IEEE float64 arithmetic, expression for expression as
 the docstrings write it. Every array has the run axis first and is C-contiguous
-(``nominal``'s wrappers see to it). Compiled on first use and cached beside this file
-(``cache=True``; numba falls back to its user cache where this directory is read-only).
+(``nominal``'s wrappers see to it) but the Batch's own (read-only, or strided).
+
+Each function is compiled for the types its callers give (``_kernel``) when this module is
+imported (``lazy.kernels``: by the first controller model from MuJoCo, before any run's clock
+starts), and cached on disk beside this file, or in numba's user cache where this directory
+is read-only; the first import in an environment compiles (about 5 s, said on stderr), later
+ones read the cache. With no writable cache directory at all (set ``NUMBA_CACHE_DIR``) every
+process compiles, and says so.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numba
 import numpy as np
+from numba import types
 
-#: IEEE semantics (x / 0 is inf or NaN, as numpy's), compiled once and cached on disk
-_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+_F = {k: types.Array(types.float64, k, "C") for k in (1, 2, 3, 4)}   # float64, C order
+_RO2 = types.Array(types.float64, 2, "C", readonly=True)    # a Batch's M and qfrc_bias
+_A3 = types.Array(types.float64, 3, "A")                     # a Batch's qpos, qvel per run
+_B1, _I2, _f, _i = types.Array(types.boolean, 1, "C"), types.Array(types.int64, 2, "C"), \
+    types.float64, types.int64
+
+#: (function, signature) compiled at the end of the module
+_PENDING: list = []
+#: IEEE semantics (x / 0 is inf or NaN, as numpy's)
+_OPTIONS = dict(error_model="numpy", nogil=True)
 
 
-@_jit
+def _kernel(*argtypes):
+    """Compile the function for ``argtypes`` (returning nothing) when the module is loaded,
+    from the cache on disk where it holds it."""
+    def make(fn):
+        try:
+            d = numba.njit(cache=True, **_OPTIONS)(fn)
+        except RuntimeError as exc:        # "cannot cache function ...: no locator available"
+            if not str(exc).startswith("cannot cache"):
+                raise
+            d = numba.njit(**_OPTIONS)(fn)
+        _PENDING.append((d, numba.void(*argtypes)))
+        return d
+    return make
+
+
+def _compile() -> None:
+    """Compile every kernel, saying on stderr when it takes a while (nothing cached)."""
+    cached = [getattr(d, "_cache", None) for d, _ in _PENDING]
+    paths = [getattr(getattr(c, "_cache_file", None), "_index_path", None) for c in cached]
+    if any(c is None or type(c).__name__ == "NullCache" for c in cached):
+        print("robobs: numba finds no writable cache directory for robobs/kernels.py (set "
+              "NUMBA_CACHE_DIR): compiling the controller's arithmetic in this process "
+              "(about 5 s)", file=sys.stderr)
+    elif not all(p is not None and os.path.exists(p) for p in paths):
+        print("robobs: compiling the controller's arithmetic (numba; once per installation, "
+              "about 5 s)", file=sys.stderr)
+    for d, signature in _PENDING:
+        d.compile(signature)
+
+
+@_kernel(_RO2, _RO2, _I2, _i, _F[4])
 def terms(M, bias, dense, P, T):
     """T (r, P, n + 1, n) of ``nominal.AffineDynamics`` from a Batch's evaluations: M (sims,
     nC) MuJoCo's sparse M (CSR values), bias (sims, n) ``qfrc_bias``, simulation s P + k at
@@ -47,7 +94,7 @@ def terms(M, bias, dense, P, T):
                     T[s, k, i, j] = T[s, k, i, j] - T[s, 0, i, j]
 
 
-@_jit
+@_kernel(_F[4], _F[2], _f, _F[3], _F[2])
 def at(T, theta, base, M, b):
     """M (r, n, n) and b (r, n): [M; b] = T[0] + sum_k (theta_k - base) T[k + 1], k in
     order (``AffineDynamics.at``)."""
@@ -64,7 +111,7 @@ def at(T, theta, base, M, b):
                     b[s, j] = h
 
 
-@_jit
+@_kernel(_F[4], _F[2], _F[3])
 def regressor(T, a, phi):
     """phi (r, n, p), column k = M_k a + b_k (``AffineDynamics.regressor``): row i of it is
     sum_j a_j M_k[j, i] + b_k[i], j in order (M_k is symmetric)."""
@@ -78,7 +125,7 @@ def regressor(T, a, phi):
                 phi[s, i, k] = acc + T[s, k + 1, n, i]
 
 
-@_jit
+@_kernel(_F[3], _F[2], _f, _F[2], _B1, _F[1])
 def solve(M, rhs, rcond, x, singular, scale):
     """x = M^-1 rhs for each run, M (r, n, n), rhs (r, n); ``singular`` (r,) where the
     Frobenius condition number ||M||_F ||M^-1||_F is not below 1 / rcond (``nominal.solve``),
@@ -121,7 +168,7 @@ def solve(M, rhs, rcond, x, singular, scale):
         singular[s] = not (sq * inv_sq * rcond * rcond < 1.0)
 
 
-@_jit
+@_kernel(_F[3], _B1)
 def definite(M, out):
     """out (r,): whether each symmetric M (r, n, n) is positive definite, by Cholesky: every
     pivot positive (a NaN one is not)."""
@@ -145,7 +192,8 @@ def definite(M, out):
         out[s] = ok
 
 
-@_jit
+@_kernel(_F[2], _F[2], _F[3], _F[2], _F[2], _F[1], _F[1], _F[1], _F[2], _F[2], _B1,
+         _F[2])
 def adapt(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, lo, hi, options, out):
     """theta_hat(i) by (65) with its robust options into ``out`` (r, p), from theta_hat(i-1)
     (r, p), step i-1's phi (r, n, p) and the innovation e (r, n), e = dt v_hat(i-1) - (y(i) -
@@ -179,7 +227,8 @@ def adapt(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, lo, hi, options, o
             out[s, k] = x
 
 
-@_jit
+@_kernel(_F[2], _F[2], _F[2], _F[2], _F[2], _F[2], _F[3], _F[2], _F[1], _F[2], _F[1],
+         _F[1], _F[2], _F[2], _B1, _F[2], _F[2])
 def observe(y, y_prev, v, theta, theta0, psi, phi, K, dt, Gamma, sigma, dead_zone, lo, hi,
             options, v_out, theta_out):
     """v_hat(i) (64) into ``v_out`` (r, n) and theta_hat(i) (65, ``adapt``) into
@@ -199,7 +248,7 @@ def observe(y, y_prev, v, theta, theta0, psi, phi, K, dt, Gamma, sigma, dead_zon
                 + K[s, j] * dy[s, j]
 
 
-@_jit
+@_kernel(*[_F[2]] * 7, _F[3], *[_F[2]] * 4)
 def backstepping(a, b, y, v, qd, qdot_d, qddot_d, M, bias, z1, z2, tau):
     """The law (21) for each run: z1 = y - q_d (14), z2 = v_hat - (-a z1 + qdot_d) (15), (17);
     w = -(-a a z1 + a z2 - qddot_d + b z2 + z1); tau = M_hat w + bias, the sum over j in
@@ -219,7 +268,7 @@ def backstepping(a, b, y, v, qd, qdot_d, qddot_d, M, bias, z1, z2, tau):
             tau[s, i] = acc + bias[s, i]
 
 
-@_jit
+@_kernel(_F[4], _F[3], _F[2], _f, _F[2], _F[3], _B1, _F[1])
 def remember(T, M, rhs, rcond, psi, phi, singular, scale):
     """psi(i) = M_hat^-1 (tau - C_hat v_hat - G_hat) of (64) (``solve``, rhs = tau - bias)
     and phi(i) of (65) at it (``regressor``), into ``psi`` (r, n) and ``phi`` (r, n, p)."""
@@ -227,7 +276,8 @@ def remember(T, M, rhs, rcond, psi, phi, singular, scale):
     regressor(T, psi, phi)
 
 
-@_jit
+@_kernel(_RO2, _RO2, _I2, _i, _F[2], _f, *[_F[2]] * 7, _f, _F[4], _F[3], *[_F[2]] * 5,
+         _F[3], _B1, _F[1], _B1)
 def law(M_sparse, bias_rows, dense, P, theta, base, a, b, y, v, qd, qdot_d, qddot_d, rcond,
         T, M, bias, z1, z2, tau, psi, phi, singular, scale, positive):
     """One step of the MuJoCo-model controller after the observer's update and the model's
@@ -241,7 +291,7 @@ def law(M_sparse, bias_rows, dense, P, theta, base, a, b, y, v, qd, qdot_d, qddo
     definite(M, positive)
 
 
-@_jit
+@_kernel(_F[2], _F[2], _A3, _A3)
 def spread(q, v, qpos, qvel):
     """State s (q (r, n), v (r, n) or (1, n): the same for every state) into each of its
     p + 1 simulations, qpos and qvel (runs, p + 1, n), r <= runs."""
@@ -252,3 +302,6 @@ def spread(q, v, qpos, qvel):
             for j in range(n):
                 qpos[s, k, j] = q[s, j]
                 qvel[s, k, j] = v[w, j]
+
+
+_compile()

@@ -53,14 +53,16 @@ def adapted(theta, theta0, phi, e, Gamma, dt, sigma, dead_zone, bounds):
     runs), ``observer.AdaptiveObserver._adapted`` in vector form, for one run: ``phi`` (n,
     p), the innovation ``e`` (n,), theta and theta0 (p,); ``Gamma`` a number or (p,), the
     diagonal of Gamma; ``dt``, ``sigma`` and ``dead_zone`` numbers; ``bounds`` None or (lo,
-    hi), numbers or (p,) each."""
+    hi), numbers or (p,) each; ``sigma`` or ``dead_zone`` None: off, as 0."""
+    sigma, dead_zone = sigma or 0.0, dead_zone or 0.0
     theta = np.asarray(theta, dtype=float)
     p = theta.shape[-1]
     row = (lambda x: rows(x, (1, p)))
     lo, hi = (-np.inf, np.inf) if bounds is None else bounds
     out = np.empty((1, p))
-    kernels.adapt(row(theta), row(theta0), np.asarray(phi, dtype=float).reshape(1, -1, p),
-                  np.asarray(e, dtype=float).reshape(1, -1), row(Gamma), np.array([dt], float),
+    kernels.adapt(row(theta), row(theta0), np.ascontiguousarray(phi, dtype=float).reshape(1, -1, p),
+                  np.ascontiguousarray(e, dtype=float).reshape(1, -1), row(Gamma),
+                  np.array([dt], float),
                   np.array([sigma], float), np.array([dead_zone], float), row(lo), row(hi),
                   np.array([dead_zone != 0, sigma != 0, bounds is not None]), out)
     return out[0]
@@ -166,19 +168,22 @@ class ModelObserver:
         kernels.remember(dyn._flat, np.ascontiguousarray(mass).reshape(-1, n, n),
                          np.subtract(tau, bias).reshape(-1, n), SINGULAR_RCOND, psi, phi,
                          singular, scale)
-        self.remembered(psi, phi, mass)
+        self.remembered(psi, phi, singular, scale, mass)
 
     def buffers(self) -> tuple[np.ndarray, ...]:
         """Fresh arrays for psi(i) and phi(i), (R, n) and (R, n, p), and the arrays for
         whether M_hat is singular and its ||M_hat||_F^2, (R,) each: what ``kernels.remember``
         fills, then ``remembered``."""
-        return np.empty_like(self._v), np.empty_like(self._phi), self._singular, self._scale
+        R = len(self._v)
+        return (np.empty_like(self._v), np.empty_like(self._phi), np.empty(R, dtype=bool),
+                np.empty(R))
 
-    def remembered(self, psi: np.ndarray, phi: np.ndarray, mass: np.ndarray) -> None:
-        """Keep psi(i) and phi(i) that ``kernels.remember`` wrote for the next step, its
-        verdict in ``singular``; one run raises ``arm.SingularMatrixError`` where M_hat(y)
-        (``mass``) is numerically singular."""
-        self._psi, self._phi = psi, phi
+    def remembered(self, psi: np.ndarray, phi: np.ndarray, singular: np.ndarray,
+                   scale: np.ndarray, mass: np.ndarray) -> None:
+        """Keep psi(i) and phi(i) that ``kernels.remember`` wrote for the next step, and its
+        verdict (``singular``, ``scale``: this step's, new arrays); one run raises
+        ``arm.SingularMatrixError`` where M_hat(y) (``mass``) is numerically singular."""
+        self._psi, self._phi, self._singular, self._scale = psi, phi, singular, scale
         if self._singular.any():
             n = psi.shape[-1]
             det = np.where(self._singular, determinant(np.reshape(mass, (-1, n, n))), np.nan)
@@ -275,7 +280,7 @@ class BatchModelObserverBackstepping:
         kernels.law(*model.evaluated, model.p + 1, obs.theta, BASE_MASS, self._a, self._b, y,
                     obs.v, qd, qdot_d, qddot_d, SINGULAR_RCOND, self._T, self._mass, bias,
                     self.z1, self.z2, tau, psi, phi, singular, scale, self._definite)
-        obs.remembered(psi, phi, self._mass)
+        obs.remembered(psi, phi, singular, scale, self._mass)
         return tau
 
     @property

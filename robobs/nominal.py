@@ -56,11 +56,11 @@ IDENTIFIABLE_TOL = 1e-9
 
 
 def rows(x, shape: tuple) -> np.ndarray:
-    """``x`` as a C-contiguous float array of ``shape`` (broadcast if it is not), for
-    ``kernels``."""
+    """``x`` as a C-contiguous float array of ``shape`` (broadcast into a copy if it is not
+    that shape), for ``kernels``."""
     x = np.asarray(x, dtype=float)
     if x.shape != shape:
-        x = np.broadcast_to(x, shape)
+        return np.broadcast_to(x, shape).copy()
     return np.ascontiguousarray(x)
 
 
@@ -273,15 +273,17 @@ class NominalModel:
         return AffineDynamics(T.reshape(q.shape[:-1] + (P, n + 1, n)))
 
     def load(self, q: np.ndarray, v, stage=mujoco.mjtStage.mjSTAGE_VEL) -> None:
-        """Evaluate the model at r states (q (r, n), v (r, n) or (n,)), MuJoCo's stages up to
+        """Evaluate the model at r states (q (r, n), v (r, n) or (n,): one for all), MuJoCo's stages up to
         ``stage``, into ``evaluated``: (M, qfrc_bias, index) of the Batch's simulations, what
         ``kernels.terms`` reads (simulation s (p + 1) + k: state s at parameter point k)."""
         n, P = self.n, self.p + 1
         r = len(q)
         if r > self.runs:
             raise ValueError(f"{r} states at once; this model evaluates at most {self.runs}")
-        kernels.spread(np.ascontiguousarray(q, dtype=float),
-                       np.ascontiguousarray(v, dtype=float).reshape(-1, n), self._qpos, self._qvel)
+        v = np.ascontiguousarray(v, dtype=float).reshape(-1, n)
+        if len(v) not in (1, r):
+            raise ValueError(f"{len(v)} velocities for {r} positions")
+        kernels.spread(np.ascontiguousarray(q, dtype=float), v, self._qpos, self._qvel)
         if r < self.runs and self._ids[r] is None:
             self._ids[r] = np.arange(r * P)
         self._batch.forward(None if r == self.runs else self._ids[r],

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib.metadata
 import json
 import math
 import signal
@@ -686,11 +687,20 @@ def _which(values, bound: str, limit: float) -> str:
     return f"is beyond {bound} = {limit:g}"
 
 
+def _version(package: str) -> str:
+    """An installed package's version, without importing it."""
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def _run_info(scenario: Scenario, plant, overrides: dict | None = None,
               controller_object: bool = False) -> dict:
     auto = scenario.physics_substeps == "auto"
     return {"robobs_version": __version__, "mujoco_version": mujoco.__version__,
-            "rerun_version": lazy.rerun.__version__, "seed": scenario.seed,
+            "rerun_version": lazy.rerun.__version__, "numpy_version": np.__version__,
+            "numba_version": _version("numba"), "seed": scenario.seed,
             "integrator": getattr(plant, "integrator", type(plant).__name__),
             "control_period": scenario.control_period,
             "physics_timestep": scenario.physics_timestep,

@@ -448,10 +448,13 @@ def columns(sweep_axes: list[str], joints: int = JOINTS) -> list[str]:
     return cols + list(EPISODE_COLUMNS)
 
 
-def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> None:
+def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None], *,
+             kernels: bool = False) -> None:
     """Run ``jobs`` on ``workers`` processes, calling ``on_row`` as each batch finishes. A batch
     that fails as a whole (a worker that dies, say) gives rows with outcome ``error``. On an
     exception here (Ctrl-C, say) the workers are ended at once, their batches unfinished.
+    ``kernels``: the runs' controllers have a model from MuJoCo, whose compiled arithmetic
+    (``robobs.kernels``) this process loads before it forks the workers.
 
     A worker that dies breaks the pool: the executor then stops the other workers while this
     process may still be writing work to them. That write fails with EPIPE (``SIGPIPE`` is
@@ -472,6 +475,8 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None]) -> N
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     if ctx.get_start_method() == "fork" and any(job.recording for job in jobs):
         lazy.rerun.load()         # once here, not once per worker: they record
+    if ctx.get_start_method() == "fork" and kernels:
+        lazy.kernels.load()       # compiled (or read from the cache) once here, not per worker
     pool = ProcessPoolExecutor(min(workers, len(batches)), mp_context=ctx,
                                initializer=_worker_start, initargs=(os.getpid(),))
     # Ctrl-C only sets ``interrupts.requested`` here, seen between waits: raised inside the
@@ -597,7 +602,9 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
     jobs = [Job(k, str(sweep.base), sweep.overrides, values,
                 str(recordings / f"{sweep.name}_{k:05d}.rrd") if recordings else None)
             for k, values in enumerate(runs)]
-    cols = columns(list(sweep.axes), len(_build(sweep.base, sweep.overrides).plant.q0))
+    base = _build(sweep.base, sweep.overrides)
+    cols = columns(list(sweep.axes), len(base.plant.q0))
+    model = getattr(base.controller, "model", None) is not None    # robobs.kernels serves it
     rows: list[dict] = []
     session = contextlib.nullcontext()
     if executor == "ray":
@@ -620,7 +627,7 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
                 if executor == "ray":
                     ray_executor.run_jobs(jobs, workers, on_row, started)
                 else:
-                    run_jobs(jobs, workers, on_row)
+                    run_jobs(jobs, workers, on_row, kernels=model)
         except BaseException:
             rows.sort(key=lambda r: r["run"])
             if progress:               # an interrupt between a row's append and its progress

@@ -131,10 +131,9 @@ def _reachable(obj, own=()):
     return seen, found
 
 
-def _run_capturing(scenario, overrides):
-    """The controller object a run's loop stepped: its driver's (``controllers.drive``) own
-    controller, each run's (``OneByOne``) or the batch form that drives the single run
-    (``runner.alone``)."""
+def _driver(scenario, overrides):
+    """What a run's loop stepped (``controllers.drive``): ``OneByOne`` over each run's own
+    controller, or the batch form that drives the single run (``runner.alone``)."""
     import robobs
     import robobs.runner as runner_mod
 
@@ -149,7 +148,12 @@ def _run_capturing(scenario, overrides):
         robobs.run(robobs.load_scenario(scenario.source, {"duration": 0.05, **overrides}))
     finally:
         runner_mod.Loop.__init__ = original
-    driver = captured[0]
+    return captured[0]
+
+
+def _run_capturing(scenario, overrides):
+    """The controller object a run's loop stepped, inside its driver (``_driver``)."""
+    driver = _driver(scenario, overrides)
     return driver.controllers[0] if hasattr(driver, "controllers") else driver.controller
 
 
@@ -176,6 +180,9 @@ def test_no_ground_truth_is_reachable_from_the_mujoco_model_controller(paper_sce
     seen, found = _reachable(c, own)
     assert not found, f"the model controller reaches {found}"
     assert len(seen) > 20 and c.oracle is False and not hasattr(c, "observe_truth")
+    driver = _driver(paper_scenario, {"controller.known": None})   # and what drives it
+    own = [x for sim in driver.controller.model._sims for x in sim[:2]]
+    assert type(driver).__name__ == "ModelInLockstep" and not _reachable(driver, own)[1]
 
 
 @pytest.mark.parametrize("kind", list(ORACLE_FREE))

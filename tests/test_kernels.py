@@ -1,6 +1,8 @@
 """``robobs.kernels`` (the MuJoCo-model controller's compiled arithmetic) against numpy,
 written here from the equations: the terms of Property 5 at theta, the regressor, the solve of
-psi in (64) with its singularity test, the Cholesky test of M_hat and the law (21). Where the
+psi in (64) with its singularity test and the law (21) (the Cholesky test of M_hat against
+eigenvalues: tests/test_model_batch.py; (65) with its options: tests/test_unknown_bodies.py
+and the model controller against the closed form, tests/test_any_arm.py). Where the
 kernel and the expression add in the same order, the bits must agree (no fused multiply-add,
 no reassociation); the solve, by another algorithm, to rounding."""
 
@@ -90,3 +92,71 @@ def test_the_law_is_21_bit_for_bit():
     for j in range(1, n):
         acc = acc + M[:, :, j] * w[:, None, j]
     np.testing.assert_array_equal(tau, acc + bias)
+
+
+def test_every_caller_gives_the_declared_types():
+    """Each kernel is compiled for one signature when the module loads (``_kernel``); the
+    controllers, the baselines on their own MuJoCo model, a batch with every robust option of
+    (65) and the helpers give exactly those types, so nothing is compiled again during a run
+    (a second signature is a caller whose arrays drifted: read-only, strided, another dtype)."""
+    import robobs
+    from robobs import lockstep
+    from robobs.model_controller import adapted, definite
+
+    from conftest import ROOT
+
+    paper = ROOT / "scenarios" / "paper.yaml"
+    short = {"duration": 0.1}
+    robobs.run(robobs.load_scenario(ROOT / "scenarios" / "panda.yaml", short))
+    robobs.run(robobs.load_scenario(ROOT / "scenarios" / "planar_3link_two_masses.yaml", short))
+    for controller in (
+            {"type": "erlic_lu_pd", "known": None, "K": [5, 5], "Gamma": 0.1, "Kp": [100, 50],
+             "Kd": [20, 10], "qdot_hat0": [1, 1], "theta_hat0": 0.7},
+            {"type": "pd_gravity", "known": None, "Kp": [100, 50], "Kd": [20, 10],
+             "velocity_filter": 50, "gravity_payload": 0.7},
+            {"type": "computed_torque_true_velocity", "known": None, "Kp": [100, 100],
+             "Kd": [20, 20]}):
+        robobs.run(robobs.load_scenario(paper, {**short, "controller": controller}))
+    options = {"controller.known": None, "physics_substeps": 2,
+               "controller.adaptation.theta_bounds": [-5, 5],
+               "controller.adaptation.sigma": 0.1, "controller.adaptation.dead_zone": 1e-3}
+    lockstep.run_batch([robobs.load_scenario(paper, {**short, **options, "seed": k})
+                        for k in range(lockstep.MIN_BATCH)])
+    phi = np.ones((3, 4))[:, ::2]                                      # strided
+    adapted(np.zeros(2), np.zeros(2), phi, np.ones(3), 0.1, 0.01, 0.2, 0.0, None)
+    adapted(np.zeros(1), 0.0, phi[:, :1], np.ones(3), 0.1, 0.01, 0.0, 0.1, (-1.0, 1.0))
+    definite(np.broadcast_to(np.eye(3), (2, 3, 3)))
+    assert {d.py_func.__name__: len(d.signatures) for d, _ in kernels._PENDING} == \
+        {d.py_func.__name__: 1 for d, _ in kernels._PENDING}
+
+
+def test_without_a_writable_cache_the_kernels_compile_in_the_process_and_say_so():
+    """numba raises at decoration when it finds no directory to cache in (the package's and
+    its user cache both read-only): the kernels are then compiled without a cache, with one
+    line on stderr naming NUMBA_CACHE_DIR, and work."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    code = (
+        "import numba\n"
+        "real = numba.njit\n"
+        "def njit(*a, cache=False, **k):\n"
+        "    if cache:\n"
+        "        raise RuntimeError(\"cannot cache function 'f': no locator available for "
+        "file 'kernels.py'\")\n"
+        "    return real(*a, **k)\n"
+        "numba.njit = njit\n"
+        "import numpy as np\n"
+        "from robobs import kernels\n"
+        "out = np.empty(1, dtype=bool)\n"
+        "kernels.definite(np.eye(2)[None].copy(), out)\n"
+        "print(bool(out[0]))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"
+    assert done.stderr.strip().splitlines() == [
+        "robobs: numba finds no writable cache directory for robobs/kernels.py (set "
+        "NUMBA_CACHE_DIR): compiling the controller's arithmetic in this process (about 5 s)"]

@@ -1,6 +1,7 @@
 """The MuJoCo-model controller over a batch of runs (``BatchModelObserverBackstepping``, issue
-11 item 5): every run's numbers equal the same run made alone by ``robobs.run`` (the runner's
-loop with ``ModelObserverBackstepping``), bit for bit, whatever the number of runs beside it
+11 item 5): every run's numbers equal the same run made alone (``ModelObserverBackstepping``,
+the batch form with R = 1; ``robobs.run`` drives a single run by the batch form over a batch
+of one, tests/test_loop_model_batch.py), bit for bit, whatever the number of runs beside it
 and their order; runs differ in gains, K per joint, Gamma, initial estimates, adaptation
 options, sensor noise and their true payloads (so in everything they measure)."""
 

@@ -75,9 +75,13 @@ def test_blueprint_and_provenance_are_in_the_file(paper_rrd):
     assert rr.chunk.RrdReader(path).blueprints()
     data = robobs.read_recording(path)
     info = data.run_info
-    for key in ("robobs_version", "mujoco_version", "rerun_version", "seed", "integrator",
-                "physics_timestep", "control_period", "outcome"):
+    for key in ("robobs_version", "mujoco_version", "rerun_version", "numpy_version",
+                "numba_version", "seed", "integrator", "physics_timestep", "control_period",
+                "outcome"):
         assert key in info, key
+    import importlib.metadata
+    assert info["numpy_version"] == np.__version__
+    assert info["numba_version"] == importlib.metadata.version("numba")
     assert info["outcome"] == "completed" and info["integrator"] == "RK4"
     assert info["physics_timestep"] == 0.005 and info["seed"] == 0
     assert data.complete

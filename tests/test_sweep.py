@@ -901,3 +901,22 @@ def test_a_probe_of_the_theta_hat_error_says_it_holds_its_absolute_value():
     assert sw.probe_result(probe, "theta_hat_error_kg") == \
         "completed, |theta_hat_error_kg| = 1.212"
     assert sw.probe_result(probe, "tracking_rms_rad") == "completed, tracking_rms_rad = 1.212"
+
+
+def test_a_model_sweep_loads_the_kernels_once_before_its_workers_fork(tmp_path):
+    """A sweep of MuJoCo-model runs on a forked pool compiles (or reads from numba's cache)
+    ``robobs.kernels`` in the sweep's process before the workers start, which inherit it;
+    a closed-form sweep never loads it."""
+    code = (
+        "import sys\n"
+        "from robobs import sweep as sw\n"
+        "for known in ({'m1': 1.0, 'l1': 1.0, 'l2': 1.0, 'g': 9.81}, None):\n"
+        f"    s = sw.Sweep({str(PAPER)!r}, {str(PAPER)!r}, {{'duration': 0.05, "
+        "'controller.known': known}, 'grid', {'seed': [0, 1]}, name='k')\n"
+        f"    rows = sw.run_sweep(s, {str(tmp_path / 'k.csv')!r}, 2)\n"
+        "    print([r['outcome'] for r in rows], 'robobs.kernels' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:2] == ["['completed', 'completed'] False",
+                                           "['completed', 'completed'] True"]
