@@ -74,6 +74,12 @@ def _per_run(values, shape) -> np.ndarray:
     return np.array([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values])
 
 
+def _run_axis(attr: str, doc: str) -> property:
+    """The array ``attr`` of a ``ModelObserver``, without its run axis for one run."""
+    return property(lambda self: getattr(self, attr)[0] if self._one else getattr(self, attr),
+                    doc=doc)
+
+
 class ModelObserver:
     """The observer (64)-(65) on a ``NominalModel``: x1_hat = v_hat and theta_hat, one mass
     per unknown body of the model (p = ``model.p``; ``Gamma``, ``theta_hat0`` and the bounds a
@@ -121,29 +127,11 @@ class ModelObserver:
         self._singular, self._scale = np.zeros(R, dtype=bool), np.zeros(R)
         self.det = np.zeros(R) if batched else 0.0
 
-    def _shape(self, x: np.ndarray) -> np.ndarray:
-        return x[0] if self._one else x
-
-    @property
-    def v(self) -> np.ndarray:
-        """v_hat, rad/s: (n,), or (R, n) for a batch."""
-        return self._shape(self._v)
-
-    @property
-    def theta(self) -> np.ndarray:
-        """theta_hat, kg: (p,), or (R, p) for a batch."""
-        return self._shape(self._theta)
-
-    qdot_hat, theta_hat = v, theta
-
-    @property
-    def singular(self) -> np.ndarray:
-        """Where M_hat(y) was numerically singular at the last step: (R,) bool (a batch)."""
-        return self._shape(self._singular)
-
-    @property
-    def scale(self) -> np.ndarray:
-        return self._shape(self._scale)
+    v = qdot_hat = _run_axis("_v", "v_hat, rad/s: (n,), or (R, n) for a batch.")
+    theta = theta_hat = _run_axis("_theta", "theta_hat, kg: (p,), or (R, p) for a batch.")
+    singular = _run_axis("_singular", "Where M_hat(y) was numerically singular at the last "
+                                      "step: (R,) bool (a batch).")
+    scale = _run_axis("_scale", "||M_hat(y)||_F^2 at the last step (its message).")
 
     def update(self, y: np.ndarray) -> None:
         """v_hat(i) by (64) and theta_hat(i) by (65), from y(i) and step i-1's terms."""
