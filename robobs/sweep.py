@@ -788,7 +788,8 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
         if exc is not None:
             raise ScenarioError(f"--find-boundary {field_name}: the range end {end:g} is invalid "
                                 f"({_why(exc, sweep.base, field_name)})")
-    duration = _build(sweep.base, sweep.overrides).duration
+    base = _build(sweep.base, sweep.overrides)
+    duration, model = base.duration, getattr(base.controller, "model", None) is not None
     if metric in WINDOWED and duration <= WINDOW_AFTER:
         raise ScenarioError(f"--metric {metric}: measured over t >= {WINDOW_AFTER:g} s, which "
                             f"a {duration:g} s run does not reach past; give a longer duration")
@@ -798,7 +799,7 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
         jobs = [Job(len(probes) + k, str(sweep.base), sweep.overrides, {field_name: v})
                 for k, v in enumerate(values)]
         rows: dict[int, dict] = {}
-        run_jobs(jobs, workers, lambda r: rows.__setitem__(r["run"], r))
+        run_jobs(jobs, workers, lambda r: rows.__setitem__(r["run"], r), kernels=model)
         out = []
         for job in jobs:
             row = rows[job.index]
