@@ -215,9 +215,8 @@ def alone(scenarios, dts, trajectories, steps):
     """The batch controller that drives a single run where its type has one that is faster
     than the run's own (``controllers.Kind.alone``), else None (``OneByOne``)."""
     spec = scenarios[0].controller
-    if spec.type not in BUILT_IN or controller_kind(spec.type).alone is None:
-        return None
-    return controller_kind(spec.type).alone(scenarios, dts, trajectories, steps)
+    drive = controller_kind(spec.type).alone if spec.type in BUILT_IN else None
+    return drive(scenarios, dts, trajectories, steps) if drive else None
 
 
 #: the loop keeps the rows of this many steps of every run, then moves them into the logs

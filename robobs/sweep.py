@@ -508,6 +508,12 @@ def run_jobs(jobs: list[Job], workers: int, on_row: Callable[[dict], None], *,
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _compiled(scenario: Scenario) -> bool:
+    """Whether ``scenario``'s controller has a model from MuJoCo, whose arithmetic is
+    ``robobs.kernels`` (``run_jobs``' ``kernels``)."""
+    return getattr(scenario.controller, "model", None) is not None
+
+
 #: s, the longest ``run_jobs`` waits for a batch before it looks for a Ctrl-C
 WAKE = 0.1
 
@@ -604,7 +610,6 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
             for k, values in enumerate(runs)]
     base = _build(sweep.base, sweep.overrides)
     cols = columns(list(sweep.axes), len(base.plant.q0))
-    model = getattr(base.controller, "model", None) is not None    # robobs.kernels serves it
     rows: list[dict] = []
     session = contextlib.nullcontext()
     if executor == "ray":
@@ -627,7 +632,7 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
                 if executor == "ray":
                     ray_executor.run_jobs(jobs, workers, on_row, started)
                 else:
-                    run_jobs(jobs, workers, on_row, kernels=model)
+                    run_jobs(jobs, workers, on_row, kernels=_compiled(base))
         except BaseException:
             rows.sort(key=lambda r: r["run"])
             if progress:               # an interrupt between a row's append and its progress
@@ -789,7 +794,7 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
             raise ScenarioError(f"--find-boundary {field_name}: the range end {end:g} is invalid "
                                 f"({_why(exc, sweep.base, field_name)})")
     base = _build(sweep.base, sweep.overrides)
-    duration, model = base.duration, getattr(base.controller, "model", None) is not None
+    duration, compiled = base.duration, _compiled(base)
     if metric in WINDOWED and duration <= WINDOW_AFTER:
         raise ScenarioError(f"--metric {metric}: measured over t >= {WINDOW_AFTER:g} s, which "
                             f"a {duration:g} s run does not reach past; give a longer duration")
@@ -799,7 +804,7 @@ def find_boundary(sweep: Sweep, field_name: str, lo: float, hi: float, metric: s
         jobs = [Job(len(probes) + k, str(sweep.base), sweep.overrides, {field_name: v})
                 for k, v in enumerate(values)]
         rows: dict[int, dict] = {}
-        run_jobs(jobs, workers, lambda r: rows.__setitem__(r["run"], r), kernels=model)
+        run_jobs(jobs, workers, lambda r: rows.__setitem__(r["run"], r), kernels=compiled)
         out = []
         for job in jobs:
             row = rows[job.index]

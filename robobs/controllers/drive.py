@@ -1,12 +1,13 @@
 """How the loop drives controllers over a batch of runs (``runner.Loop``): one batch controller
 in lockstep (``InLockstep`` for the closed form of (38), ``ModelInLockstep`` for the MuJoCo-model
 controller, also for a single run of it: ``runner.alone``), or each run's own controller one
-at a time (``OneByOne``: the baselines, plug-ins, a single closed-form run). All three offer the loop one interface, ``step(i, y, live, active, truth)``
-giving tau as (joints, runs), then ``singular`` (run: the exception that stopped its step, an
-``arm.SingularMatrixError`` or a plug-in's ``plugin.ControllerFailure``), ``signals`` (arrays
-(width, runs) whose rows, one array after the other, are qdot_hat, theta_hat, z1, z2 and a user
-controller's own signals), ``largest`` and ``definite()`` (a bool array); ``layout`` names the
-user controller's signals ((path, width), in order).
+at a time (``OneByOne``: the baselines, plug-ins, a single closed-form run). All three offer
+the loop one interface, ``step(i, y, live, active, truth)`` giving tau as (joints, runs),
+then ``singular`` (run: the exception that stopped its step, an ``arm.SingularMatrixError``
+or a plug-in's ``plugin.ControllerFailure``), ``signals`` (arrays (width, runs) whose rows,
+one array after the other, are qdot_hat, theta_hat, z1, z2 and a user controller's own
+signals), ``largest`` and ``definite()`` (a bool array); ``layout`` names the user
+controller's signals ((path, width), in order).
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ class InLockstep:
 
 class OneByOne:
     """Controllers that step one run at a time (the baselines, plug-ins, a single closed-form
-    run: each run's own ``Controller``) under ``InLockstep``'s interface. An oracle baseline gets ground
-    truth through ``truth(k)`` = (qdot, payload_mass) before its step. Every run's controller
-    records the same signals of its own (``layout``), if any."""
+    run: each run's own ``Controller``) under ``InLockstep``'s interface. An oracle baseline
+    gets ground truth through ``truth(k)`` = (qdot, payload_mass) before its step. Every
+    run's controller records the same signals of its own (``layout``), if any."""
 
     def __init__(self, controllers, dts, trajectories, joints: int, estimates: int):
         self.controllers, self.dts = list(controllers), list(dts)
