@@ -79,8 +79,8 @@ class TwoLinkArm:
         """(M11, M12, M22) of M(q), eq. (38); M_hat(q) of (40) when ``m2`` is theta_hat."""
         l1, l2 = self.l1, self.l2
         m22 = m2 * l2 * l2
-        m12 = m22 + m2 * l1 * l2 * t.c2
-        return m22 + 2.0 * m2 * l1 * l2 * t.c2 + (self.m1 + m2) * l1 * l1, m12, m22
+        h = m2 * l1 * l2 * t.c2                 # 2.0 * h: the bits of 2.0 * m2 * l1 * l2 * c2
+        return m22 + 2.0 * h + (self.m1 + m2) * l1 * l1, m22 + h, m22
 
     def coriolis_terms(self, t: Trig, v1: float, v2: float, m2: float) -> tuple[float, float]:
         """The vector C(q, v) v of eq. (38); C_hat(q, v) v of (41) when ``m2`` is theta_hat."""
@@ -106,9 +106,12 @@ class TwoLinkArm:
         """
         l1, l2, g = self.l1, self.l2, self.g
         k = l1 * l2
-        return ((l2 * l2 + 2.0 * k * t.c2 + l1 * l1) * a1 + (l2 * l2 + k * t.c2) * a2
-                - (2.0 * k * t.s2 * v1 * v2 + k * t.s2 * v2 * v2) + (l2 * g * t.c12 + l1 * g * t.c1),
-                (l2 * l2 + k * t.c2) * a1 + l2 * l2 * a2 + k * t.s2 * v1 * v1 + l2 * g * t.c12)
+        # the terms both rows share, each computed once (2.0 * x has the bits of 2.0 * k ...)
+        ll, kc, ks, g2 = l2 * l2, k * t.c2, k * t.s2, l2 * g * t.c12
+        m12 = ll + kc                                                   # M12 / m2
+        return ((ll + 2.0 * kc + l1 * l1) * a1 + m12 * a2
+                - (2.0 * (ks * v1 * v2) + ks * v2 * v2) + (g2 + l1 * g * t.c1),
+                m12 * a1 + ll * a2 + ks * v1 * v1 + g2)
 
     def acceleration(self, t: Trig, v1: float, v2: float, tau1: float, tau2: float,
                      m2: float) -> tuple[float, float]:
