@@ -25,6 +25,8 @@ import math
 import signal
 import threading
 import time as wallclock
+import warnings
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -176,6 +178,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
             controller, len(scenario.plant.q0), tuple(plant.joint_names),
             scenario.control_period, scenario.plant.model))
     loop = Loop([scenario], Plants([plant]), alone)  # before the recording: bad input first
+    if controller is not None:
+        _note_reuse(controller, loop)
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -209,6 +213,26 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
     return Result(scenario, log.time[:done], log.signals(done), outcome, diverged_at, reason,
                   tuple(loop.events[0]), wall, Path(recording) if recording is not None else None,
                   loop.controller_failed(0))
+
+
+#: the objects handed to ``run(controller=...)`` that have run in this process (weakly: they
+#: are the caller's)
+_RAN: weakref.WeakSet = weakref.WeakSet()
+
+
+def _note_reuse(controller, loop) -> None:
+    """A controller object that runs a second time starts from the state its last run left
+    (its observer, its estimates): a warning, and a WARN event at step 0 of the run."""
+    try:
+        again = controller in _RAN
+        _RAN.add(controller)
+    except TypeError:                  # not hashable or not weakly referable: not followed
+        return
+    if again:
+        text = (f"this controller object ({type(controller).__name__}) has run before: it "
+                f"starts from the state its last run left (give run() a new one per run)")
+        loop.event(0, 0, text, "WARN")
+        warnings.warn(f"robobs.run: {text}", RuntimeWarning, stacklevel=4)
 
 
 def alone(scenarios, dts, trajectories, steps):

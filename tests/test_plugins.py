@@ -165,6 +165,29 @@ def test_an_object_from_python_is_recorded_as_what_ran(tmp_path):
     assert not list(tmp_path.glob("bad.rrd*"))                # refused before any writing
 
 
+def test_an_object_run_twice_is_warned_of_its_carried_over_state(recwarn):
+    """run(controller=obj) runs the object as it is, state included: a second run of the same
+    object starts where the first left it (not from the scenario's initial estimates), which
+    the run says (a RuntimeWarning at the caller and a WARN event at step 0); a new object of
+    the same class is not warned of, and its run equals the first."""
+    sys.path.insert(0, str(TESTS))
+    from plugin_examples import DictPD                  # its state: the last measurement
+
+    scenario = robobs.load_scenario(PAPER, {"duration": 0.5})
+    obj = DictPD({"kp": 100, "kd": 10}, 0.01)
+    first = robobs.run(scenario, controller=obj)
+    fresh = robobs.run(scenario, controller=DictPD({"kp": 100, "kd": 10}, 0.01))
+    assert not [w for w in recwarn if "has run before" in str(w.message)]
+    assert np.array_equal(first["control/tau"], fresh["control/tau"])
+    with pytest.warns(RuntimeWarning, match=r"robobs.run: this controller object "
+                      r"\(DictPD\) has run before: it starts from the state") as caught:
+        again = robobs.run(scenario, controller=obj)
+    assert caught[0].filename == __file__                         # at the caller's line
+    assert [(e.step, e.level) for e in again.events if "has run before" in e.text] == \
+        [(0, "WARN")]
+    assert not np.array_equal(again["control/tau"], first["control/tau"])   # its old state
+
+
 def test_an_object_of_a_class_defined_in_a_function_runs_as_it_is(tmp_path, capsys):
     """A notebook's or a test's local class has no importable name: run(controller=obj) runs
     the object without looking its class up (it used to fail with "the module has no
