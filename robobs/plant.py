@@ -371,6 +371,22 @@ def contact_rows(nefc, ne, nf, nl):
     return nefc - ne - nf - nl
 
 
+def colliding(m: mujoco.MjModel, d: mujoco.MjData) -> list[str]:
+    """The geom pairs whose contacts act in ``d`` (they have constraint rows: not those inside
+    a geom's gap), each once, as "'a' with 'b'" (a geom without a name: "geom 3 of body
+    'link2'"), for the run's messages."""
+    def name(g: int) -> str:
+        if m.geom(g).name:
+            return f"'{m.geom(g).name}'"
+        body = m.body(int(m.geom_bodyid[g])).name
+        return f"geom {g} of body '{body}'" if body else f"geom {g}"
+
+    acting = d.contact.efc_address[:d.ncon] >= 0
+    pairs = dict.fromkeys(tuple(int(g) for g in pair)
+                          for pair in d.contact.geom[:d.ncon][acting])   # in MuJoCo's order
+    return [f"{name(a)} with {name(b)}" for a, b in pairs]
+
+
 def equality_note(m: mujoco.MjModel) -> str | None:
     """The warning that names the MJCF's active equality constraints, which act in the plant
     only; None if there are none, or the model switches them off."""
@@ -695,6 +711,14 @@ class Plants:
         return np.array([contact_rows(p.data.nefc, p.data.ne, p.data.nf, p.data.nl) if c else 0
                          for p, c in zip(self.plants, self._collides)])
 
+    def colliding(self, k: int) -> list[str]:
+        """The geom pairs whose contacts act in run k's state now (``colliding``, MuJoCo's
+        forward dynamics at that state, on a copy: the plant's data is left as it is)."""
+        p = self.plants[k]
+        d = copy.copy(p.data)
+        mujoco.mj_forward(p.model, d)
+        return colliding(p.model, d)
+
     def limit(self, k: int, j: int) -> float:
         """The bound of joint j's range that acts for run k (``acting``)."""
         lo, hi, margin = (x[j, k] for x in self._range)
@@ -821,6 +845,12 @@ class BatchPlant(Plants):
 
     def contacts(self) -> np.ndarray:
         return np.where(self._collides, contact_rows(*self._rows), 0)
+
+    def colliding(self, k: int) -> list[str]:
+        model = self.plants[k].model                  # the simulation's (``_set_models``)
+        d = self.batch.get_data(k)                    # its state: forward gives its contacts
+        mujoco.mj_forward(model, d)
+        return colliding(model, d)
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
         every = len(ids) == len(self.plants)

@@ -156,7 +156,7 @@ def run(scenario: Scenario, recording: str | Path | None = None, *, plant=None,
     ``plant`` replaces the MuJoCo plant (e.g. ``ode_plant.ODEPlant`` for the reference run);
     it must offer what ``plant.MujocoPlant`` does: ``measure()``, ``truth_state()``,
     ``step(tau)``, ``applied(tau)``, ``payload_mass``, ``set_payload_mass(m)`` and
-    ``joint_names``; optionally ``limits``, ``collides`` (with ``data``, its MjData) and
+    ``joint_names``; optionally ``limits``, ``collides`` (with ``model`` and ``data``) and
     ``notes``, the joint limits, contacts and start events the run reports (``MujocoPlant``;
     ``notes`` are (text, level) pairs, level "INFO" or "WARN").
 
@@ -615,8 +615,11 @@ class Unmodelled:
         joints, physics = self.names[k], self.physics
         since = f"{step_time(int(self._seen[j, k]) + 1, self.dts[k]):.10g} s"
         if j == len(joints):
-            return ((f"{CONTACTS_ON} (the MJCF's geoms collide), {UNKNOWN}", "WARN") if on
-                    else (f"{CONTACTS_OFF}{since}", "INFO"))
+            if not on:
+                return f"{CONTACTS_OFF}{since}", "INFO"
+            pairs = physics.colliding(k)              # at the state the event reports
+            which = f": {', '.join(pairs)}" if pairs else ""
+            return f"{CONTACTS_ON} (the MJCF's geoms collide{which}), {UNKNOWN}", "WARN"
         if not on:
             return f"{joints[j]}{OFF_LIMIT}{since}", "INFO"
         unit = joint_units(physics, k)[j]

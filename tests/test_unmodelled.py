@@ -3,6 +3,9 @@ and equality constraints): the run says so in its events, at the step the record
 shows it, alone and in a batch alike (each lane its own), and never where MuJoCo would not
 act (limits or contacts switched off, contacts inside a geom's gap) or for the shipped arms."""
 
+from pathlib import Path
+
+import mujoco
 import numpy as np
 import pytest
 
@@ -162,7 +165,8 @@ def test_contacts_are_reported_when_the_payload_reaches_the_floor(tmp_path):
     step, level, text = events[0]
     # MuJoCo finds the contacts of its last substep, half a period before the recorded state
     assert step in (first, first + 1) and level == "WARN"
-    assert text == f"contacts act on the arm (the MJCF's geoms collide), {UNKNOWN}"
+    assert text == (f"contacts act on the arm (the MJCF's geoms collide: 'floor' with "
+                    f"'payload_geom'), {UNKNOWN}")
     assert any(level == "INFO" and text.startswith("no contact acts on the arm since t = ")
                for _, level, text in events)
     # nothing is reported while the payload is clear of the floor by more than a period's travel
@@ -187,6 +191,28 @@ def test_nothing_is_reported_where_mujoco_switches_it_off(tmp_path, edit):
     else:
         assert not any("equality" in t for _, _, t in _unmodelled(result)), kinds
         assert np.ptp(result["truth/q"][:, 1]) > 0.5        # the elbow is free: it swings
+
+
+def test_a_contact_warning_names_the_geoms_that_collide(tmp_path):
+    """The warning names the pairs whose contacts act at the state it reports (MuJoCo's forward
+    dynamics there): the floor and the payload's sphere, the only geoms that can touch; a geom
+    without a name by its number and body. A run in a batch says what the run alone says."""
+    named = _floor(tmp_path)
+    unnamed_xml = tmp_path / "unnamed.xml"
+    unnamed_xml.write_text(Path(named.plant.model).read_text().replace(
+        'name="payload_geom" ', ''))
+    unnamed = robobs.load_scenario(PAPER, {"plant.model": str(unnamed_xml),
+                                           "physics_substeps": 2, "duration": DURATION})
+    m = mujoco.MjModel.from_xml_path(str(unnamed_xml))
+    sphere = int(np.flatnonzero(m.geom_bodyid == m.body("payload").id)[0])
+    for scenario, payload in ((named, "'payload_geom'"),
+                              (unnamed, f"geom {sphere} of body 'payload'")):
+        alone = robobs.run(scenario)
+        warnings = [e.text for e in alone.events if e.text.startswith("contacts act")]
+        assert len(warnings) >= 1 and set(warnings) == {
+            f"contacts act on the arm (the MJCF's geoms collide: 'floor' with {payload}), "
+            f"{UNKNOWN}"}
+        assert lockstep.run_batch([scenario, scenario])[1].events == alone.events
 
 
 def test_contacts_mujoco_finds_but_excludes_are_not_reported(tmp_path):
