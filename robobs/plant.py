@@ -14,6 +14,7 @@ import contextlib
 import copy
 import functools
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, Optional
@@ -520,21 +521,48 @@ class MujocoPlant:
         self.notes += tuple((text, "WARN") for text in (passive, equality_note(m),
                                                        tendon_limit_note(m)) if text)
         self.error_control = None       # (set below, after the payload)
-        self.data = d = mujoco.MjData(m)
-        self._scratch = d               # mj_setConst may overwrite it: qpos is set below
+        self._data, self._start = None, (spec.q0, spec.qdot0)          # ``data``: at first use
         self.set_payload_mass(spec.payload_mass)
-        self._scratch = None
-        d.qpos[:] = spec.q0
-        d.qvel[:] = spec.qdot0
-        mujoco.mj_forward(m, d)
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
-        self._warning_counts = d.warning.number                       # a view, kept current
-        self._warnings = self._warning_counts.tolist()
         #: the step-doubling error control of ``physics_substeps: auto`` (None for a number)
         self.error_control = None if not auto else StepDoubling(
-            m, d, scenario.control_period, spec.tolerance, scenario.steps - 1)
+            m, self.data, scenario.control_period, spec.tolerance, scenario.steps - 1)
         if auto:
             self.substeps = self.error_control.substeps
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The plant's MjData, made at its first use: at (q0, qdot0), forwarded. A plant that a
+        ``BatchPlant`` steps lives in the batch's simulation (``start_state``) and makes one
+        only to step a period again after a warning (an MjData costs about 0.4 ms to make, a
+        percent of a 20 s paper run's physics in a sweep)."""
+        if self._data is None:
+            self._data = d = mujoco.MjData(self.model)
+            d.qpos[:], d.qvel[:] = self._start
+            mujoco.mj_forward(self.model, d)
+            self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl   # views into d
+            self._warning_counts = d.warning.number                       # a view, kept current
+            self._warnings = self._warning_counts.tolist()
+        return self._data
+
+    #: the views into ``data`` that the plant and the loop read and write, made with it
+    _VIEWS = frozenset(("_qpos", "_qvel", "_ctrl", "_warning_counts", "_warnings"))
+
+    def __getattr__(self, name: str):
+        """A view into ``data`` before ``data`` is made: made with it (then an attribute)."""
+        if name in MujocoPlant._VIEWS and self.__dict__.get("_data", False) is None:
+            self.data
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def start_state(self) -> dict[str, np.ndarray]:
+        """The fields of its MjData that carry it from one control step to the next (``_STATE``)
+        as they stand: ``data``'s, or before ``data`` is made those it starts from (reset
+        data at q0, qdot0: what ``data`` holds after its forward), without making it."""
+        if self._data is not None:
+            return {f: np.copy(getattr(self._data, f)) for f in _STATE}
+        with _scratch(self.model) as d:
+            d.qpos[:], d.qvel[:] = self._start
+            return {f: np.copy(getattr(d, f)) for f in _STATE}
 
     def _joints(self) -> list[int]:
         """The joint of each of the n joints' sensors, in the plant's joint order."""
@@ -573,7 +601,8 @@ class MujocoPlant:
         m.body_inertia[self._payload] = self._payload_mass * self._inertia_per_kg
         # Refresh derived constants (subtree masses, ...) on scratch data: mj_setConst would
         # overwrite the plant's qpos with qpos0.
-        mujoco.mj_setConst(m, self._scratch if self._scratch is not None else mujoco.MjData(m))
+        with _scratch(m) as d:
+            mujoco.mj_setConst(m, d)
         if self.error_control is not None:
             self.error_control.changed()   # the dynamics jump: check the next period
 
@@ -593,6 +622,8 @@ class MujocoPlant:
 
     def truth_state(self) -> tuple[list[float], list[float]]:
         """(q, qdot) as floats: ground truth, for the logger and the divergence check only."""
+        if self._data is None:                   # not stepped yet (nor made: ``data``)
+            return [float(x) for x in self._start[0]], [float(x) for x in self._start[1]]
         return self._qpos.tolist(), self._qvel.tolist()
 
     def physics_properties(self) -> dict:
@@ -767,16 +798,38 @@ def _model_bytes(m: mujoco.MjModel) -> bytes:
     return buf.tobytes()
 
 
-#: the sizes of a model that shape its MjData, with the MjData's buffer size, which every size
-#: sets (those not listed too: nJmom, nbvh, the flexes' ...): one ``Batch`` takes models that
-#: agree in them (``mjb_setModels`` refuses the others: a ``<size memory>`` of its own changes
-#: narena, a kinematic tree more ntree and nB)
+#: the sizes of a model that shape its MjData, with the model's own size (``mj_sizeModel``),
+#: which every size sets (those not listed too: nJmom, nbvh, the flexes' ...): one ``Batch``
+#: takes models that agree in them (``mjb_setModels`` refuses the others: a ``<size memory>``
+#: of its own changes narena, a kinematic tree more ntree and nB)
 _LAYOUT = ("nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
            "neq", "npair", "nexclude", "ntendon", "nwrap", "nmocap", "nuserdata", "nplugin",
            "nflex", "nskin", "ncam", "nlight", "ntree", "nM", "nB", "nC", "nD", "narena")
 
 #: the MjData fields that carry a plant's state from one control step to the next
 _STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
+
+#: one reset MjData per model layout (``_LAYOUT`` and the model's size), for what needs
+#: data of the model but not a plant's: mj_setConst, which overwrites its data's state, and
+#: the state a plant starts from (``MujocoPlant.start_state``); making an MjData costs more
+#: than either. The lock: plants may be made in several threads.
+_SCRATCH: dict[tuple, mujoco.MjData] = {}
+_SCRATCH_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _scratch(m: mujoco.MjModel):
+    """Reset data of ``m``'s layout, the caller's alone until the block ends."""
+    key = (*(getattr(m, f) for f in _LAYOUT), mujoco.mj_sizeModel(m))
+    with _SCRATCH_LOCK:
+        d = _SCRATCH.get(key)
+        if d is None:
+            if len(_SCRATCH) >= 16:                 # a long session of many models
+                _SCRATCH.clear()
+            d = _SCRATCH[key] = mujoco.MjData(m)
+        else:
+            mujoco.mj_resetData(m, d)
+        yield d
 
 
 class BatchPlant(Plants):
@@ -800,9 +853,9 @@ class BatchPlant(Plants):
         self._bytes = [_model_bytes(p.model) for p in self.plants]
         self._set_models()
         self._state = {f: b.bind(f) for f in _STATE}
-        for k, p in enumerate(self.plants):
-            for f, rows in self._state.items():
-                rows[k] = getattr(p.data, f)
+        for k, p in enumerate(self.plants):               # (p.data is not made: the batch
+            for f, value in p.start_state().items():      # steps the plant)
+                self._state[f][k] = value
         self.q, self.qdot = self._state["qpos"], self._state["qvel"]
         if self._any_collides:                                   # each simulation's
             self._rows = [b.bind(f) for f in ("nefc", "ne", "nf", "nl")]
@@ -820,8 +873,8 @@ class BatchPlant(Plants):
         """Whether one ``Batch`` can step ``plants``: plain ``MujocoPlant``s of one MJCF (the
         same compiled layout), each with a fixed number of substeps."""
         def key(p):
-            return (*(getattr(p.model, f) for f in _LAYOUT), p.data.nbuffer, p._motors,
-                    p.joint_names)
+            return (*(getattr(p.model, f) for f in _LAYOUT), mujoco.mj_sizeModel(p.model),
+                    p._motors, p.joint_names)
 
         first = plants[0]
         return all(type(p) is MujocoPlant and p.error_control is None

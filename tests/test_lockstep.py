@@ -301,3 +301,38 @@ def test_arms_of_one_size_whose_mujoco_data_differ_run_in_batches_of_their_own(t
     assert BatchPlant.takes(plants[:1] + [MujocoPlant(scenarios[0])])
     for a, b in zip(lockstep.run_batch(scenarios, threads=2), map(robobs.run, scenarios)):
         assert_same_run(a, b)
+
+
+@pytest.mark.parametrize("name", ["paper.yaml", "saturation.yaml", "planar_3link.yaml",
+                                  "panda.yaml"])
+def test_a_plant_a_batch_steps_makes_no_data_and_starts_where_its_data_would(name):
+    """Making a plant's MjData costs more than a tenth of a 2 s run's physics: the Batch steps
+    a plant without it, from the state the data would start from (reset data at q0, qdot0,
+    forwarded), and the plant makes it only when asked (here: to step alone, the same
+    numbers). The scratch data that mj_setConst needs is shared by models of one layout
+    and is safe when plants are made in several threads (the same models as made in turn)."""
+    import concurrent.futures
+
+    from robobs.plant import BatchPlant, MujocoPlant, _model_bytes
+
+    s = robobs.load_scenario(SCENARIOS / name, {"physics_substeps": 2, "duration": 2.0})
+    lazy, eager = MujocoPlant(s), MujocoPlant(s)
+    assert eager.data is not None and lazy._data is None
+    assert lazy.truth_state() == eager.truth_state()
+    for field, value in eager.start_state().items():
+        np.testing.assert_array_equal(lazy.start_state()[field], value, err_msg=field)
+    physics = BatchPlant([lazy, MujocoPlant(s)], [], threads=1)
+    tau = np.zeros((len(s.plant.q0), 2))
+    for _ in range(20):
+        physics.step([0, 1], tau)
+        eager.step(tau[:, 0])
+    assert lazy._data is None
+    np.testing.assert_array_equal(physics.q[0], eager.data.qpos)
+    masses = [0.5 + 0.25 * k for k in range(8)]
+
+    def made(mass):
+        return _model_bytes(MujocoPlant(robobs.load_scenario(
+            SCENARIOS / name, {"plant.payload_mass": mass})).model)
+
+    with concurrent.futures.ThreadPoolExecutor(4) as pool:
+        assert list(pool.map(made, masses)) == [made(m) for m in masses]
