@@ -94,6 +94,8 @@ class PartialFile:
     def __init__(self, out: str | Path, what: str, *, mkdir: bool = False):
         self.out = Path(out)
         self.path = partial_path(self.out)
+        if self.out.is_dir():                  # the rename onto it would fail at the end
+            raise RecordingError(f"{self.out}: is a directory; {what} must be a file")
         try:
             if mkdir:
                 self.out.parent.mkdir(parents=True, exist_ok=True)

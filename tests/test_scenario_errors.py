@@ -7,6 +7,7 @@ import pytest
 import yaml
 
 import robobs
+from robobs.outputs import RecordingError
 from robobs.scenario import ScenarioError
 
 from conftest import PAPER, ROOT
@@ -264,6 +265,20 @@ def test_cli_unwritable_recording_exits_2(out, reason, tmp_path):
     assert p.returncode == 2, p.stderr
     assert p.stderr.splitlines() == [p.stderr.strip()] and reason in p.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_recording_onto_a_directory_is_refused_before_the_run_from_python_too(tmp_path):
+    """The CLI refuses an output that is a directory before it runs; robobs.run did only at
+    the end (IsADirectoryError from the rename, after the whole run, its partial file left
+    behind): now the same RecordingError first, and nothing written."""
+    out = tmp_path / "runs.rrd"
+    out.mkdir()
+    scenario = robobs.load_scenario(PAPER, {"duration": 0.1})
+    with pytest.raises(RecordingError, match=r"runs.rrd: is a directory; the recording must "
+                                             r"be a file$"):
+        robobs.run(scenario, out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs.rrd"]
+    assert not list(out.iterdir())
 
 
 # -- one number for a per-joint list --------------------------------------------------------
