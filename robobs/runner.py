@@ -178,8 +178,6 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
             controller, len(scenario.plant.q0), tuple(plant.joint_names),
             scenario.control_period, scenario.plant.model))
     loop = Loop([scenario], Plants([plant]), alone)  # before the recording: bad input first
-    if controller is not None:
-        _note_reuse(controller, loop)
     recorder = None
     if recording is not None:
         recorder = Recorder(recording, name=scenario.name, scenario_yaml=scenario.to_yaml(),
@@ -191,6 +189,8 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
                                                          None) or ()),
                             own=loop.controller.layout)
         loop.record(recorder)
+    if controller is not None:                       # it runs now: its state will change
+        _note_reuse(controller, loop)
     start = wallclock.perf_counter()
     loop.advance(interrupts)
     done, log = loop.done[0], loop.logs[0]
@@ -215,24 +215,28 @@ def _run(scenario: Scenario, recording, plant, overrides: dict, interrupts,
                   loop.controller_failed(0))
 
 
-#: the objects handed to ``run(controller=...)`` that have run in this process (weakly: they
-#: are the caller's)
-_RAN: weakref.WeakSet = weakref.WeakSet()
+#: the objects handed to ``run(controller=...)`` that have run in this process, by identity
+#: (a dataclass is unhashable, and equal objects are not the same object), each entry dropped
+#: when its object is collected (so that a new object at the same address is new)
+_RAN: dict[int, weakref.finalize] = {}
 
 
 def _note_reuse(controller, loop) -> None:
     """A controller object that runs a second time starts from the state its last run left
-    (its observer, its estimates): a warning, and a WARN event at step 0 of the run."""
-    try:
-        again = controller in _RAN
-        _RAN.add(controller)
-    except TypeError:                  # not hashable or not weakly referable: not followed
-        return
-    if again:
+    (its observer, its estimates): a warning, and a WARN event at step 0 of the run. An object
+    that cannot be weakly referenced (``__slots__`` without ``__weakref__``) is not followed."""
+    key = id(controller)
+    if key in _RAN and _RAN[key].alive:
         text = (f"this controller object ({type(controller).__name__}) has run before: it "
                 f"starts from the state its last run left (give run() a new one per run)")
         loop.event(0, 0, text, "WARN")
         warnings.warn(f"robobs.run: {text}", RuntimeWarning, stacklevel=4)
+        return
+    try:
+        _RAN[key] = weakref.finalize(controller, _RAN.pop, key, None)
+    except TypeError:
+        return
+    _RAN[key].atexit = False
 
 
 def alone(scenarios, dts, trajectories, steps):

@@ -4,6 +4,7 @@ states (its observer discretised independently with scipy's matrix exponential, 
 term from the closed form of eq. (38)); and every kind of broken plug-in, one line each."""
 
 import csv
+import dataclasses
 import importlib
 import json
 import os
@@ -169,7 +170,8 @@ def test_an_object_run_twice_is_warned_of_its_carried_over_state(recwarn):
     """run(controller=obj) runs the object as it is, state included: a second run of the same
     object starts where the first left it (not from the scenario's initial estimates), which
     the run says (a RuntimeWarning at the caller and a WARN event at step 0); a new object of
-    the same class is not warned of, and its run equals the first."""
+    the same class is not warned of, and its run equals the first; objects are told apart by
+    identity, not equality (a dataclass)."""
     sys.path.insert(0, str(TESTS))
     from plugin_examples import DictPD                  # its state: the last measurement
 
@@ -186,6 +188,20 @@ def test_an_object_run_twice_is_warned_of_its_carried_over_state(recwarn):
     assert [(e.step, e.level) for e in again.events if "has run before" in e.text] == \
         [(0, "WARN")]
     assert not np.array_equal(again["control/tau"], first["control/tau"])   # its old state
+
+    @dataclasses.dataclass
+    class Hold:                        # a dataclass: unhashable, and equal to another Hold
+        tau: float = 0.0
+
+        def step(self, t, y, ref):
+            return [self.tau] * len(y)
+
+    one = Hold()
+    robobs.run(scenario, controller=one)
+    robobs.run(scenario, controller=Hold())                   # equal, but not the same object
+    assert not [w for w in recwarn if "has run before" in str(w.message)]
+    with pytest.warns(RuntimeWarning, match=r"\(Hold\) has run before"):
+        robobs.run(scenario, controller=one)
 
 
 def test_an_object_of_a_class_defined_in_a_function_runs_as_it_is(tmp_path, capsys):
