@@ -514,6 +514,23 @@ def _compiled(scenario: Scenario) -> bool:
     return getattr(scenario.controller, "model", None) is not None
 
 
+def _any_compiled(sweep: Sweep, base: Scenario, jobs: list[Job]) -> bool:
+    """``_compiled`` for some run of the sweep: the base's runs, or where an axis sets the
+    controller's fields (e.g. ``controller.known: [null]``), the first run that has such a
+    model (a run whose scenario fails is its row's business)."""
+    if _compiled(base):
+        return True
+    if not any(key.startswith("controller") for key in sweep.axes):
+        return False
+    for job in jobs:
+        try:
+            if _compiled(_scenario(job)):
+                return True
+        except Exception:
+            continue
+    return False
+
+
 #: s, the longest ``run_jobs`` waits for a batch before it looks for a Ctrl-C
 WAKE = 0.1
 
@@ -632,7 +649,7 @@ def run_sweep(sweep: Sweep, out: str | Path, workers: int | None = None,
                 if executor == "ray":
                     ray_executor.run_jobs(jobs, workers, on_row, started)
                 else:
-                    run_jobs(jobs, workers, on_row, kernels=_compiled(base))
+                    run_jobs(jobs, workers, on_row, kernels=_any_compiled(sweep, base, jobs))
         except BaseException:
             rows.sort(key=lambda r: r["run"])
             if progress:               # an interrupt between a row's append and its progress

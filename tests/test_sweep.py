@@ -905,18 +905,24 @@ def test_a_probe_of_the_theta_hat_error_says_it_holds_its_absolute_value():
 
 def test_a_model_sweep_loads_the_kernels_once_before_its_workers_fork(tmp_path):
     """A sweep of MuJoCo-model runs on a forked pool compiles (or reads from numba's cache)
-    ``robobs.kernels`` in the sweep's process before the workers start, which inherit it;
-    a closed-form sweep never loads it."""
+    ``robobs.kernels`` in the sweep's process before the workers start, which inherit it,
+    whether the base or an axis gives the runs that model; a closed-form sweep never loads
+    it, an axis over the controller's gains included."""
+    closed = {"m1": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81}
+    cases = [({"controller.known": closed}, {"seed": [0, 1]}),
+             ({"controller.known": closed}, {"controller.K": [[5, 5], [6, 6]]}),
+             ({"controller.known": closed}, {"controller.known": [closed, None]}),
+             ({"controller.known": None}, {"seed": [0, 1]})]
     code = (
         "import sys\n"
         "from robobs import sweep as sw\n"
-        "for known in ({'m1': 1.0, 'l1': 1.0, 'l2': 1.0, 'g': 9.81}, None):\n"
+        f"for overrides, axes in {cases!r}:\n"
         f"    s = sw.Sweep({str(PAPER)!r}, {str(PAPER)!r}, {{'duration': 0.05, "
-        "'controller.known': known}, 'grid', {'seed': [0, 1]}, name='k')\n"
+        "**overrides}, 'grid', axes, name='k')\n"
         f"    rows = sw.run_sweep(s, {str(tmp_path / 'k.csv')!r}, 2)\n"
         "    print([r['outcome'] for r in rows], 'robobs.kernels' in sys.modules)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split("\n")[:2] == ["['completed', 'completed'] False",
-                                           "['completed', 'completed'] True"]
+    assert done.stdout.split("\n")[:4] == ["['completed', 'completed'] False"] * 2 + \
+        ["['completed', 'completed'] True"] * 2
