@@ -430,7 +430,7 @@ def _with_entry(old: Any, key: str, index: str, value: Any, label: str,
     that is not 0 to the list's length - 1, or a field that is not a per-joint list."""
     n, model = arm
     of = f" of the model {model}" if model else ""
-    where = f"{label}: {excerpt(key)}[{excerpt(index)}]"
+    where = f"{label}: {excerpt(key)}[{excerpt(index)}] (from --set)"     # only overrides index
     try:
         hint, meta = field_info(key)
     except KeyError:

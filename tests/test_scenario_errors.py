@@ -497,22 +497,23 @@ def test_an_override_may_set_one_joint_of_a_per_joint_field():
 
 
 @pytest.mark.parametrize("key, message", [
-    ("controller.K[2]", "controller.K[2]: the index must be an integer from 0 to 1 (the list "
-                        "holds 2 entries for the n = 2 joints of the model two_link_arm.xml), "
-                        "got '2'"),
-    ("controller.K[-1]", "controller.K[-1]: the index must be an integer from 0 to 1 (the list "
-                         "holds 2 entries for the n = 2 joints of the model two_link_arm.xml), "
-                         "got '-1'"),
-    ("controller.K[0.5]", "controller.K[0.5]: the index must be an integer from 0 to 1 (the "
-                          "list holds 2 entries for the n = 2 joints of the model "
+    ("controller.K[2]", "controller.K[2] (from --set): the index must be an integer from 0 to "
+                        "1 (the list holds 2 entries for the n = 2 joints of the model "
+                        "two_link_arm.xml), got '2'"),
+    ("controller.K[-1]", "controller.K[-1] (from --set): the index must be an integer from 0 "
+                         "to 1 (the list holds 2 entries for the n = 2 joints of the model "
+                         "two_link_arm.xml), got '-1'"),
+    ("controller.K[0.5]", "controller.K[0.5] (from --set): the index must be an integer from 0 "
+                          "to 1 (the list holds 2 entries for the n = 2 joints of the model "
                           "two_link_arm.xml), got '0.5'"),
-    ("sensor.delay_steps[0]", "sensor.delay_steps[0]: sensor.delay_steps is not a per-joint "
-                              "list, so it takes no index (a per-joint list takes one per "
-                              "joint, 0 to 1 for the n = 2 joints of the model "
+    ("sensor.delay_steps[0]", "sensor.delay_steps[0] (from --set): sensor.delay_steps is not a "
+                              "per-joint list, so it takes no index (a per-joint list takes "
+                              "one per joint, 0 to 1 for the n = 2 joints of the model "
                               "two_link_arm.xml)"),
-    ("controller.Kx[0]", "controller.Kx[0]: no such scenario field"),
-    ("plant.torque_limit[0]", "plant.torque_limit[0]: plant.torque_limit is not given, so "
-                              "there are no other entries to keep; give the whole list"),
+    ("controller.Kx[0]", "controller.Kx[0] (from --set): no such scenario field"),
+    ("plant.torque_limit[0]", "plant.torque_limit[0] (from --set): plant.torque_limit is not "
+                              "given, so there are no other entries to keep; give the whole "
+                              "list"),
 ])
 def test_a_bad_index_is_refused_in_one_line_with_exit_2(tmp_path, key, message):
     p = _cli("run", str(PAPER), "--set", f"{key}=2", cwd=tmp_path)
@@ -523,7 +524,8 @@ def test_a_bad_index_is_refused_in_one_line_with_exit_2(tmp_path, key, message):
 
 def test_the_index_range_is_the_plant_models_joint_count():
     three = ROOT / "scenarios" / "planar_3link.yaml"
-    with pytest.raises(ScenarioError, match=r"controller.K\[3\]: the index must be an integer "
-                                            r"from 0 to 2 \(the list holds 3 entries for the "
-                                            r"n = 3 joints of the model planar_3link.xml\)"):
+    with pytest.raises(ScenarioError, match=r"controller.K\[3\] \(from --set\): the index "
+                                            r"must be an integer from 0 to 2 \(the list holds 3 "
+                                            r"entries for the n = 3 joints of the model "
+                                            r"planar_3link.xml\)"):
         robobs.load_scenario(three, {"controller.K[3]": 2})
