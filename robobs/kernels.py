@@ -24,8 +24,8 @@ process compiles, and says so.
 from __future__ import annotations
 
 import math
-import os
 import sys
+import threading
 
 import numba
 import numpy as np
@@ -58,19 +58,33 @@ def _kernel(*argtypes):
     return make
 
 
+#: s: loading the kernels takes longer than this only when numba compiles them (nothing
+#: cached, or a cache it finds stale: another numba, an edited kernels.py); a load from the
+#: cache takes about 0.4 s
+SAY_AFTER = 2.0
+
+
 def _compile() -> None:
-    """Compile every kernel, saying on stderr when it takes a while (nothing cached)."""
+    """Compile every kernel (numba reads the cached ones), saying on stderr when that takes a
+    while: at once where nothing can be cached, else once the load has taken ``SAY_AFTER``."""
     cached = [getattr(d, "_cache", None) for d, _ in _PENDING]
-    paths = [getattr(getattr(c, "_cache_file", None), "_index_path", None) for c in cached]
+    timer = None
     if any(c is None or type(c).__name__ == "NullCache" for c in cached):
         print("robobs: numba finds no writable cache directory for robobs/kernels.py (set "
               "NUMBA_CACHE_DIR): compiling the controller's arithmetic in this process "
               "(about 5 s)", file=sys.stderr)
-    elif not all(p is not None and os.path.exists(p) for p in paths):
-        print("robobs: compiling the controller's arithmetic (numba; once per installation, "
-              "about 5 s)", file=sys.stderr)
-    for d, signature in _PENDING:
-        d.compile(signature)
+    else:
+        timer = threading.Timer(SAY_AFTER, print, ("robobs: compiling the controller's "
+                                                   "arithmetic (numba; once per installation, "
+                                                   "about 5 s)",), {"file": sys.stderr})
+        timer.daemon = True
+        timer.start()
+    try:
+        for d, signature in _PENDING:
+            d.compile(signature)
+    finally:
+        if timer is not None:
+            timer.cancel()
 
 
 @_kernel(_RO2, _RO2, _I2, _i, _F[4])

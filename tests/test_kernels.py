@@ -160,3 +160,26 @@ def test_without_a_writable_cache_the_kernels_compile_in_the_process_and_say_so(
     assert done.stderr.strip().splitlines() == [
         "robobs: numba finds no writable cache directory for robobs/kernels.py (set "
         "NUMBA_CACHE_DIR): compiling the controller's arithmetic in this process (about 5 s)"]
+
+
+def test_a_load_that_compiles_says_so_once_and_a_cached_one_is_silent(tmp_path):
+    """With a cache directory of its own (``NUMBA_CACHE_DIR``, empty), the first process
+    compiles the kernels and says so on stderr (the line comes from the load's duration, so a
+    cache numba finds stale says it too); the next process reads the cache and says
+    nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    code = "import robobs.kernels"
+    first, second = (subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                    text=True, cwd=ROOT, env=env, timeout=300)
+                     for _ in range(2))
+    assert first.returncode == second.returncode == 0, first.stderr + second.stderr
+    assert first.stderr.splitlines() == ["robobs: compiling the controller's arithmetic "
+                                         "(numba; once per installation, about 5 s)"]
+    assert second.stderr == ""
+    assert any(tmp_path.rglob("*.nbi"))                      # numba's index, in that directory
