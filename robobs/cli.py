@@ -251,7 +251,9 @@ def cmd_run(args) -> int:
         rms = metrics.tracking_rms(t, s, args.after)
         peak, when = metrics.peak_torque(t, s)
         units = MujocoPlant(scenario).joint_units           # rad or m, per joint
-        print(f"  RMS tracking error after {args.after:g} s: {_vec(rms, 'rad', units=units)}")
+        shown = _vec(rms, 'rad', units=units) if len(t[metrics.window(t, args.after)]) else \
+            f"n/a (the run ends at {t[-1]:.2f} s: --after S starts the window earlier)"
+        print(f"  RMS tracking error after {args.after:g} s: {shown}")
         theta_hat = s["observer/theta_hat"][-1]     # all NaN: no estimate (a plug-in, a PD)
         if len(theta_hat) == 1 and np.isfinite(theta_hat[0]):
             print(f"  final theta_hat: {theta_hat[0]:.6f} kg "

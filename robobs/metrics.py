@@ -36,7 +36,7 @@ PER_JOINT_KEYS = frozenset({"step_overshoot_pct", "step_settling_s", "tau_rms_nm
                             "tau_total_variation_nm"})
 
 
-def _window(time: np.ndarray, after: float) -> slice:
+def window(time: np.ndarray, after: float) -> slice:
     """The samples t >= ``after`` of the windowed metrics (the times ascend: a slice of the
     last ones); none where that is a single instant (a run that ends at ``after``): their
     metrics are then n/a, as for a run that ends before it (and as an ``--after`` at the run's
@@ -51,18 +51,18 @@ def _error(signals: Mapping[str, np.ndarray], a: str, b: str, keep: slice) -> np
 
 def tracking_rms(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """RMS of the true tracking error q - q_d per joint over t >= ``after`` (rad)."""
-    return _rms(_error(signals, "truth/q", "reference/q", _window(time, after)))
+    return _rms(_error(signals, "truth/q", "reference/q", window(time, after)))
 
 
 def tracking_max(time: np.ndarray, signals: Mapping[str, np.ndarray], after: float = 2.0):
     """max |q - q_d| per joint over t >= ``after`` (rad)."""
-    err = np.abs(_error(signals, "truth/q", "reference/q", _window(time, after)))
+    err = np.abs(_error(signals, "truth/q", "reference/q", window(time, after)))
     return err.max(axis=0) if len(err) else np.full(err.shape[1], np.nan)
 
 
 def velocity_estimate_rms(time, signals, after: float = 2.0):
     """RMS of qdot_hat - qdot per joint over t >= ``after`` (rad/s)."""
-    return _rms(_error(signals, "observer/qdot_hat", "truth/qdot", _window(time, after)))
+    return _rms(_error(signals, "observer/qdot_hat", "truth/qdot", window(time, after)))
 
 
 def peak_torque(time: np.ndarray, signals: Mapping[str, np.ndarray]):

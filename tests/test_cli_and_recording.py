@@ -40,6 +40,18 @@ def test_robobs_run_paper_writes_a_verified_recording(tmp_path):
         assert v.returncode == 0, v.stderr
 
 
+def test_a_run_that_ends_before_the_window_says_why_its_rms_is_na(tmp_path):
+    """The tracking RMS is over t >= --after (2 s): a 2 s run has no sample after it, and the
+    summary says so (a new user read "[n/a, n/a]" as a failure); --after 1 gives numbers."""
+    short = _cli("run", str(PAPER), "--set", "duration=2", "-o", "a.rrd", cwd=tmp_path)
+    assert short.returncode == 0, short.stderr
+    assert "  RMS tracking error after 2 s: n/a (the run ends at 2.00 s: --after S starts the " \
+           "window earlier)\n" in short.stdout
+    earlier = _cli("run", str(PAPER), "--set", "duration=2", "--after", "1", "-o", "b.rrd",
+                   cwd=tmp_path)
+    assert re.search(r"RMS tracking error after 1 s: \[0\.\d+, 0\.\d+\] rad", earlier.stdout)
+
+
 def test_recording_round_trip_is_bit_exact(tmp_path, paper_scenario):
     short = robobs.load_scenario(PAPER, {"duration": 3.05, "sensor.noise_std": [1e-3, 1e-3]})
     result = robobs.run(short, recording=tmp_path / "r.rrd")
