@@ -602,10 +602,10 @@ def test_a_slide_joint_is_given_in_metres_and_newtons(tmp_path, capsys):
     out = tmp_path / "s.rrd"
     assert main(["run", str(PLANAR), "--set", f"plant.model={tmp_path / 'slide.xml'}",
                  "--set", "duration=1.0", "--set", "reference.amplitude=[0.2,0.2,0.05]",
-                 "-o", str(out)]) in (0, 1)
+                 "--after", "0.5", "-o", str(out)]) in (0, 1)
     printed = capsys.readouterr().out
-    assert re.search(r"RMS tracking error after 2 s: \[\S+ rad, \S+ rad, \S+ m\]", printed), \
-        printed
+    assert re.search(r"RMS tracking error after 0.5 s: \[\S+ rad, \S+ rad, \S+ m\]",
+                     printed), printed
     assert re.search(r"peak \|tau\|: \[\S+ Nm, \S+ Nm, \S+ N\] at t", printed), printed
     data = robobs.read_recording(out)
     assert data.joint_units == ["rad", "rad", "m"]
