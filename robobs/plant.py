@@ -535,7 +535,7 @@ class MujocoPlant:
         ``BatchPlant`` steps lives in the batch's simulation (``start_state``) and makes one
         only to step a period again after a warning (an MjData costs about 0.4 ms to make, a
         percent of a 20 s paper run's physics in a sweep)."""
-        if self._data is None:
+        if self._data is None:        # (with it, the views that step and measure use)
             self._data = d = mujoco.MjData(self.model)
             d.qpos[:], d.qvel[:] = self._start
             mujoco.mj_forward(self.model, d)
@@ -543,16 +543,6 @@ class MujocoPlant:
             self._warning_counts = d.warning.number                       # a view, kept current
             self._warnings = self._warning_counts.tolist()
         return self._data
-
-    #: the views into ``data`` that the plant and the loop read and write, made with it
-    _VIEWS = frozenset(("_qpos", "_qvel", "_ctrl", "_warning_counts", "_warnings"))
-
-    def __getattr__(self, name: str):
-        """A view into ``data`` before ``data`` is made: made with it (then an attribute)."""
-        if name in MujocoPlant._VIEWS and self.__dict__.get("_data", False) is None:
-            self.data
-            return self.__dict__[name]
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def start_state(self) -> dict[str, np.ndarray]:
         """The fields of its MjData that carry it from one control step to the next (``_STATE``)
@@ -608,6 +598,8 @@ class MujocoPlant:
 
     def measure(self) -> tuple[float, ...]:
         """Joint positions, rad: what the position sensors see now."""
+        if self._data is None:
+            self.data
         return tuple(self._qpos[self._sensor_qpos].tolist())
 
     @property
@@ -635,12 +627,14 @@ class MujocoPlant:
     def step(self, tau) -> None:
         """Hold ``tau`` (Nm) over one control period: ``physics_substeps`` MuJoCo steps, or
         as many as the error control chooses (``auto``)."""
+        if self._data is None:
+            self.data
         if self._in_order:
             self._ctrl[:] = tau
         else:
             self._ctrl[self._motors] = tau
         if self.error_control is None:
-            mujoco.mj_step(self.model, self.data, self.substeps)
+            mujoco.mj_step(self.model, self._data, self.substeps)
         else:
             self.error_control.step(tau)
             self.substeps = self.error_control.substeps
@@ -688,20 +682,13 @@ class Plants:
 
     def __init__(self, plants):
         self.plants = list(plants)
-        q, qdot = zip(*(p.truth_state() for p in self.plants))
-        self.q, self.qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
         #: plain ``MujocoPlant``s are read and driven through their MjData's arrays: the
         #: numbers of ``measure``, ``step`` and ``truth_state`` without a detour through floats
         self._direct = all(type(p) is MujocoPlant for p in self.plants)
         if self._direct:                # their torque limits, for ``applied`` (inf: none)
             self._limit = np.array([p.torque_limit or [np.inf] * len(p.joint_names)
                                     for p in self.plants]).T
-        #: one MuJoCo plant: q and qdot are views of its MjData, current after every step
-        self._views = self._direct and len(self.plants) == 1
-        if self._views:
-            p = self.plants[0]
-            self.q, self.qdot = p._qpos[None], p._qvel[None]
-            self._sensed = p._sensor_qpos[None]          # (1, joints): measure() in one index
+        self._read_state()
         #: whether a plant may apply other torques than commanded (``applied``): a torque
         #: limit, or a plant that does not say (``torque_limit`` absent)
         self.limited = any(getattr(p, "torque_limit", True) is not None for p in self.plants)
@@ -718,6 +705,20 @@ class Plants:
             #: the same as lists in ``measure()``'s (runs, joints) order, for a few joints
             self._listed = [x.T.ravel().tolist() for x in self._range] \
                 if len(self.plants) * n <= FEW else None
+
+    def _read_state(self) -> None:
+        """q and qdot from the plants, which step here (their MjData made now: ``data``)."""
+        for p in self.plants:
+            if type(p) is MujocoPlant:
+                p.data
+        q, qdot = zip(*(p.truth_state() for p in self.plants))
+        self.q, self.qdot = np.array(q, dtype=float), np.array(qdot, dtype=float)
+        #: one MuJoCo plant: q and qdot are views of its MjData, current after every step
+        self._views = self._direct and len(self.plants) == 1
+        if self._views:
+            p = self.plants[0]
+            self.q, self.qdot = p._qpos[None], p._qvel[None]
+            self._sensed = p._sensor_qpos[None]          # (1, joints): measure() in one index
 
     def payload_mass(self, k: int) -> float:
         return self.plants[k].payload_mass
@@ -867,6 +868,10 @@ class BatchPlant(Plants):
         substeps = np.array([p.substeps for p in self.plants])
         self._groups = [(int(n), substeps == n) for n in np.unique(substeps)]
         self._warnings, self._seen = warnings, len(warnings)
+
+    def _read_state(self) -> None:
+        """(The batch's state, set in ``__init__``: the plants' MjData are not made.)"""
+        self._views = False
 
     @staticmethod
     def takes(plants) -> bool:
