@@ -514,15 +514,24 @@ def _compiled(scenario: Scenario) -> bool:
     return getattr(scenario.controller, "model", None) is not None
 
 
+#: the fields whose value decides whether a run's controller has a model from MuJoCo
+MODEL_FIELDS = ("controller", "controller.type", "controller.known", "controller.model")
+
+
 def _any_compiled(sweep: Sweep, base: Scenario, jobs: list[Job]) -> bool:
-    """``_compiled`` for some run of the sweep: the base's runs, or where an axis sets the
-    controller's fields (e.g. ``controller.known: [null]``), the first run that has such a
-    model (a run whose scenario fails is its row's business)."""
+    """``_compiled`` for some run of the sweep: the base's runs, or where an axis sets one of
+    ``MODEL_FIELDS`` (e.g. ``controller.known: [null]``), the first run that has such a
+    model, one run per value of those axes (a run whose scenario fails is its row's
+    business); an axis over gains cannot give one, and costs nothing here."""
     if _compiled(base):
         return True
-    if not any(key.startswith("controller") for key in sweep.axes):
-        return False
-    for job in jobs:
+    keys = [key for key in sweep.axes if key in MODEL_FIELDS]
+    seen = set()
+    for job in jobs if keys else ():
+        values = repr([job.axis_values.get(key) for key in keys])
+        if values in seen:
+            continue
+        seen.add(values)
         try:
             if _compiled(_scenario(job)):
                 return True
