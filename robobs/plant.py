@@ -373,15 +373,17 @@ def contact_rows(nefc, ne, nf, nl):
 
 
 def colliding(m: mujoco.MjModel, d: mujoco.MjData) -> list[str]:
-    """The geom pairs whose contacts act in ``d`` (they have constraint rows: not those inside
-    a geom's gap), each once, as "'a' with 'b'" (a geom without a name: "geom 3 of body
-    'link2'"), for the run's messages."""
+    """The geom pairs whose contacts act at the state of ``d`` (MuJoCo's forward dynamics
+    there, run on ``d``: give a copy), those with constraint rows (not those inside a geom's
+    gap), each once, as "'a' with 'b'" (a geom without a name: "geom 3 of body 'link2'"), for
+    the run's messages."""
     def name(g: int) -> str:
         if m.geom(g).name:
             return f"'{m.geom(g).name}'"
         body = m.body(int(m.geom_bodyid[g])).name
         return f"geom {g} of body '{body}'" if body else f"geom {g}"
 
+    mujoco.mj_forward(m, d)
     acting = d.contact.efc_address[:d.ncon] >= 0
     pairs = dict.fromkeys(tuple(int(g) for g in pair)
                           for pair in d.contact.geom[:d.ncon][acting])   # in MuJoCo's order
@@ -747,9 +749,7 @@ class Plants:
         """The geom pairs whose contacts act in run k's state now (``colliding``, MuJoCo's
         forward dynamics at that state, on a copy: the plant's data is left as it is)."""
         p = self.plants[k]
-        d = copy.copy(p.data)
-        mujoco.mj_forward(p.model, d)
-        return colliding(p.model, d)
+        return colliding(p.model, copy.copy(p.data))
 
     def limit(self, k: int, j: int) -> float:
         """The bound of joint j's range that acts for run k (``acting``)."""
@@ -905,10 +905,8 @@ class BatchPlant(Plants):
         return np.where(self._collides, contact_rows(*self._rows), 0)
 
     def colliding(self, k: int) -> list[str]:
-        model = self.plants[k].model                  # the simulation's (``_set_models``)
-        d = self.batch.get_data(k)                    # its state: forward gives its contacts
-        mujoco.mj_forward(model, d)
-        return colliding(model, d)
+        # the simulation's model (``_set_models``) and its state, in a new MjData
+        return colliding(self.plants[k].model, self.batch.get_data(k))
 
     def step(self, ids, tau: np.ndarray) -> list[tuple[int, str]]:
         every = len(ids) == len(self.plants)
